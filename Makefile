@@ -1,0 +1,26 @@
+# Two commands do all set-up on a fresh machine:
+#   make main   - train TabularQ on ChakaPitch, evaluate against PID, write benchmarks/results/
+#   make test   - run the test suite
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+
+.PHONY: setup main test lint
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	# The CPU build of torch first: any other torch request pulls a multi-GB CUDA build.
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e ".[dev]"
+	touch $@
+
+setup: $(VENV)/.installed
+
+main: setup
+	$(PY) benchmarks/reproduce_paper.py $(ARGS)
+
+test: setup
+	$(PY) -m pytest tests $(ARGS)
+
+lint: setup
+	$(VENV)/bin/ruff check .

@@ -1,0 +1,1 @@
+"""Chaka-50 pitch-attitude environment (built in issue 2)."""

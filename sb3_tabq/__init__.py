@@ -1,0 +1,1 @@
+"""Tabular Q-learning for Stable-Baselines3 (built in issue 3)."""
