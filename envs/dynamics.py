@@ -286,7 +286,8 @@ def rk4_step_scalar(
 
     Same equations and arithmetic as :func:`rk4_step` (shared derivative source).
 
-    :param state: 6 floats ``(u, w, q, theta, x, z)``.
+    :param state: 6 floats ``(u, w, q, theta, x, z)``. Pass Python floats (``.tolist()``):
+        numpy scalars work but are slower and come back as numpy scalars.
     :return: the new state as a tuple of 6 floats.
     """
     u, w, q, th, x, z = state
