@@ -1,1 +1,17 @@
-"""Tabular Q-learning for Stable-Baselines3 (built in issue 3)."""
+"""Tabular Q-learning with fuzzy action assignment (FAA) for Stable-Baselines3."""
+
+from sb3_tabq.discretize import ActionGrid, BoxDiscretizer
+from sb3_tabq.policies import FAAPolicy, TabularQPolicy
+from sb3_tabq.presets import get_preset
+from sb3_tabq.tabular_q import TabularQ
+from sb3_tabq.wrappers import DiscretizeObservation
+
+__all__ = [
+    "ActionGrid",
+    "BoxDiscretizer",
+    "DiscretizeObservation",
+    "FAAPolicy",
+    "TabularQ",
+    "TabularQPolicy",
+    "get_preset",
+]

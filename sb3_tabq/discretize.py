@@ -1,0 +1,301 @@
+"""Observation discretizers (observation -> flat table row) and action grids.
+
+Three observation indexers share one small interface (``index``, ``n_cells``, ``shape``):
+
+- :class:`DiscreteIndexer` for ``spaces.Discrete`` (the observation is the row),
+- :class:`MultiDiscreteIndexer` for ``spaces.MultiDiscrete`` (C-order ravel of the entries),
+- :class:`BoxDiscretizer` for ``spaces.Box`` (bins given by strictly increasing edges per dim).
+
+A cell of a :class:`BoxDiscretizer` along one dimension is the half-open interval
+``[e_i, e_{i+1})``; values below the first edge go to the first cell and values at or above
+the last edge go to the last cell, so every finite observation has a cell. NaN goes to the
+last cell (``np.searchsorted`` orders NaN last); environments should never emit NaN.
+
+:class:`ActionGrid` maps action indices to the continuous actions sent to a ``Box``
+action space (and back, to the nearest level).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from gymnasium import spaces
+
+ArrayLike = Sequence[float] | np.ndarray
+
+
+def _check_edges(edges: ArrayLike, dim: int) -> np.ndarray:
+    """Return ``edges`` as a float64 array after checking it is finite and strictly increasing."""
+    arr = np.asarray(edges, dtype=np.float64)
+    if arr.ndim != 1 or arr.size < 2:
+        raise ValueError(
+            f"bin edges of observation dim {dim} must be a 1-D sequence of at least 2 values, "
+            f"got shape {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"bin edges of observation dim {dim} must be finite, got {arr.tolist()}")
+    if not np.all(np.diff(arr) > 0):
+        raise ValueError(
+            f"bin edges of observation dim {dim} must be strictly increasing, got {arr.tolist()}"
+        )
+    return arr
+
+
+class DiscreteIndexer:
+    """Row index of a ``spaces.Discrete`` observation (``obs - start``).
+
+    :param n: number of discrete observations
+    :param start: the smallest observation value (``spaces.Discrete.start``)
+    """
+
+    def __init__(self, n: int, start: int = 0) -> None:
+        self.n = int(n)
+        self.start = int(start)
+        self.shape = (self.n,)
+        self.n_cells = self.n
+        self.obs_dim = 0
+
+    def index(self, obs: np.ndarray) -> np.ndarray:
+        """:param obs: observations of shape ``(N,)`` (or ``(N, 1)``)
+        :return: ``(N,)`` int64 rows"""
+        idx = np.asarray(obs).reshape(-1).astype(np.int64)
+        return idx - self.start if self.start else idx
+
+
+class MultiDiscreteIndexer:
+    """Row index of a ``spaces.MultiDiscrete`` observation (C-order ravel, as
+    ``np.ravel_multi_index``).
+
+    :param nvec: number of values of each entry
+    :param start: smallest value of each entry (``spaces.MultiDiscrete.start``)
+    """
+
+    def __init__(self, nvec: ArrayLike, start: ArrayLike | None = None) -> None:
+        self.nvec = np.asarray(nvec, dtype=np.int64).reshape(-1)
+        self.start = np.zeros_like(self.nvec) if start is None else np.asarray(start).reshape(-1)
+        self.shape = tuple(int(n) for n in self.nvec)
+        self.n_cells = int(np.prod(self.nvec))
+        self.obs_dim = len(self.shape)
+        # strides of a C-order table: last dim varies fastest
+        self._strides = np.cumprod(np.r_[self.nvec[1:][::-1], 1])[::-1].astype(np.int64)
+
+    def index(self, obs: np.ndarray) -> np.ndarray:
+        """:param obs: ``(N, d)`` observations
+        :return: ``(N,)`` int64 rows"""
+        obs = np.asarray(obs, dtype=np.int64).reshape(-1, self.obs_dim)
+        return (obs - self.start) @ self._strides
+
+
+class BoxDiscretizer:
+    """Bins a ``Box`` observation into a flat cell index, one set of edges per dimension.
+
+    :param edges: per dimension, the strictly increasing, finite bin edges ``e_0 < ... < e_K``
+        (``K`` cells). Values outside ``[e_0, e_K]`` go to the outer cells.
+    """
+
+    def __init__(self, edges: Sequence[ArrayLike]) -> None:
+        if isinstance(edges, np.ndarray) and edges.ndim == 1:
+            edges = [edges]
+        if len(edges) == 0:
+            raise ValueError("BoxDiscretizer needs bin edges for at least one dimension")
+        self.edges = [_check_edges(e, d) for d, e in enumerate(edges)]
+        self._inner = [e[1:-1].copy() for e in self.edges]
+        self.shape = tuple(len(e) - 1 for e in self.edges)
+        self.n_cells = int(np.prod(self.shape))
+        self.obs_dim = len(self.shape)
+        self._strides = [int(np.prod(self.shape[d + 1 :])) for d in range(self.obs_dim)]
+
+    @classmethod
+    def uniform(
+        cls, low: ArrayLike, high: ArrayLike, n_bins: int | Sequence[int]
+    ) -> BoxDiscretizer:
+        """Equal-width bins between ``low`` and ``high`` in every dimension.
+
+        :param low: lower bound per dimension (finite)
+        :param high: upper bound per dimension (finite, above ``low``)
+        :param n_bins: number of cells, one int for all dimensions or one per dimension
+        """
+        low = np.atleast_1d(np.asarray(low, dtype=np.float64)).reshape(-1)
+        high = np.atleast_1d(np.asarray(high, dtype=np.float64)).reshape(-1)
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+            raise ValueError(
+                f"uniform bins need finite bounds, got low={low.tolist()}, high={high.tolist()}; "
+                "pass explicit obs_edges for unbounded dimensions"
+            )
+        bins = np.broadcast_to(np.asarray(n_bins, dtype=np.int64), low.shape)
+        if np.any(bins < 1):
+            raise ValueError(f"n_bins must be >= 1 in every dimension, got {bins.tolist()}")
+        triples = zip(low, high, bins, strict=True)
+        return cls([np.linspace(lo, hi, int(n) + 1) for lo, hi, n in triples])
+
+    def index_per_dim(self, obs: np.ndarray) -> list[np.ndarray]:
+        """:param obs: ``(N, d)`` observations
+        :return: one ``(N,)`` int64 array of cell indices per dimension"""
+        obs = np.asarray(obs).reshape(-1, self.obs_dim)
+        inner = self._inner
+        return [np.searchsorted(inner[d], obs[:, d], side="right") for d in range(self.obs_dim)]
+
+    def index(self, obs: np.ndarray) -> np.ndarray:
+        """:param obs: ``(N, d)`` observations (or one ``(d,)`` observation)
+        :return: ``(N,)`` int64 flat cell indices (C order, last dimension fastest)"""
+        obs = np.asarray(obs).reshape(-1, self.obs_dim)
+        flat = np.searchsorted(self._inner[0], obs[:, 0], side="right")
+        for d in range(1, self.obs_dim):
+            flat *= self.shape[d]
+            flat += np.searchsorted(self._inner[d], obs[:, d], side="right")
+        return flat
+
+    @property
+    def centers(self) -> list[np.ndarray]:
+        """Geometric centre of every cell, per dimension."""
+        return [0.5 * (e[1:] + e[:-1]) for e in self.edges]
+
+    @property
+    def widths(self) -> list[np.ndarray]:
+        """Geometric width of every cell, per dimension."""
+        return [np.diff(e) for e in self.edges]
+
+    def membership_params(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Centres and widths used by the fuzzy membership functions (FAA, paper Eq. 15).
+
+        Inner cells use their geometric centre and width. An outer cell is usually a catch-all
+        (the paper's edges at +-10 rad), whose geometric centre would sit far outside the
+        region the table resolves. So an outer cell keeps its inner edge and gets the width
+        ``min(own width, neighbour's width)``: e.g. the paper's cell ``[0.024, 10]`` gets
+        centre 0.025 and width 0.002 like its neighbour ``[0.022, 0.024]``. With uniform
+        bins nothing changes. A dimension with a single cell keeps its geometric values.
+
+        :return: ``(centres, widths)``, one array per dimension
+        """
+        centres, widths = [], []
+        for e in self.edges:
+            w = np.diff(e)
+            if len(w) >= 2:
+                w = w.copy()
+                w[0] = min(w[0], w[1])
+                w[-1] = min(w[-1], w[-2])
+            c = 0.5 * (e[1:] + e[:-1])
+            if len(w) >= 2:
+                c[0] = e[1] - 0.5 * w[0]
+                c[-1] = e[-2] + 0.5 * w[-1]
+            centres.append(c)
+            widths.append(w)
+        return centres, widths
+
+    def __repr__(self) -> str:
+        return f"BoxDiscretizer(shape={self.shape})"
+
+
+Indexer = DiscreteIndexer | MultiDiscreteIndexer | BoxDiscretizer
+
+
+def make_indexer(
+    observation_space: spaces.Space,
+    obs_edges: Sequence[ArrayLike] | BoxDiscretizer | None = None,
+    n_bins: int | Sequence[int] = 10,
+) -> Indexer:
+    """Build the indexer for an observation space.
+
+    :param observation_space: ``Discrete``, ``MultiDiscrete`` or ``Box``
+    :param obs_edges: for a ``Box``: bin edges per dimension, or a ready ``BoxDiscretizer``;
+        ``None`` gives ``n_bins`` uniform bins between the space's (finite) bounds
+    :param n_bins: bins per dimension when ``obs_edges`` is ``None``
+    """
+    if isinstance(observation_space, spaces.Discrete):
+        return DiscreteIndexer(int(observation_space.n), int(observation_space.start))
+    if isinstance(observation_space, spaces.MultiDiscrete):
+        if observation_space.nvec.ndim != 1:
+            raise ValueError("only 1-D MultiDiscrete observation spaces are supported")
+        return MultiDiscreteIndexer(observation_space.nvec, observation_space.start)
+    if isinstance(observation_space, spaces.Box):
+        if len(observation_space.shape) != 1:
+            raise ValueError(
+                "only 1-D Box observation spaces are supported, got shape "
+                f"{observation_space.shape}"
+            )
+        if isinstance(obs_edges, BoxDiscretizer):
+            disc = obs_edges
+        elif obs_edges is None:
+            disc = BoxDiscretizer.uniform(observation_space.low, observation_space.high, n_bins)
+        else:
+            disc = BoxDiscretizer(obs_edges)
+        if disc.obs_dim != observation_space.shape[0]:
+            raise ValueError(
+                f"bin edges given for {disc.obs_dim} dims but the observation space has "
+                f"{observation_space.shape[0]}"
+            )
+        return disc
+    raise ValueError(
+        f"unsupported observation space {observation_space}: TabularQ supports Discrete, "
+        "MultiDiscrete and 1-D Box observations"
+    )
+
+
+class ActionGrid:
+    """The finite set of continuous actions a tabular agent chooses from.
+
+    :param levels: ``(K,)`` levels of a 1-D action, or ``(K, act_dim)`` action vectors
+    """
+
+    def __init__(self, levels: ArrayLike) -> None:
+        arr = np.asarray(levels, dtype=np.float64)
+        if arr.ndim == 1:
+            arr = arr[:, None]
+        if arr.ndim != 2 or arr.shape[0] < 1:
+            raise ValueError(f"action levels must have shape (K,) or (K, act_dim), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError("action levels must be finite")
+        self.levels = arr
+        self.n_actions = arr.shape[0]
+        self.act_dim = arr.shape[1]
+
+    @classmethod
+    def uniform(cls, low: ArrayLike, high: ArrayLike, n_levels: int) -> ActionGrid:
+        """``n_levels`` evenly spaced levels per dimension (product grid for several dims).
+
+        :param low: lower action bound per dimension
+        :param high: upper action bound per dimension
+        :param n_levels: levels per dimension (>= 1; 1 gives the midpoint)
+        """
+        low = np.atleast_1d(np.asarray(low, dtype=np.float64)).reshape(-1)
+        high = np.atleast_1d(np.asarray(high, dtype=np.float64)).reshape(-1)
+        if n_levels < 1:
+            raise ValueError(f"n_action_levels must be >= 1, got {n_levels}")
+        if n_levels == 1:
+            axes = [np.array([0.5 * (lo + hi)]) for lo, hi in zip(low, high, strict=True)]
+        else:
+            axes = [np.linspace(lo, hi, n_levels) for lo, hi in zip(low, high, strict=True)]
+        mesh = np.meshgrid(*axes, indexing="ij")
+        return cls(np.stack([m.reshape(-1) for m in mesh], axis=1))
+
+    def check_within(self, action_space: spaces.Box, atol: float = 1e-9) -> None:
+        """Raise ``ValueError`` if a level lies outside ``action_space`` or has the wrong size."""
+        if self.act_dim != int(np.prod(action_space.shape)):
+            raise ValueError(
+                f"action levels have {self.act_dim} dims but the action space has shape "
+                f"{action_space.shape}"
+            )
+        low = action_space.low.reshape(-1).astype(np.float64)
+        high = action_space.high.reshape(-1).astype(np.float64)
+        bad = np.any((self.levels < low - atol) | (self.levels > high + atol), axis=1)
+        if np.any(bad):
+            raise ValueError(
+                f"action levels {self.levels[bad].tolist()} lie outside the action space "
+                f"[{low.tolist()}, {high.tolist()}]"
+            )
+
+    def nearest(self, actions: np.ndarray) -> np.ndarray:
+        """Index of the nearest level (Euclidean) for each action.
+
+        :param actions: ``(N, act_dim)`` continuous actions
+        :return: ``(N,)`` int64 indices
+        """
+        actions = np.asarray(actions, dtype=np.float64).reshape(-1, self.act_dim)
+        if self.act_dim == 1:
+            return np.abs(actions - self.levels[:, 0][None, :]).argmin(axis=1)
+        d2 = ((actions[:, None, :] - self.levels[None, :, :]) ** 2).sum(axis=2)
+        return d2.argmin(axis=1)
+
+    def __repr__(self) -> str:
+        return f"ActionGrid(n_actions={self.n_actions}, act_dim={self.act_dim})"

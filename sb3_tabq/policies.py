@@ -1,0 +1,247 @@
+"""Tabular policies: greedy (``TabularQPolicy``) and fuzzy action assignment (``FAAPolicy``).
+
+The Q-table is a float64 torch buffer ``q_table`` of shape ``(n_cells, n_actions)``, so SB3's
+own ``save``/``load`` carry it in the policy's state dict. ``q_np`` is a numpy view of the very
+same memory (``Tensor.numpy()`` on a CPU tensor shares storage): training and prediction work
+on numpy only, and ``load_state_dict`` copies into the buffer in place, so the view stays valid.
+
+``predict`` is pure numpy: observation -> cell -> action. For a ``Box`` action space the
+action is the action-grid level; for ``Discrete`` it is the index (plus ``start``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import Schedule
+
+from sb3_tabq.discretize import ActionGrid, BoxDiscretizer, Indexer
+
+
+class TabularQPolicy(BasePolicy):
+    """Greedy policy over a Q-table: ``a = argmax_a Q(cell(obs), a)`` (ties: lowest index).
+
+    :param observation_space: observation space
+    :param action_space: action space (``Discrete`` or ``Box``)
+    :param lr_schedule: unused (SB3 signature); the algorithm applies the learning rate
+    :param indexer: maps observations to table rows (see ``sb3_tabq.discretize``)
+    :param action_grid: levels of a ``Box`` action space (``None`` for ``Discrete``)
+    :param q_init: initial value of every table entry
+    :param faa_window: FAA only: consider cells within this many cells of the observation's
+        cell in each dimension (``None``: all cells)
+    """
+
+    q_table: th.Tensor
+    visited: th.Tensor
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule | None = None,
+        indexer: Indexer | None = None,
+        action_grid: ActionGrid | None = None,
+        q_init: float = 0.0,
+        faa_window: int | None = None,
+    ) -> None:
+        super().__init__(observation_space, action_space)
+        if indexer is None:
+            raise ValueError("TabularQPolicy needs an observation indexer")
+        if isinstance(action_space, spaces.Box) and action_grid is None:
+            raise ValueError("a Box action space needs an action grid")
+        self.indexer = indexer
+        self.action_grid = action_grid
+        self.q_init = float(q_init)
+        self.faa_window = faa_window
+        self.n_actions = action_grid.n_actions if action_grid is not None else int(action_space.n)
+        self._action_start = int(getattr(action_space, "start", 0))
+        self.register_buffer(
+            "q_table", th.full((indexer.n_cells, self.n_actions), self.q_init, dtype=th.float64)
+        )
+        # which (cell, action) entries were ever updated: for the table-coverage statistic
+        self.register_buffer("visited", th.zeros(indexer.n_cells * self.n_actions, dtype=th.bool))
+        self.bind_numpy()
+        self._obs_ndim = len(observation_space.shape) if observation_space.shape else 0
+
+    def bind_numpy(self) -> None:
+        """(Re)create the numpy views ``q_np`` and ``visited_np`` of the torch buffers."""
+        self.q_np = self.q_table.numpy()
+        self.visited_np = self.visited.numpy()
+
+    def _apply(self, fn, *args, **kwargs):  # noqa: ANN001 - torch's signature
+        # .to()/.cpu() may replace the buffers: keep the numpy views pointing at them
+        out = super()._apply(fn, *args, **kwargs)
+        if self.q_table.device.type == "cpu":
+            self.bind_numpy()
+        return out
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            indexer=self.indexer,
+            action_grid=self.action_grid,
+            q_init=self.q_init,
+            faa_window=self.faa_window,
+        )
+        return data
+
+    # --- numpy core -----------------------------------------------------------------------
+    def greedy_indices(self, cells: np.ndarray) -> np.ndarray:
+        """:param cells: ``(N,)`` table rows
+        :return: ``(N,)`` greedy action indices"""
+        return self.q_np[cells].argmax(axis=1)
+
+    def index_to_action(self, idx: np.ndarray) -> np.ndarray:
+        """Env actions for action indices: grid levels ``(N, *shape)`` (Box) or ``(N,)`` ints."""
+        if self.action_grid is None:
+            return idx + self._action_start if self._action_start else idx
+        acts = self.action_grid.levels[idx].astype(self.action_space.dtype, copy=False)
+        return acts.reshape((-1, *self.action_space.shape))
+
+    def action_to_index(self, actions: np.ndarray) -> np.ndarray:
+        """Action indices for env actions (nearest grid level for a Box)."""
+        if self.action_grid is None:
+            return np.asarray(actions, dtype=np.int64).reshape(-1) - self._action_start
+        return self.action_grid.nearest(np.asarray(actions).reshape(len(actions), -1))
+
+    def _batch(self, observation: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Return ``(N, ...)`` observations and whether the input was already batched."""
+        obs = np.asarray(observation)
+        vectorized = obs.ndim > self._obs_ndim
+        if not vectorized:
+            obs = obs[None]
+        return obs, vectorized
+
+    def act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Policy on a batch: ``(env actions, action indices)``. FAA overrides this."""
+        idx = self.greedy_indices(self.indexer.index(obs))
+        return self.index_to_action(idx), idx
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3 ``predict``: the policy's action for one observation or a batch.
+
+        The policy itself is deterministic; ``TabularQ.predict(deterministic=False)`` adds
+        epsilon-greedy exploration.
+
+        :param observation: one observation or a batch ``(N, ...)``
+        :param state: unused (no recurrent state), returned as is
+        :param episode_start: unused
+        :param deterministic: unused here
+        :return: ``(action, state)``; the action has no batch dimension for one observation
+        """
+        if isinstance(observation, tuple) and len(observation) == 2:
+            raise ValueError(
+                "predict() got a tuple: pass the observation, not the (obs, info) pair of reset()"
+            )
+        obs, vectorized = self._batch(observation)
+        actions, _ = self.act(obs)
+        if not vectorized:
+            actions = actions[0]
+        return actions, state
+
+    def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        actions, _ = self.act(observation.cpu().numpy())
+        return th.as_tensor(actions)
+
+    def forward(self, obs: th.Tensor, deterministic: bool = False) -> th.Tensor:
+        return self._predict(obs, deterministic)
+
+    # --- tables for inspection ----------------------------------------------------------------
+    def greedy_action_values(self) -> np.ndarray:
+        """Greedy action per cell as the value sent to the env: ``(n_cells, act_dim)`` for a
+        Box (grid level), ``(n_cells, 1)`` action index for Discrete."""
+        idx = self.q_np.argmax(axis=1)
+        if self.action_grid is None:
+            return (idx + self._action_start)[:, None].astype(np.float64)
+        return self.action_grid.levels[idx]
+
+    def value_table(self) -> np.ndarray:
+        """``max_a Q`` per cell, shaped like the observation grid."""
+        return self.q_np.max(axis=1).reshape(self.indexer.shape)
+
+
+class FAAPolicy(TabularQPolicy):
+    """Fuzzy action assignment (paper Eqs. 15-16).
+
+    For a ``Box`` observation the action is the membership-weighted mean of the greedy action
+    values of the cells: ``a = sum_c MF_c a*(c) / sum_c MF_c``, with the separable Gaussian
+    ``MF_c = prod_d exp(-0.5 ((x_d - centre_cd) / sigma_cd)^2)`` and ``sigma = half the cell
+    width``. Centres and widths come from ``BoxDiscretizer.membership_params`` (outer catch-all
+    cells take their neighbour's width, see there).
+
+    Cost: per dimension an ``(N, n_bins_d)`` membership matrix, then contraction with the
+    greedy-value table one dimension at a time (``N * n_cells * act_dim`` flops). Memberships
+    are normalised per dimension by their maximum in log space before ``exp``; the factor
+    cancels in the ratio, and far from every centre the nearest cell keeps weight 1 instead of
+    underflowing to 0/0.
+
+    For a ``Discrete`` action space the membership-weighted vote over the greedy actions picks
+    the action. For ``Discrete``/``MultiDiscrete`` observations there are no neighbours to blend:
+    FAA equals the greedy policy.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if isinstance(self.indexer, BoxDiscretizer):
+            self._centres, widths = self.indexer.membership_params()
+            self._sigmas = [0.5 * w for w in widths]
+        if self.faa_window is not None and self.faa_window < 0:
+            raise ValueError(f"faa_window must be >= 0 or None, got {self.faa_window}")
+
+    def memberships(self, obs: np.ndarray) -> list[np.ndarray]:
+        """Per-dimension memberships ``(N, n_bins_d)`` of a batch of Box observations,
+        each scaled so that its largest entry is 1."""
+        obs = np.asarray(obs, dtype=np.float64).reshape(-1, self.indexer.obs_dim)
+        near = self.indexer.index_per_dim(obs) if self.faa_window is not None else None
+        out = []
+        for d, (c, s) in enumerate(zip(self._centres, self._sigmas, strict=True)):
+            logm = -0.5 * ((obs[:, d, None] - c[None, :]) / s[None, :]) ** 2
+            if near is not None:
+                far = np.abs(np.arange(len(c))[None, :] - near[d][:, None]) > self.faa_window
+                logm[far] = -np.inf
+            logm -= logm.max(axis=1, keepdims=True)
+            out.append(np.exp(logm))
+        return out
+
+    def blend(self, obs: np.ndarray, table: np.ndarray) -> np.ndarray:
+        """Membership-weighted mean over cells of a per-cell table.
+
+        :param obs: ``(N, d)`` Box observations
+        :param table: ``(n_cells, m)`` values per cell
+        :return: ``(N, m)``
+        """
+        mfs = self.memberships(obs)
+        shape = self.indexer.shape
+        n = mfs[0].shape[0]
+        x = mfs[0] @ table.reshape(shape[0], -1)  # (N, rest)
+        norm = mfs[0].sum(axis=1)
+        for d in range(1, len(shape)):
+            x = np.einsum("nj,njr->nr", mfs[d], x.reshape(n, shape[d], -1))
+            norm = norm * mfs[d].sum(axis=1)
+        return x / norm[:, None]
+
+    def act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not isinstance(self.indexer, BoxDiscretizer):
+            return super().act(obs)
+        greedy = self.q_np.argmax(axis=1)
+        if self.action_grid is None:
+            votes = self.blend(obs, np.eye(self.n_actions)[greedy])
+            idx = votes.argmax(axis=1)
+            return self.index_to_action(idx), idx
+        acts = self.blend(obs, self.action_grid.levels[greedy])
+        low = self.action_space.low.reshape(-1)
+        high = self.action_space.high.reshape(-1)
+        acts = np.clip(acts, low, high)  # a convex mean stays inside; clip float round-off
+        idx = self.action_grid.nearest(acts)
+        acts = acts.astype(self.action_space.dtype, copy=False)
+        return acts.reshape((-1, *self.action_space.shape)), idx

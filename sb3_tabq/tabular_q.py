@@ -1,0 +1,498 @@
+"""``TabularQ``: Watkins Q-learning as a Stable-Baselines3 algorithm.
+
+One-step, off-policy Q-learning (Watkins 1992) on a table of ``(cell, action)`` values::
+
+    td     = r + gamma * (1 - terminated) * max_a' Q(s', a') - Q(s, a)
+    Q(s,a) += alpha * td
+
+with epsilon-greedy exploration; epsilon and alpha are SB3 schedules of the training progress.
+Truncated episodes (time limits) bootstrap from ``infos[i]["terminal_observation"]``; terminated
+ones do not.
+
+Batched update rule (any ``n_envs``): all TD errors of one vectorised step are computed from the
+table as it was before the step. Envs that hit the same ``(cell, action)`` in the same step have
+their TD errors **averaged**, and the entry gets one update ``Q += alpha * mean(td)``. So a
+duplicate never gets a step larger than ``alpha * max|td|`` (summing would multiply it by the
+number of duplicates and can diverge for ``alpha * n > 2``), and with ``n_envs=1`` the rule is
+exactly sequential Q-learning. It runs as ``np.add.at`` on flat ``cell * n_actions + action``
+indices with a preallocated count array: no Python loop over envs.
+
+The training loop is a lean ``learn`` on ``BaseAlgorithm`` (as sb3-contrib's ARS does): numpy
+only, callbacks every vectorised step, episode statistics only for envs that are done.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm, maybe_make_env
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import FloatSchedule, safe_mean
+
+from sb3_tabq.discretize import ActionGrid, make_indexer
+from sb3_tabq.policies import FAAPolicy, TabularQPolicy
+from sb3_tabq.schedules import check_schedule
+
+SelfTabularQ = TypeVar("SelfTabularQ", bound="TabularQ")
+
+
+def check_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
+    """Raise ``ValueError`` for spaces a Q-table cannot represent."""
+    if not isinstance(observation_space, (spaces.Discrete, spaces.MultiDiscrete, spaces.Box)):
+        raise ValueError(
+            f"unsupported observation space {observation_space}: TabularQ supports Discrete, "
+            "MultiDiscrete and 1-D Box observations"
+        )
+    if isinstance(action_space, spaces.Box):
+        if not np.all(np.isfinite(action_space.low)) or not np.all(np.isfinite(action_space.high)):
+            raise ValueError(f"a Box action space needs finite bounds, got {action_space}")
+    elif not isinstance(action_space, spaces.Discrete):
+        raise ValueError(
+            f"unsupported action space {action_space}: TabularQ supports Discrete and Box actions"
+        )
+
+
+def make_action_grid(
+    action_space: spaces.Space, action_levels: Any | None, n_action_levels: int
+) -> ActionGrid | None:
+    """The action grid of a Box action space (checked against its bounds); None for Discrete."""
+    if isinstance(action_space, spaces.Discrete):
+        if action_levels is not None:
+            raise ValueError("action_levels is only for Box action spaces; this one is Discrete")
+        return None
+    if action_levels is None:
+        grid = ActionGrid.uniform(action_space.low, action_space.high, n_action_levels)
+    else:
+        grid = action_levels if isinstance(action_levels, ActionGrid) else ActionGrid(action_levels)
+    grid.check_within(action_space)
+    return grid
+
+
+class TabularQ(BaseAlgorithm):
+    """Tabular Q-learning (Watkins) with optional fuzzy action assignment (FAA).
+
+    :param policy: ``"TabularQPolicy"`` (greedy, default), ``"FAAPolicy"`` or a policy class
+    :param env: the environment (gymnasium Env, VecEnv or registered id)
+    :param learning_rate: alpha, a float or a schedule of ``progress_remaining``; in [0, 1]
+    :param gamma: discount factor in [0, 1]
+    :param epsilon: exploration rate, a float or a schedule; in [0, 1]
+    :param obs_edges: Box observations: bin edges per dimension (an entry ``None`` means
+        ``n_bins`` uniform bins between that dimension's finite bounds), or a ``BoxDiscretizer``
+    :param n_bins: uniform bins per dimension where no edges are given
+    :param action_levels: Box actions: the levels ``(K,)`` or ``(K, act_dim)``, or an ``ActionGrid``
+    :param n_action_levels: uniform levels per action dimension when ``action_levels`` is None
+    :param q_init: initial value of every table entry
+    :param train_with_faa: choose the exploiting action with FAA during training (paper's
+        pseudocode). For a Box action the FAA action is sent to the env and the TD update uses
+        the nearest grid level.
+    :param faa_window: FAA: only cells within this many cells per dimension (None: all)
+    :param stats_window_size: episodes averaged for ``rollout/ep_rew_mean``
+    :param tensorboard_log: TensorBoard log directory (None: no TensorBoard)
+    :param policy_kwargs: extra keyword arguments of the policy
+    :param verbose: 0 silent, 1 training logs to stdout
+    :param seed: seed of the exploration RNG, the env and the action space
+    :param device: ignored: the table always lives on the CPU
+    :param _init_setup_model: build the table at construction (False only when loading)
+    """
+
+    policy_aliases: ClassVar[dict[str, type[TabularQPolicy]]] = {
+        "TabularQPolicy": TabularQPolicy,
+        "FAAPolicy": FAAPolicy,
+    }
+    policy: TabularQPolicy
+
+    def __init__(
+        self,
+        policy: str | type[TabularQPolicy] = "TabularQPolicy",
+        env: GymEnv | str | None = None,
+        learning_rate: float | Schedule = 0.1,
+        gamma: float = 0.99,
+        epsilon: float | Schedule = 0.1,
+        obs_edges: Sequence[Any] | None = None,
+        n_bins: int | Sequence[int] = 10,
+        action_levels: Any | None = None,
+        n_action_levels: int = 11,
+        q_init: float = 0.0,
+        train_with_faa: bool = False,
+        faa_window: int | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "cpu",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if _init_setup_model:
+            if env is None:
+                raise ValueError("TabularQ needs an env (use TabularQ.load to restore a model)")
+            env = maybe_make_env(env, verbose)
+            check_spaces(env.observation_space, env.action_space)
+            check_schedule(learning_rate, "learning_rate", 0.0, 1.0)
+            check_schedule(epsilon, "epsilon", 0.0, 1.0)
+            if not 0.0 <= gamma <= 1.0:
+                raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+            if not np.isfinite(q_init):
+                raise ValueError(f"q_init must be finite, got {q_init}")
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device="cpu",
+            support_multi_env=True,
+            seed=seed,
+        )
+        self.gamma = float(gamma)
+        self.epsilon = epsilon
+        self.obs_edges = obs_edges
+        self.n_bins = n_bins
+        self.action_levels = action_levels
+        self.n_action_levels = int(n_action_levels)
+        self.q_init = float(q_init)
+        self.train_with_faa = bool(train_with_faa)
+        self.faa_window = faa_window
+        self.exploration_rate = 0.0
+        self._rng: np.random.Generator | None = None
+        self._next_log_episode = 0
+        self._td_abs_sum = 0.0
+        self._td_count = 0
+        if _init_setup_model:
+            self._setup_model()
+
+    # --- construction ---------------------------------------------------------------------
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        self.exploration_schedule = FloatSchedule(self.epsilon)
+        self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
+        self.policy = self._make_policy(self.policy_class)
+        if self._rng is None:  # fresh model; a loaded one keeps its saved RNG state
+            self._rng = np.random.default_rng(self.seed)
+            self.set_random_seed(self.seed)
+        if getattr(self, "_predict_rng", None) is None:  # separate: predict() never shifts training
+            self._predict_rng = np.random.default_rng(None if self.seed is None else self.seed + 1)
+        self._faa_helper = self.policy if isinstance(self.policy, FAAPolicy) else self.faa_policy()
+
+    def _make_policy(self, policy_class: type[TabularQPolicy]) -> TabularQPolicy:
+        indexer = make_indexer(self.observation_space, self._resolved_edges(), self.n_bins)
+        grid = make_action_grid(self.action_space, self.action_levels, self.n_action_levels)
+        return policy_class(
+            self.observation_space,
+            self.action_space,
+            self.lr_schedule,
+            indexer=indexer,
+            action_grid=grid,
+            q_init=self.q_init,
+            faa_window=self.faa_window,
+            **self.policy_kwargs,
+        )
+
+    def _resolved_edges(self) -> Any:
+        """Replace ``None`` entries of ``obs_edges`` with uniform edges from the space bounds."""
+        edges = self.obs_edges
+        if edges is None or not isinstance(self.observation_space, spaces.Box):
+            return edges
+        if not isinstance(edges, (list, tuple)) or all(e is not None for e in edges):
+            return edges
+        low, high = self.observation_space.low, self.observation_space.high
+        bins = np.broadcast_to(np.asarray(self.n_bins), low.shape)
+        out = []
+        for d, e in enumerate(edges):
+            if e is None:
+                if not (np.isfinite(low[d]) and np.isfinite(high[d])):
+                    raise ValueError(
+                        f"observation dim {d} is unbounded ({low[d]}, {high[d]}): "
+                        "give its bin edges"
+                    )
+                e = np.linspace(low[d], high[d], int(bins[d]) + 1)
+            out.append(e)
+        return out
+
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """Seed the exploration RNG, the action space and the env (SB3 semantics).
+
+        :param seed: the seed (None: do nothing)
+        """
+        if seed is None:
+            return
+        super().set_random_seed(seed)
+        self._rng = np.random.default_rng(seed)
+        self._predict_rng = np.random.default_rng(seed + 1)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_faa_helper", "_counts"]
+
+    # --- policies --------------------------------------------------------------------------
+    def _policy_class_of(self, policy: str | type[TabularQPolicy]) -> type[TabularQPolicy]:
+        return self._get_policy_from_name(policy) if isinstance(policy, str) else policy
+
+    def set_policy(self, policy: str | type[TabularQPolicy]) -> None:
+        """Switch the prediction policy (e.g. to ``"FAAPolicy"``) keeping the learned table.
+
+        :param policy: a policy alias or class
+        """
+        new = self._make_policy(self._policy_class_of(policy))
+        new.load_state_dict(self.policy.state_dict())
+        self.policy_class = type(new)
+        self.policy = new
+        self._faa_helper = new if isinstance(new, FAAPolicy) else self.faa_policy()
+
+    def faa_policy(self) -> FAAPolicy:
+        """An ``FAAPolicy`` that shares this model's Q-table (no copy; later training shows)."""
+        helper = self._make_policy(FAAPolicy)
+        helper.q_table = self.policy.q_table
+        helper.visited = self.policy.visited
+        helper.bind_numpy()
+        return helper
+
+    @property
+    def q_table(self) -> np.ndarray:
+        """The Q-table ``(n_cells, n_actions)`` as a numpy view of the policy's buffer."""
+        return self.policy.q_np
+
+    # --- acting --------------------------------------------------------------------------------
+    def _explore(
+        self, obs: np.ndarray, cells: np.ndarray, eps: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Epsilon-greedy over a batch: ``(env actions, action indices)``.
+
+        One uniform draw per env decides both: ``u < eps`` explores, and then ``u / eps`` is
+        itself uniform on [0, 1), which picks the random action.
+        """
+        pol = self.policy
+        k = pol.n_actions
+        u = self._rng.random(len(cells))
+        explore = u < eps
+        if self.train_with_faa:
+            acts, idx = self._faa_helper.act(obs)
+            if explore.any():
+                r = np.minimum((u[explore] * (k / eps)).astype(np.int64), k - 1)
+                idx = idx.copy()
+                idx[explore] = r
+                acts = acts.copy()
+                acts[explore] = pol.index_to_action(r)
+            return acts, idx
+        idx = pol.q_np[cells].argmax(axis=1)
+        if eps > 0.0:
+            rand = np.minimum((u * (k / eps)).astype(np.int64), k - 1)
+            idx = np.where(explore, rand, idx)
+        return pol.index_to_action(idx), idx
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """The policy's action; with ``deterministic=False`` each observation independently
+        takes a random grid action with probability ``exploration_rate`` (as DQN does).
+
+        :param observation: one observation or a batch
+        :param state: unused (returned as is)
+        :param episode_start: unused
+        :param deterministic: no exploration when True
+        :return: ``(action, state)``
+        """
+        actions, state = self.policy.predict(observation, state, episode_start, deterministic)
+        if deterministic or self.exploration_rate <= 0.0:
+            return actions, state
+        batch = np.asarray(actions).reshape((-1, *self.action_space.shape))
+        explore = self._predict_rng.random(len(batch)) < self.exploration_rate
+        if explore.any():
+            rand = self._predict_rng.integers(self.policy.n_actions, size=int(explore.sum()))
+            batch = batch.copy()
+            batch[explore] = self.policy.index_to_action(rand)
+        return batch.reshape(np.shape(actions)), state
+
+    # --- training ----------------------------------------------------------------------------
+    def _bootstrap_values(
+        self, next_cells: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]
+    ) -> np.ndarray:
+        """``max_a Q(s', a)``, with terminal envs 0 and truncated ones from terminal_observation."""
+        q = self.policy.q_np
+        next_v = q[next_cells].max(axis=1)
+        if dones.any():
+            done_idx = np.flatnonzero(dones)
+            trunc = [i for i in done_idx if infos[i].get("TimeLimit.truncated", False)]
+            next_v[done_idx] = 0.0
+            if trunc:
+                term_obs = np.stack([infos[i]["terminal_observation"] for i in trunc])
+                next_v[trunc] = q[self.policy.indexer.index(term_obs)].max(axis=1)
+            self._episode_num += len(done_idx)
+            self._update_info_buffer([infos[i] for i in done_idx], dones[done_idx])
+        return next_v
+
+    def _update(self, flat: np.ndarray, td: np.ndarray, lr: float) -> None:
+        """``Q += lr * mean(td)`` per distinct flat index (see the module docstring)."""
+        q_flat = self.policy.q_np.reshape(-1)
+        if len(flat) == 1:
+            q_flat[flat] += lr * td
+        else:
+            counts = self._counts
+            np.add.at(counts, flat, 1)
+            np.add.at(q_flat, flat, lr * td / counts[flat])
+            counts[flat] = 0
+        self.policy.visited_np[flat] = True
+        self._td_abs_sum += float(np.abs(td).sum())
+        self._td_count += len(td)
+
+    def learn(
+        self: SelfTabularQ,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int | None = 4,
+        tb_log_name: str = "TabularQ",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfTabularQ:
+        """Train for ``total_timesteps`` env steps (summed over envs).
+
+        :param total_timesteps: env steps to train for (a lower bound: whole vectorised steps)
+        :param callback: SB3 callback(s), called after every vectorised step
+        :param log_interval: dump the logs every this many episodes (None: never)
+        :param tb_log_name: TensorBoard run name
+        :param reset_num_timesteps: False continues counters and schedules of a previous run
+        :param progress_bar: show a tqdm/rich progress bar
+        :return: this model
+        """
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        if reset_num_timesteps or self._next_log_episode <= self._episode_num:
+            self._next_log_episode = self._episode_num + (log_interval or 0)
+        self._counts = np.zeros(self.policy.q_np.size, dtype=np.int64)
+        callback.on_training_start(locals(), globals())
+        callback.on_rollout_start()
+        env, n_envs, gamma = self.env, self.env.num_envs, self.gamma
+        k = self.policy.n_actions
+        index = self.policy.indexer.index
+        q_flat = self.policy.q_np.reshape(-1)
+        obs = self._last_obs
+        cells = index(obs)
+        while self.num_timesteps < total_timesteps:
+            progress = 1.0 - self.num_timesteps / total_timesteps
+            self._current_progress_remaining = progress
+            eps = self.exploration_rate = self.exploration_schedule(progress)
+            lr = self.lr_schedule(progress)
+            actions, a_idx = self._explore(obs, cells, eps)
+            new_obs, rewards, dones, infos = env.step(actions)
+            next_cells = index(new_obs)
+            target = rewards + gamma * self._bootstrap_values(next_cells, dones, infos)
+            flat = cells * k + a_idx
+            self._update(flat, target - q_flat[flat], lr)
+            self._n_updates += 1
+            obs, cells = new_obs, next_cells
+            self._last_obs, self._last_episode_starts = new_obs, dones
+            self.num_timesteps += n_envs
+            callback.update_locals(locals())
+            if not callback.on_step():
+                break
+            if log_interval and self._episode_num >= self._next_log_episode:
+                self.dump_logs()
+                self._next_log_episode = (self._episode_num // log_interval + 1) * log_interval
+        callback.on_rollout_end()
+        callback.on_training_end()
+        return self
+
+    def dump_logs(self) -> None:
+        """Record and write the rollout, train and time statistics (SB3 logger keys)."""
+        elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
+        fps = int((self.num_timesteps - self._num_timesteps_at_start) / elapsed)
+        log = self.logger.record
+        log("time/episodes", self._episode_num, exclude="tensorboard")
+        if self.ep_info_buffer and len(self.ep_info_buffer[0]) > 0:
+            log("rollout/ep_rew_mean", safe_mean([ep["r"] for ep in self.ep_info_buffer]))
+            log("rollout/ep_len_mean", safe_mean([ep["l"] for ep in self.ep_info_buffer]))
+        if self.ep_success_buffer:
+            log("rollout/success_rate", safe_mean(self.ep_success_buffer))
+        log("rollout/exploration_rate", self.exploration_rate)
+        log("train/learning_rate", self.lr_schedule(self._current_progress_remaining))
+        if self._td_count:
+            log("train/td_error", self._td_abs_sum / self._td_count)
+        log("train/table_coverage", float(self.policy.visited_np.mean()))
+        log("train/n_updates", self._n_updates, exclude="tensorboard")
+        log("time/fps", fps)
+        log("time/time_elapsed", int(elapsed), exclude="tensorboard")
+        log("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        self.logger.dump(step=self.num_timesteps)
+        self._td_abs_sum, self._td_count = 0.0, 0
+
+    # --- persistence -------------------------------------------------------------------------
+    def save(
+        self, path: str | pathlib.Path | Any, exclude: Any = None, include: Any = None
+    ) -> None:
+        """SB3 ``save``, atomic for paths: write a temp file beside the target, then
+        ``os.replace`` it, so a crash never leaves a half-written zip. ``.zip`` is appended
+        to a path without suffix, as SB3 does.
+
+        :param path: file path or a writable binary file object
+        :param exclude: extra attributes not to save
+        :param include: attributes to save although excluded by default
+        """
+        if not isinstance(path, (str, pathlib.Path)):
+            super().save(path, exclude, include)
+            return
+        target = pathlib.Path(path)
+        if target.suffix == "":
+            target = target.with_suffix(".zip")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                super().save(fh, exclude, include)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, target)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+            raise
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfTabularQ],
+        path: str | pathlib.Path | Any,
+        env: GymEnv | None = None,
+        device: th.device | str = "cpu",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        policy: str | type[TabularQPolicy] | None = None,
+        **kwargs: Any,
+    ) -> SelfTabularQ:
+        """SB3 ``load``; ``policy="FAAPolicy"`` loads a greedy-trained table for FAA use.
+
+        Counters, schedules' progress, the exploration RNG state and ``_last_obs`` are restored,
+        so ``learn(n, reset_num_timesteps=False)`` continues where the saved run stopped.
+
+        :param path: the saved zip
+        :param env: env to continue training on (``force_reset=False`` keeps the saved last obs)
+        :param device: ignored (CPU)
+        :param custom_objects: see SB3
+        :param print_system_info: see SB3
+        :param force_reset: reset ``env`` before the next ``learn`` (SB3 default True)
+        :param policy: override the saved policy class (alias or class)
+        :param kwargs: attributes to override after loading
+        """
+        if isinstance(policy, str):
+            if policy not in cls.policy_aliases:
+                raise ValueError(f"unknown policy {policy!r}; valid: {sorted(cls.policy_aliases)}")
+            policy = cls.policy_aliases[policy]
+        if policy is not None:
+            kwargs["policy_class"] = policy
+        return super().load(
+            path, env, "cpu", custom_objects, print_system_info, force_reset, **kwargs
+        )
