@@ -1,0 +1,302 @@
+"""PID pitch-attitude controller with a Stable-Baselines3 ``predict`` face, and its tuning.
+
+Control law, per aircraft, every step of ``dt_s``::
+
+    err   = theta - theta_des                       (observation column 0, rad)
+    I    += err * dt_s                              (unless anti-windup holds it)
+    dE    = trim + kp * err + ki * I + kd * q       (rad, clipped to +-limit_rad)
+
+Signs: the Chaka-50's Cm_delta_e is negative, so a positive (trailing-edge-down) elevator
+pitches the nose *down*. ``err > 0`` means the nose is too high, so every gain is positive
+and pushes ``dE`` positive. The derivative acts on the measured pitch rate ``q`` (column 1
+of the MDP observation), not on the error, so a reference step does not kick the elevator
+("derivative on measurement"); with ``derivative="error"`` the controller differences the
+observed error instead, which works on the POMDP observation ``[err]``.
+
+Anti-windup is conditional integration (clamping): when the unclipped command lies beyond
+the elevator limit and the error would drive it further out, the integral is held.
+
+Tuning (:func:`tune_pid`) minimises, over the nominal evaluation set's 20 initial pitch
+angles in one batched task, ``mean ITAE (deg s^2) + effort_weight * mean sum|d dE| (rad)``
+with :func:`scipy.optimize.differential_evolution` (fixed seed, bounds on log10 gains).
+Every candidate of a DE generation runs in the same task (``vectorized=True``), each env
+carrying its own gains, so a whole generation is one batched rollout.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+#: Gains found by ``benchmarks/tune_pid.py`` (written to ``benchmarks/results/pid.json``).
+TUNED_GAINS: dict[str, float] = {"kp": 1.0, "ki": 0.5, "kd": 0.5}
+
+#: Default weight of the control-effort term of the tuning objective, deg s^2 per rad of
+#: total elevator travel sum|d dE|. Chosen so that the optimum is well damped: see tune_pid.
+DEFAULT_EFFORT_WEIGHT = 1.0
+
+#: Bounds of the tuned gains (kp 1/1, ki 1/s, kd s), searched on a log10 scale.
+DEFAULT_GAIN_BOUNDS: dict[str, tuple[float, float]] = {
+    "kp": (0.05, 20.0),
+    "ki": (0.01, 20.0),
+    "kd": (0.01, 20.0),
+}
+
+
+def cruise_trim_delta_e_rad() -> float:
+    """Elevator deflection that trims the cruise flight condition (rad)."""
+    from envs.trim import trim  # lazy: trim solves with scipy and is only needed here
+
+    return float(trim(phase="cruise").delta_e_rad)
+
+
+class PIDController:
+    """Batched PID pitch controller usable wherever an SB3 model's ``predict`` is.
+
+    :param kp: proportional gain (rad of elevator per rad of pitch error); scalar or one
+        value per env.
+    :param ki: integral gain (1/s); scalar or per env.
+    :param kd: derivative gain on the pitch rate (s); scalar or per env.
+    :param dt_s: control period, must equal the task's step (s).
+    :param trim_delta_e_rad: elevator offset added to the PID output; ``None`` uses the
+        cruise trim.
+    :param limit_rad: elevator saturation (rad), the task's limit.
+    :param derivative: ``"measurement"`` (use q, observation column 1) or ``"error"``
+        (finite difference of the observed error; zero on the first step).
+    """
+
+    def __init__(
+        self,
+        kp: float | np.ndarray,
+        ki: float | np.ndarray,
+        kd: float | np.ndarray,
+        dt_s: float = 0.01,
+        trim_delta_e_rad: float | None = None,
+        limit_rad: float = 0.25,
+        derivative: str = "measurement",
+    ) -> None:
+        self.kp, self.ki, self.kd = (
+            self._check_gain(name, g) for name, g in (("kp", kp), ("ki", ki), ("kd", kd))
+        )
+        if not (np.isfinite(dt_s) and dt_s > 0):
+            raise ValueError(f"dt_s must be a positive finite number, got {dt_s}")
+        if not (np.isfinite(limit_rad) and limit_rad > 0):
+            raise ValueError(f"limit_rad must be a positive finite number, got {limit_rad}")
+        if derivative not in ("measurement", "error"):
+            raise ValueError(f"derivative must be 'measurement' or 'error', got {derivative!r}")
+        self.dt_s = float(dt_s)
+        self.limit_rad = float(limit_rad)
+        self.derivative = derivative
+        if trim_delta_e_rad is None:
+            trim_delta_e_rad = cruise_trim_delta_e_rad()
+        self.trim_delta_e_rad = float(trim_delta_e_rad)
+        self.integral: np.ndarray | None = None  # (N,) integral of the error, rad s
+        self.prev_error: np.ndarray | None = None  # (N,) for derivative="error"
+
+    @staticmethod
+    def _check_gain(name: str, gain: float | np.ndarray) -> np.ndarray:
+        arr = np.asarray(gain, dtype=np.float64)
+        if arr.ndim > 1 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+            raise ValueError(
+                f"{name} must be a finite non-negative scalar or 1-D array, got {gain}"
+            )
+        return arr
+
+    @classmethod
+    def tuned(cls, **kwargs: Any) -> PIDController:
+        """The default controller: :data:`TUNED_GAINS` (kwargs override the other options)."""
+        return cls(**TUNED_GAINS, **kwargs)
+
+    def reset(self) -> None:
+        """Forget the integral and the previous error of every env."""
+        self.integral = None
+        self.prev_error = None
+
+    def _reset_envs(self, n_envs: int, episode_start: np.ndarray | None) -> None:
+        if self.integral is None or self.integral.shape[0] != n_envs:
+            self.integral = np.zeros(n_envs)
+            self.prev_error = None
+        if episode_start is not None:
+            start = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if start.shape[0] != n_envs:
+                raise ValueError(
+                    f"episode_start has {start.shape[0]} entries for {n_envs} observations"
+                )
+            self.integral[start] = 0.0
+            if self.prev_error is not None:
+                self.prev_error = np.where(start, np.nan, self.prev_error)
+
+    def _rate(self, obs: np.ndarray) -> np.ndarray:
+        err = obs[:, 0]
+        if self.derivative == "measurement":
+            if obs.shape[1] < 2:
+                raise ValueError(
+                    "derivative='measurement' needs the pitch rate in observation column 1 "
+                    f"(MDP observation); got {obs.shape[1]} column(s): use derivative='error'"
+                )
+            return obs[:, 1]
+        prev = self.prev_error if self.prev_error is not None else np.full_like(err, np.nan)
+        rate = np.where(np.isnan(prev), 0.0, (err - prev) / self.dt_s)
+        self.prev_error = err.copy()
+        return rate
+
+    def compute(self, obs: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
+        """One control step on a batch of observations ``(N, d)``; returns ``(N,)`` dE (rad).
+
+        :param obs: rows ``[theta - theta_des, q, ...]`` (rad, rad/s).
+        :param episode_start: ``(N,)`` bools; True zeroes that env's integral first.
+        """
+        obs = np.asarray(obs, dtype=np.float64)
+        if obs.ndim != 2 or obs.shape[1] < 1:
+            raise ValueError(f"observations must have shape (N, d>=1), got {obs.shape}")
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("observations contain NaN or inf")
+        n_envs = obs.shape[0]
+        self._reset_envs(n_envs, episode_start)
+        err = obs[:, 0]
+        rate = self._rate(obs)
+        integral_next = self.integral + err * self.dt_s
+        unclipped = self.trim_delta_e_rad + self.kp * err + self.ki * integral_next + self.kd * rate
+        # Conditional integration: hold the integral while saturated and winding further out.
+        winding = ((unclipped > self.limit_rad) & (err > 0)) | (
+            (unclipped < -self.limit_rad) & (err < 0)
+        )
+        self.integral = np.where(winding, self.integral, integral_next)
+        command = self.trim_delta_e_rad + self.kp * err + self.ki * self.integral + self.kd * rate
+        return np.clip(command, -self.limit_rad, self.limit_rad)
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3-style prediction.
+
+        :param observation: ``(N, d)`` batch or one ``(d,)`` observation.
+        :param state: unused (the integral lives in the controller); returned unchanged.
+        :param episode_start: ``(N,)`` bools marking the first step of an episode.
+        :param deterministic: ignored (the controller is deterministic).
+        :return: actions ``(N, 1)`` (``(1,)`` for a single observation) and ``state``.
+        """
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        if single:
+            obs = obs[None, :]
+            if episode_start is not None:
+                episode_start = np.asarray(episode_start, dtype=bool).reshape(1)
+        actions = self.compute(obs, episode_start)[:, None]
+        return (actions[0] if single else actions), state
+
+    def __repr__(self) -> str:
+        return (
+            f"PIDController(kp={self.kp}, ki={self.ki}, kd={self.kd}, dt_s={self.dt_s}, "
+            f"trim_delta_e_rad={self.trim_delta_e_rad:.6f}, limit_rad={self.limit_rad})"
+        )
+
+
+def pid_objective(
+    gains: np.ndarray,
+    set_name: str = "nominal",
+    effort_weight: float = DEFAULT_EFFORT_WEIGHT,
+    terminated_penalty: float = 1.0e3,
+) -> np.ndarray:
+    """Tuning cost of each gain triple, all of them rolled out in one batched task.
+
+    ``cost = mean_IC ITAE (deg s^2) + effort_weight * mean_IC sum|d dE| (rad)
+    + terminated_penalty * fraction of ICs that left the envelope``.
+
+    :param gains: ``(S, 3)`` rows ``(kp, ki, kd)``.
+    :param set_name: evaluation set whose conditions and initial angles are used.
+    :param effort_weight: weight of the control-effort term.
+    :param terminated_penalty: cost added per unit fraction of terminated episodes.
+    :return: ``(S,)`` costs.
+    """
+    from envs.evaluation import EVALUATION_SETS, batch_metrics, rollout
+
+    gains = np.atleast_2d(np.asarray(gains, dtype=np.float64))
+    if gains.shape[1] != 3:
+        raise ValueError(f"gains must have shape (S, 3) of (kp, ki, kd), got {gains.shape}")
+    n_ic = len(EVALUATION_SETS[set_name].theta0_deg)
+    per_env = np.repeat(gains, n_ic, axis=0)  # candidate-major: env = s * n_ic + ic
+    controller = PIDController(per_env[:, 0], per_env[:, 1], per_env[:, 2])
+    trajs = rollout(controller, set_name, repeats=gains.shape[0])
+    metrics = batch_metrics(trajs)
+    itae = metrics["itae_deg_s2"].reshape(-1, n_ic)
+    effort = metrics["control_effort_rad"].reshape(-1, n_ic)
+    terminated = trajs.terminated.reshape(-1, n_ic)
+    cost = itae.mean(axis=1) + effort_weight * effort.mean(axis=1)
+    cost = cost + terminated_penalty * terminated.mean(axis=1)
+    return np.where(np.isfinite(cost), cost, terminated_penalty * 10.0)
+
+
+def tune_pid(
+    set_name: str = "nominal",
+    effort_weight: float = DEFAULT_EFFORT_WEIGHT,
+    bounds: dict[str, tuple[float, float]] | None = None,
+    seed: int = 0,
+    maxiter: int = 40,
+    popsize: int = 12,
+    tol: float = 1e-4,
+) -> dict[str, Any]:
+    """Tune (kp, ki, kd) by differential evolution on log10 gains.
+
+    :param set_name: evaluation set supplying conditions and initial pitch angles.
+    :param effort_weight: weight on sum|d dE| (rad) against ITAE (deg s^2).
+    :param bounds: per-gain ``(low, high)``; defaults to :data:`DEFAULT_GAIN_BOUNDS`.
+    :param seed: DE seed, fixed so that the tuning is reproducible.
+    :param maxiter: DE generations.
+    :param popsize: DE population multiplier (population = popsize * 3).
+    :param tol: DE relative convergence tolerance.
+    :return: dict with ``gains``, ``objective``, ``effort_weight``, ``method``,
+        ``n_evaluations``, ``wall_time_s`` and the optimiser's message.
+    """
+    from scipy.optimize import differential_evolution
+
+    bounds = dict(DEFAULT_GAIN_BOUNDS if bounds is None else bounds)
+    names = ("kp", "ki", "kd")
+    missing = [n for n in names if n not in bounds]
+    if missing:
+        raise ValueError(f"bounds lack {missing}; need (low, high) for each of {names}")
+    log_bounds: Sequence[tuple[float, float]] = []
+    for name in names:
+        low, high = bounds[name]
+        if not 0 < low < high:
+            raise ValueError(f"bounds[{name!r}] must satisfy 0 < low < high, got {(low, high)}")
+        log_bounds.append((np.log10(low), np.log10(high)))
+
+    def cost(log_gains: np.ndarray) -> np.ndarray:  # (3, S) from DE's vectorized mode
+        return pid_objective(10.0 ** np.asarray(log_gains).T, set_name, effort_weight)
+
+    start = time.perf_counter()
+    result = differential_evolution(
+        cost,
+        log_bounds,
+        seed=seed,
+        maxiter=maxiter,
+        popsize=popsize,
+        tol=tol,
+        polish=False,  # polishing would call the cost one point at a time
+        vectorized=True,
+        updating="deferred",
+    )
+    gains = {n: float(10.0**v) for n, v in zip(names, result.x, strict=True)}
+    return {
+        "gains": gains,
+        "objective": float(result.fun),
+        "effort_weight": float(effort_weight),
+        "set_name": set_name,
+        "method": (
+            f"scipy.optimize.differential_evolution on log10 gains, seed={seed}, "
+            f"maxiter={maxiter}, popsize={popsize}, tol={tol}, vectorized, no polish"
+        ),
+        "bounds": {n: list(bounds[n]) for n in names},
+        "n_evaluations": int(result.nfev),
+        "converged": bool(result.success),
+        "message": str(result.message),
+        "wall_time_s": time.perf_counter() - start,
+    }
