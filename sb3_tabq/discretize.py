@@ -78,7 +78,9 @@ class MultiDiscreteIndexer:
         self.n_cells = int(np.prod(self.nvec))
         self.obs_dim = len(self.shape)
         # strides of a C-order table: last dim varies fastest
-        self._strides = np.cumprod(np.r_[self.nvec[1:][::-1], 1])[::-1].astype(np.int64)
+        self._strides = np.array(
+            [int(np.prod(self.nvec[d + 1 :])) for d in range(self.obs_dim)], dtype=np.int64
+        )
 
     def index(self, obs: np.ndarray) -> np.ndarray:
         """:param obs: ``(N, d)`` observations
