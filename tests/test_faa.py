@@ -1,0 +1,111 @@
+"""Fuzzy action assignment (paper Eqs. 15-16)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from _tabq_envs import PointEnv
+
+from sb3_tabq import FAAPolicy, TabularQ
+
+
+def model_with_table(obs_dim=1, n_bins=4, n_levels=11, seed=0, **kwargs):
+    model = TabularQ(env=PointEnv(obs_dim), n_bins=n_bins, n_action_levels=n_levels, **kwargs)
+    model.q_table[:] = np.random.default_rng(seed).normal(size=model.q_table.shape)
+    return model
+
+
+def test_hand_computed_two_cells():
+    # cells [-1, 0) and [0, 1]: centres -0.5, 0.5, sigma 0.5; greedy levels -0.25 and +0.25
+    model = TabularQ(env=PointEnv(1), n_bins=2, n_action_levels=3)
+    model.q_table[:] = [[1, 0, 0], [0, 0, 1]]
+    faa = model.faa_policy()
+    assert faa.predict(np.array([0.0]))[0][0] == pytest.approx(0.0, abs=1e-7)
+    m = np.exp(-0.5 * (1.0 / 0.5) ** 2)  # membership of the other cell at a centre
+    expected = (-0.25 + 0.25 * m) / (1 + m)
+    assert faa.predict(np.array([-0.5]))[0][0] == pytest.approx(expected, rel=1e-6)
+    assert faa.predict(np.array([0.5]))[0][0] == pytest.approx(-expected, rel=1e-6)
+
+
+def test_one_cell_equals_greedy():
+    model = model_with_table(obs_dim=2, n_bins=1)
+    obs = np.random.default_rng(1).uniform(-1, 1, (50, 2)).astype(np.float32)
+    greedy, _ = model.predict(obs, deterministic=True)
+    faa, _ = model.faa_policy().predict(obs)
+    np.testing.assert_allclose(faa, greedy, atol=1e-7)
+
+
+def test_continuous_in_observation_and_greedy_is_not():
+    model = model_with_table(obs_dim=1, n_bins=8)
+    model.q_table[:] = 0.0
+    model.q_table[np.arange(8), np.arange(8) % 11] = 1.0  # greedy level changes in every cell
+    xs = np.linspace(-1, 1, 4001)[:, None].astype(np.float64)
+    faa = model.faa_policy().predict(xs)[0][:, 0]
+    greedy = model.policy.predict(xs)[0][:, 0]
+    step = 0.05  # grid spacing of 11 levels on [-0.25, 0.25]
+    assert np.max(np.abs(np.diff(greedy))) >= step - 1e-6  # the greedy policy jumps
+    assert np.max(np.abs(np.diff(faa))) < 0.1 * step  # FAA moves smoothly
+
+
+def test_inside_action_bounds_even_far_outside_grid():
+    model = model_with_table(obs_dim=2, n_bins=5, seed=3)
+    obs = np.random.default_rng(2).uniform(-50, 50, (500, 2))
+    acts, _ = model.faa_policy().predict(obs)
+    assert np.all(np.isfinite(acts))
+    assert np.all(acts >= -0.25) and np.all(acts <= 0.25)
+    # far outside the grid, the nearest (outer) cell dominates: FAA -> its greedy action
+    far = np.array([[1e3, -1e3]])
+    np.testing.assert_allclose(model.faa_policy().predict(far)[0], model.policy.predict(far)[0])
+
+
+def test_equals_greedy_at_centre_when_neighbours_agree():
+    model = model_with_table(obs_dim=2, n_bins=6, seed=4)
+    centre_cell = (2, 3)
+    flat = np.ravel_multi_index(centre_cell, (6, 6))
+    # the 3x3 block around the cell agrees on level 7; the rest stays random
+    for i in range(1, 4):
+        for j in range(2, 5):
+            row = np.ravel_multi_index((i, j), (6, 6))
+            model.q_table[row] = 0.0
+            model.q_table[row, 7] = 5.0
+    disc = model.policy.indexer
+    x = np.array([[disc.centers[0][centre_cell[0]], disc.centers[1][centre_cell[1]]]])
+    greedy = model.policy.predict(x)[0][0, 0]
+    assert greedy == pytest.approx(model.policy.action_grid.levels[7, 0])
+    assert model.q_table[flat].argmax() == 7
+    # window of one neighbouring cell: exactly greedy; all cells: within exp(-8) weights
+    windowed = model_with_table(obs_dim=2, n_bins=6, faa_window=1)
+    windowed.q_table[:] = model.q_table
+    assert windowed.faa_policy().predict(x)[0][0, 0] == pytest.approx(greedy, abs=1e-7)
+    assert model.faa_policy().predict(x)[0][0, 0] == pytest.approx(greedy, abs=5e-3)
+
+
+def test_discrete_observations_degenerate_to_greedy():
+    model = TabularQ(env=gym.make("FrozenLake-v1"), policy="FAAPolicy")
+    model.q_table[:] = np.random.default_rng(0).normal(size=model.q_table.shape)
+    obs = np.arange(16)
+    greedy = model.q_table.argmax(axis=1)
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], greedy)
+
+
+def test_greedy_trained_model_evaluates_with_faa(tmp_path):
+    model = TabularQ(env=PointEnv(2), n_bins=5, n_action_levels=5, seed=0, epsilon=0.3)
+    model.learn(2_000)
+    obs = np.random.default_rng(5).uniform(-1, 1, (20, 2)).astype(np.float32)
+    via_helper = model.faa_policy().predict(obs)[0]
+    model.save(tmp_path / "m")
+    loaded = TabularQ.load(tmp_path / "m", policy="FAAPolicy")
+    assert isinstance(loaded.policy, FAAPolicy)
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], via_helper)
+    model.set_policy("FAAPolicy")
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], via_helper)
+    np.testing.assert_array_equal(model.q_table, loaded.q_table)
+
+
+def test_train_with_faa_sends_continuous_actions():
+    env = PointEnv(1)
+    model = TabularQ(env=env, n_bins=6, n_action_levels=5, train_with_faa=True, epsilon=0.0)
+    model.q_table[:] = np.random.default_rng(0).normal(size=model.q_table.shape)
+    model.learn(30)
+    levels = model.policy.action_grid.levels[:, 0]
+    assert np.min(np.abs(levels - env.last_action[0])) > 1e-6  # a blend, not a grid level
+    assert model.policy.visited_np.any()
