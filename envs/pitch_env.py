@@ -1,0 +1,130 @@
+"""``ChakaPitch-v0``: the Chaka-50 pitch-attitude task as a gymnasium environment.
+
+A thin face of :class:`envs.task.PitchTrackingTask` with one aircraft; the physics,
+reward and termination are documented there and in :mod:`envs.dynamics`.
+
+### Observation space
+``Box(float32)``, the *measured* tracking error and pitch rate:
+
+| index | observation                       | unit  | limits   |
+|-------|-----------------------------------|-------|----------|
+| 0     | theta - theta_des                 | rad   | +-pi     |
+| 1     | q (MDP only)                      | rad/s | +-5      |
+| +     | integral of the error (optional)  | rad s | +-limit  |
+| +     | previous elevator (optional)      | rad   | +-0.25   |
+
+``ChakaPitchPOMDP-v0`` observes only the error.
+
+### Action space
+``Box(-0.25, 0.25, (1,), float32)``: the elevator deflection delta_e in rad (positive
+trailing edge down, nose down), or an offset from trim / an increment for the other
+``action_mode`` values. An action outside the bounds is clipped and ``info["action_clipped"]``
+is True; a NaN or infinite action raises ``ValueError``.
+
+### Episode
+Starts in trimmed level flight with theta0 ~ U(0 deg, 2 deg) (or ``options={"theta0_deg": x}``),
+theta_des = 1 deg by default; terminates when the aircraft leaves the physical envelope
+(``info["diverged"]``), truncates after 5 s (500 steps of 0.01 s).
+
+### Info
+The true (noise-free) state, theta_des, the applied elevator, the gust and each reward
+term, as floats.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from envs.dynamics import THETA
+from envs.task import PitchTrackingTask, make_task_config
+
+
+class ChakaPitchEnv(gym.Env):
+    """Chaka-50 pitch tracking for one aircraft.
+
+    :param render_mode: ``None`` or ``"rgb_array"`` (a small time-history plot).
+    :param task_kwargs: any :class:`envs.task.TaskConfig` field, plus ``turbulence``
+        (bool or sigma_w m/s) and ``sensor_noise`` (bool or fraction); for example
+        ``phase="takeoff"``, ``reference="tracking"``, ``reward="paper"``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
+
+    def __init__(self, render_mode: str | None = None, **task_kwargs: Any):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: "
+                             f"{self.metadata['render_modes']} or None")
+        self.render_mode = render_mode
+        self.task = PitchTrackingTask(1, make_task_config(**task_kwargs))
+        self.observation_space = self.task.observation_space
+        self.action_space = self.task.action_space
+        self._history: list[tuple[float, float, float, float]] = []
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        # The task draws from the env's own generator, so seeding follows gymnasium's rules.
+        self.task.generators[0] = self.np_random
+        theta0 = None
+        if options and "theta0_deg" in options:
+            theta0 = np.deg2rad(float(options["theta0_deg"]))
+        obs = self.task.reset(theta0_rad=theta0)
+        self._history = []
+        self._record()
+        return obs[0].astype(np.float32), self._state_info()
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.task.step(action)
+        out = self._state_info()
+        out["gust_w_mps"] = float(np.ravel(info["gust_w_mps"])[0])
+        out["action_clipped"] = bool(info["action_clipped"][0])
+        out["diverged"] = bool(info["diverged"][0])
+        out["reward_terms"] = {k: float(info[k][0]) for k in self.task.reward_term_names}
+        self._record()
+        return (obs[0].astype(np.float32), float(reward[0]), bool(terminated[0]),
+                bool(truncated[0]), out)
+
+    def _state_info(self) -> dict[str, Any]:
+        u, w, q, theta, _, z = self.task.state[0].tolist()
+        theta_des = float(self.task.theta_des_rad[0])
+        return {"theta_rad": theta, "q_radps": q, "u_mps": u, "w_mps": w,
+                "alpha_rad": float(np.arctan2(w, u)), "altitude_m": -z,
+                "theta_des_rad": theta_des, "error_rad": theta - theta_des,
+                "delta_e_rad": float(self.task.delta_e_rad[0]),
+                "time_s": float(self.task.step_count[0] * self.task.dt_s)}
+
+    def _record(self) -> None:
+        if self.render_mode is None:
+            return
+        s = self.task.state[0]
+        self._history.append((float(self.task.step_count[0] * self.task.dt_s),
+                              float(s[THETA]), float(self.task.theta_des_rad[0]),
+                              float(self.task.delta_e_rad[0])))
+
+    def render(self) -> np.ndarray | None:
+        """An RGB array (H, W, 3) of theta, theta_des and delta_e over the episode."""
+        if self.render_mode != "rgb_array":
+            return None
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        hist = np.array(self._history) if self._history else np.zeros((1, 4))
+        fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(4, 3), dpi=80, sharex=True)
+        ax1.plot(hist[:, 0], np.rad2deg(hist[:, 1]), label="theta")
+        ax1.plot(hist[:, 0], np.rad2deg(hist[:, 2]), "--", label="theta_des")
+        ax1.set_ylabel("deg")
+        ax1.legend(fontsize=6)
+        ax2.plot(hist[:, 0], np.rad2deg(hist[:, 3]), color="C2")
+        ax2.set_ylabel("delta_e deg")
+        ax2.set_xlabel("t [s]")
+        fig.tight_layout()
+        fig.canvas.draw()
+        image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        plt.close(fig)
+        return image
+
