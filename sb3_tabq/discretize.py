@@ -18,6 +18,7 @@ action space (and back, to the nearest level).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
@@ -106,7 +107,6 @@ class BoxDiscretizer:
         self.shape = tuple(len(e) - 1 for e in self.edges)
         self.n_cells = int(np.prod(self.shape))
         self.obs_dim = len(self.shape)
-        self._strides = [int(np.prod(self.shape[d + 1 :])) for d in range(self.obs_dim)]
 
     @classmethod
     def uniform(
@@ -189,6 +189,24 @@ class BoxDiscretizer:
         return f"BoxDiscretizer(shape={self.shape})"
 
 
+def _fill_uniform(
+    space: spaces.Box, obs_edges: Sequence[ArrayLike | None], n_bins: int | Sequence[int]
+) -> list[ArrayLike]:
+    """Replace ``None`` entries of ``obs_edges`` with uniform edges between the space bounds."""
+    if isinstance(obs_edges, np.ndarray):
+        return [obs_edges] if obs_edges.ndim == 1 else list(obs_edges)
+    bins = np.broadcast_to(np.asarray(n_bins), space.shape)
+    out = []
+    for d, e in enumerate(obs_edges):
+        if e is None:
+            lo, hi = float(space.low[d]), float(space.high[d])
+            if not (np.isfinite(lo) and np.isfinite(hi)):
+                raise ValueError(f"observation dim {d} is unbounded ({lo}, {hi}): give its edges")
+            e = np.linspace(lo, hi, int(bins[d]) + 1)
+        out.append(e)
+    return out
+
+
 Indexer = DiscreteIndexer | MultiDiscreteIndexer | BoxDiscretizer
 
 
@@ -200,8 +218,9 @@ def make_indexer(
     """Build the indexer for an observation space.
 
     :param observation_space: ``Discrete``, ``MultiDiscrete`` or ``Box``
-    :param obs_edges: for a ``Box``: bin edges per dimension, or a ready ``BoxDiscretizer``;
-        ``None`` gives ``n_bins`` uniform bins between the space's (finite) bounds
+    :param obs_edges: for a ``Box``: bin edges per dimension (an entry ``None``: uniform bins for
+        that dimension), or a ready ``BoxDiscretizer``; ``None`` gives ``n_bins`` uniform bins
+        between the space's (finite) bounds
     :param n_bins: bins per dimension when ``obs_edges`` is ``None``
     """
     if isinstance(observation_space, spaces.Discrete):
@@ -221,7 +240,7 @@ def make_indexer(
         elif obs_edges is None:
             disc = BoxDiscretizer.uniform(observation_space.low, observation_space.high, n_bins)
         else:
-            disc = BoxDiscretizer(obs_edges)
+            disc = BoxDiscretizer(_fill_uniform(observation_space, obs_edges, n_bins))
         if disc.obs_dim != observation_space.shape[0]:
             raise ValueError(
                 f"bin edges given for {disc.obs_dim} dims but the observation space has "
@@ -301,3 +320,35 @@ class ActionGrid:
 
     def __repr__(self) -> str:
         return f"ActionGrid(n_actions={self.n_actions}, act_dim={self.act_dim})"
+
+
+def check_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
+    """Raise ``ValueError`` for spaces a Q-table cannot represent."""
+    if not isinstance(observation_space, (spaces.Discrete, spaces.MultiDiscrete, spaces.Box)):
+        raise ValueError(
+            f"unsupported observation space {observation_space}: TabularQ supports Discrete, "
+            "MultiDiscrete and 1-D Box observations"
+        )
+    if isinstance(action_space, spaces.Box):
+        if not np.all(np.isfinite(action_space.low)) or not np.all(np.isfinite(action_space.high)):
+            raise ValueError(f"a Box action space needs finite bounds, got {action_space}")
+    elif not isinstance(action_space, spaces.Discrete):
+        raise ValueError(
+            f"unsupported action space {action_space}: TabularQ supports Discrete and Box actions"
+        )
+
+
+def make_action_grid(
+    action_space: spaces.Space, action_levels: Any | None, n_action_levels: int
+) -> ActionGrid | None:
+    """The action grid of a Box action space (checked against its bounds); None for Discrete."""
+    if isinstance(action_space, spaces.Discrete):
+        if action_levels is not None:
+            raise ValueError("action_levels is only for Box action spaces; this one is Discrete")
+        return None
+    if action_levels is None:
+        grid = ActionGrid.uniform(action_space.low, action_space.high, n_action_levels)
+    else:
+        grid = action_levels if isinstance(action_levels, ActionGrid) else ActionGrid(action_levels)
+    grid.check_within(action_space)
+    return grid

@@ -23,58 +23,24 @@ only, callbacks every vectorised step, episode statistics only for envs that are
 
 from __future__ import annotations
 
-import os
 import pathlib
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
-from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm, maybe_make_env
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, safe_mean
 
-from sb3_tabq.discretize import ActionGrid, make_indexer
+from sb3_tabq.discretize import check_spaces, make_action_grid, make_indexer
+from sb3_tabq.persistence import atomic_save
 from sb3_tabq.policies import FAAPolicy, TabularQPolicy
 from sb3_tabq.schedules import check_schedule
 
 SelfTabularQ = TypeVar("SelfTabularQ", bound="TabularQ")
-
-
-def check_spaces(observation_space: spaces.Space, action_space: spaces.Space) -> None:
-    """Raise ``ValueError`` for spaces a Q-table cannot represent."""
-    if not isinstance(observation_space, (spaces.Discrete, spaces.MultiDiscrete, spaces.Box)):
-        raise ValueError(
-            f"unsupported observation space {observation_space}: TabularQ supports Discrete, "
-            "MultiDiscrete and 1-D Box observations"
-        )
-    if isinstance(action_space, spaces.Box):
-        if not np.all(np.isfinite(action_space.low)) or not np.all(np.isfinite(action_space.high)):
-            raise ValueError(f"a Box action space needs finite bounds, got {action_space}")
-    elif not isinstance(action_space, spaces.Discrete):
-        raise ValueError(
-            f"unsupported action space {action_space}: TabularQ supports Discrete and Box actions"
-        )
-
-
-def make_action_grid(
-    action_space: spaces.Space, action_levels: Any | None, n_action_levels: int
-) -> ActionGrid | None:
-    """The action grid of a Box action space (checked against its bounds); None for Discrete."""
-    if isinstance(action_space, spaces.Discrete):
-        if action_levels is not None:
-            raise ValueError("action_levels is only for Box action spaces; this one is Discrete")
-        return None
-    if action_levels is None:
-        grid = ActionGrid.uniform(action_space.low, action_space.high, n_action_levels)
-    else:
-        grid = action_levels if isinstance(action_levels, ActionGrid) else ActionGrid(action_levels)
-    grid.check_within(action_space)
-    return grid
 
 
 class TabularQ(BaseAlgorithm):
@@ -186,7 +152,7 @@ class TabularQ(BaseAlgorithm):
         self._faa_helper = self.policy if isinstance(self.policy, FAAPolicy) else self.faa_policy()
 
     def _make_policy(self, policy_class: type[TabularQPolicy]) -> TabularQPolicy:
-        indexer = make_indexer(self.observation_space, self._resolved_edges(), self.n_bins)
+        indexer = make_indexer(self.observation_space, self.obs_edges, self.n_bins)
         grid = make_action_grid(self.action_space, self.action_levels, self.n_action_levels)
         return policy_class(
             self.observation_space,
@@ -198,27 +164,6 @@ class TabularQ(BaseAlgorithm):
             faa_window=self.faa_window,
             **self.policy_kwargs,
         )
-
-    def _resolved_edges(self) -> Any:
-        """Replace ``None`` entries of ``obs_edges`` with uniform edges from the space bounds."""
-        edges = self.obs_edges
-        if edges is None or not isinstance(self.observation_space, spaces.Box):
-            return edges
-        if not isinstance(edges, (list, tuple)) or all(e is not None for e in edges):
-            return edges
-        low, high = self.observation_space.low, self.observation_space.high
-        bins = np.broadcast_to(np.asarray(self.n_bins), low.shape)
-        out = []
-        for d, e in enumerate(edges):
-            if e is None:
-                if not (np.isfinite(low[d]) and np.isfinite(high[d])):
-                    raise ValueError(
-                        f"observation dim {d} is unbounded ({low[d]}, {high[d]}): "
-                        "give its bin edges"
-                    )
-                e = np.linspace(low[d], high[d], int(bins[d]) + 1)
-            out.append(e)
-        return out
 
     def set_random_seed(self, seed: int | None = None) -> None:
         """Seed the exploration RNG, the action space and the env (SB3 semantics).
@@ -442,24 +387,7 @@ class TabularQ(BaseAlgorithm):
         :param exclude: extra attributes not to save
         :param include: attributes to save although excluded by default
         """
-        if not isinstance(path, (str, pathlib.Path)):
-            super().save(path, exclude, include)
-            return
-        target = pathlib.Path(path)
-        if target.suffix == "":
-            target = target.with_suffix(".zip")
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                super().save(fh, exclude, include)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.remove(tmp)
-            raise
+        atomic_save(super().save, path, exclude, include)
 
     @classmethod
     def load(  # type: ignore[override]
