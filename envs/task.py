@@ -221,6 +221,11 @@ class PitchTrackingTask:
         act_space = spaces.Box(-limit, limit, shape=(1,), dtype=np.float32)
         return obs_space, act_space
 
+    @property
+    def time_s(self) -> np.ndarray:
+        """Time since each aircraft's reset, ``(N,)`` s."""
+        return self.step_count * self.dt_s
+
     def seed(self, seeds: list[int | None]) -> None:
         """Reseed every aircraft (``None`` entries draw fresh entropy)."""
         if len(seeds) != self.num_envs:
