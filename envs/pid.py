@@ -32,16 +32,21 @@ from typing import Any
 import numpy as np
 
 #: Gains found by ``benchmarks/tune_pid.py`` (written to ``benchmarks/results/pid.json``).
-TUNED_GAINS: dict[str, float] = {"kp": 1.0, "ki": 0.5, "kd": 0.5}
+TUNED_GAINS: dict[str, float] = {
+    "kp": 4.290313996588853,
+    "ki": 0.001001419789739749,
+    "kd": 2.7461511949031094,
+}
 
-#: Default weight of the control-effort term of the tuning objective, deg s^2 per rad of
-#: total elevator travel sum|d dE|. Chosen so that the optimum is well damped: see tune_pid.
-DEFAULT_EFFORT_WEIGHT = 1.0
+#: Weight of the control-effort term of the tuning objective, deg s^2 per rad of total
+#: elevator travel sum|d dE|: the weight benchmarks/tune_pid.py's rule picked (the smallest
+#: whose optimum keeps every elevator step under the paper's 0.1 rad rate limit / 1.3).
+DEFAULT_EFFORT_WEIGHT = 3.0
 
 #: Bounds of the tuned gains (kp 1/1, ki 1/s, kd s), searched on a log10 scale.
 DEFAULT_GAIN_BOUNDS: dict[str, tuple[float, float]] = {
     "kp": (0.05, 20.0),
-    "ki": (0.01, 20.0),
+    "ki": (0.001, 20.0),
     "kd": (0.01, 20.0),
 }
 

@@ -1,0 +1,435 @@
+"""Fixed, seeded evaluation sets; rollouts of any controller; step-response metrics.
+
+A controller is anything with SB3's ``predict(obs, state=None, episode_start=None,
+deterministic=True) -> (actions, state)``: a PID, a TabularQ model, SAC. :func:`rollout`
+drives it like SB3's ``evaluate_policy`` does (``episode_start`` True on the first step,
+the returned ``state`` passed back), over one batched :class:`~envs.task.PitchTrackingTask`
+holding every initial condition of a set, for exactly one episode (no auto-reset). The
+actions must be what the task expects under its ``action_mode`` (absolute elevator in rad
+by default).
+
+Each set fixes task conditions, initial pitch angles and a seed; ``task_overrides`` add
+what the controller needs (``observation``, ``action_mode``, ``observe_*``) on top.
+Metric definitions are in :mod:`envs.metrics`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from envs.metrics import step_metrics
+
+__all__ = [
+    "EVALUATION_SETS",
+    "EvaluationSet",
+    "NoControl",
+    "Trajectories",
+    "batch_metrics",
+    "evaluate",
+    "get_evaluation_set",
+    "plot_rollouts",
+    "rollout",
+    "step_metrics",
+]
+
+_NOMINAL_THETA0_DEG = tuple(float(v) for v in np.linspace(0.0, 2.0, 20))
+_TRACKING_THETA0_DEG = tuple(float(v) for v in np.linspace(0.0, 2.0, 5))
+
+
+@dataclass(frozen=True)
+class EvaluationSet:
+    """One fixed evaluation condition.
+
+    :param name: set name.
+    :param task_kwargs: keyword arguments of ``make_task_config`` (conditions).
+    :param theta0_deg: initial absolute pitch angles, one env each.
+    :param seed: task seed (turbulence, noise, random references).
+    :param description: one line for reports.
+    """
+
+    name: str
+    task_kwargs: Mapping[str, Any]
+    theta0_deg: tuple[float, ...]
+    seed: int
+    description: str = ""
+
+
+def _set(
+    name: str, seed: int, description: str, theta0=_NOMINAL_THETA0_DEG, **kwargs
+) -> EvaluationSet:
+    base = {"phase": "cruise", "reference": "constant", "episode_seconds": 5.0}
+    return EvaluationSet(name, {**base, **kwargs}, tuple(theta0), seed, description)
+
+
+EVALUATION_SETS: dict[str, EvaluationSet] = {
+    s.name: s
+    for s in (
+        _set("nominal", 100_000, "cruise, theta_des 1 deg, 20 theta0 in [0, 2] deg, 5 s"),
+        _set(
+            "turbulence", 200_000, "nominal + Dryden vertical gust sigma_w 10 m/s", turbulence=True
+        ),
+        _set("noise", 300_000, "nominal + 10 % multiplicative sensor noise", sensor_noise=True),
+        _set(
+            "turbulence_noise",
+            400_000,
+            "nominal + turbulence + sensor noise",
+            turbulence=True,
+            sensor_noise=True,
+        ),
+        _set("takeoff", 500_000, "nominal with the take-off derivative set", phase="takeoff"),
+        _set(
+            "tracking",
+            600_000,
+            "variable reference 'tracking', 20 s, 5 theta0",
+            theta0=_TRACKING_THETA0_DEG,
+            reference="tracking",
+            episode_seconds=20.0,
+        ),
+        _set(
+            "tracking_disturbed",
+            700_000,
+            "tracking + turbulence + sensor noise",
+            theta0=_TRACKING_THETA0_DEG,
+            reference="tracking",
+            episode_seconds=20.0,
+            turbulence=True,
+            sensor_noise=True,
+        ),
+    )
+}
+
+
+def get_evaluation_set(spec: str | EvaluationSet) -> EvaluationSet:
+    """Look a set up by name (ValueError lists the names) or pass one through."""
+    if isinstance(spec, EvaluationSet):
+        return spec
+    if spec not in EVALUATION_SETS:
+        raise ValueError(f"unknown evaluation set {spec!r}; valid: {sorted(EVALUATION_SETS)}")
+    return EVALUATION_SETS[spec]
+
+
+@dataclass
+class Trajectories:
+    """Recorded rollout of N envs over T steps; every array is ``(N, T + 1)``.
+
+    Sample 0 is the reset instant (the task's state, reference and starting (trim) elevator,
+    reward 0); sample k >= 1 is the true state after step k, with the elevator actually
+    applied (after clipping) and the reward of that step. Samples after an env
+    terminated are NaN and ``valid`` False. ``alpha_rad`` is the inertial angle of attack
+    ``atan2(w, u)`` (without the gust).
+    """
+
+    time_s: np.ndarray
+    theta_rad: np.ndarray
+    theta_des_rad: np.ndarray
+    q_radps: np.ndarray
+    alpha_rad: np.ndarray
+    delta_e_rad: np.ndarray
+    reward: np.ndarray
+    error_rad: np.ndarray
+    action_clipped: np.ndarray
+    valid: np.ndarray
+    terminated: np.ndarray  # (N,) left the envelope before the end
+    diverged: np.ndarray  # (N,) the task reported divergence
+    theta0_deg: np.ndarray  # (N,)
+    set_name: str = ""
+    config: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def num_envs(self) -> int:
+        return self.time_s.shape[0]
+
+
+def rollout(
+    controller: Any,
+    set_spec: str | EvaluationSet,
+    task_overrides: Mapping[str, Any] | None = None,
+    repeats: int = 1,
+) -> Trajectories:
+    """Run one episode of every initial condition of a set, in one batched task.
+
+    :param controller: object with SB3's ``predict``.
+    :param set_spec: set name or :class:`EvaluationSet`.
+    :param task_overrides: ``make_task_config`` kwargs merged over the set's conditions.
+    :param repeats: tile the initial conditions this many times (env = r * n_ic + ic);
+        used to roll out many controllers (e.g. a PID per env) in one task.
+    :return: the recorded :class:`Trajectories`.
+    """
+    from envs.task import PitchTrackingTask, make_task_config
+
+    eval_set = get_evaluation_set(set_spec)
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    kwargs = {**eval_set.task_kwargs, **(task_overrides or {})}
+    config = make_task_config(**kwargs)
+    theta0_deg = np.tile(np.asarray(eval_set.theta0_deg, dtype=np.float64), repeats)
+    n = theta0_deg.shape[0]
+    task = PitchTrackingTask(num_envs=n, config=config, seed=eval_set.seed)
+    obs = task.reset(theta0_rad=np.deg2rad(theta0_deg))
+    n_steps = int(round(config.episode_seconds / config.dt_s))
+    rec = _Recorder(task, n_steps, theta0_deg)
+    episode_start = np.ones(n, dtype=bool)
+    state = None
+    for k in range(1, n_steps + 1):
+        actions, state = controller.predict(
+            obs, state=state, episode_start=episode_start, deterministic=True
+        )
+        obs, reward, terminated, _truncated, info = task.step(np.asarray(actions).reshape(n, -1))
+        rec.record(k, k * config.dt_s, reward, info, np.asarray(terminated, dtype=bool))
+        episode_start = np.zeros(n, dtype=bool)
+        if not rec.alive.any():
+            break
+    return rec.finish(eval_set.name, kwargs)
+
+
+class _Recorder:
+    """Fills the ``(N, T + 1)`` arrays of :class:`Trajectories` step by step."""
+
+    _FIELDS = (
+        "time_s",
+        "theta_rad",
+        "theta_des_rad",
+        "q_radps",
+        "alpha_rad",
+        "delta_e_rad",
+        "reward",
+        "error_rad",
+        "action_clipped",
+    )
+
+    def __init__(self, task: Any, n_steps: int, theta0_deg: np.ndarray):
+        n = task.num_envs
+        self.arrays = {f: np.full((n, n_steps + 1), np.nan) for f in self._FIELDS}
+        self.valid = np.zeros((n, n_steps + 1), dtype=bool)
+        self.alive = np.ones(n, dtype=bool)
+        self.terminated = np.zeros(n, dtype=bool)
+        self.diverged = np.zeros(n, dtype=bool)
+        self.theta0_deg = theta0_deg
+        self._write(
+            0, 0.0, np.zeros(n), task.state, task.theta_des_rad, task.delta_e_rad, np.zeros(n)
+        )
+        self.valid[:, 0] = True
+
+    def _write(self, k: int, time_s, reward, state, theta_des, delta_e, clipped) -> None:
+        live = self.alive
+        st = np.asarray(state, dtype=np.float64)
+        theta_des = np.asarray(theta_des, dtype=np.float64)
+        values = {
+            "time_s": np.broadcast_to(np.asarray(time_s, dtype=np.float64), live.shape),
+            "theta_rad": st[:, 3],
+            "theta_des_rad": theta_des,
+            "q_radps": st[:, 2],
+            "alpha_rad": np.arctan2(st[:, 1], st[:, 0]),
+            "delta_e_rad": np.asarray(delta_e, dtype=np.float64).reshape(-1),
+            "reward": np.asarray(reward, dtype=np.float64),
+            "error_rad": st[:, 3] - theta_des,
+            "action_clipped": np.asarray(clipped, dtype=np.float64),
+        }
+        for name, v in values.items():
+            self.arrays[name][live, k] = v[live]
+
+    def record(self, k: int, time_s, reward, info: Mapping[str, Any], terminated) -> None:
+        live = self.alive
+        self._write(
+            k,
+            time_s,
+            reward,
+            info["state"],
+            info["theta_des_rad"],
+            info["delta_e_rad"],
+            info["action_clipped"],
+        )
+        self.valid[live, k] = True
+        diverged = np.asarray(info.get("diverged", np.zeros_like(terminated)), dtype=bool)
+        self.diverged |= live & diverged
+        self.terminated |= live & terminated
+        self.alive = live & ~terminated
+
+    def finish(self, set_name: str, config: dict[str, Any]) -> Trajectories:
+        a = self.arrays
+        a["action_clipped"] = a["action_clipped"] > 0.5
+        return Trajectories(
+            **a,
+            valid=self.valid,
+            terminated=self.terminated,
+            diverged=self.diverged,
+            theta0_deg=self.theta0_deg,
+            set_name=set_name,
+            config=dict(config),
+        )
+
+
+def trajectory_metrics(trajs: Trajectories, i: int) -> dict[str, Any]:
+    """All metrics of env ``i`` over its valid samples (see :mod:`envs.metrics`).
+
+    A terminated env's metrics cover only the time before termination, and its settling
+    time is ``None``: read them together with its ``terminated`` flag.
+    """
+    v = trajs.valid[i]
+    out: dict[str, Any] = step_metrics(
+        trajs.time_s[i, v],
+        np.rad2deg(trajs.theta_rad[i, v]),
+        np.rad2deg(trajs.theta_des_rad[i, v]),
+        trajs.delta_e_rad[i, v],
+        theta0_deg=float(trajs.theta0_deg[i]),
+    )
+    if trajs.terminated[i]:
+        out["settling_time_s"] = None
+    out["episode_reward"] = float(np.sum(trajs.reward[i, v]))
+    out["clipped_fraction"] = float(np.mean(trajs.action_clipped[i, v][1:]))
+    out["terminated"] = bool(trajs.terminated[i])
+    out["diverged"] = bool(trajs.diverged[i])
+    out["theta0_deg"] = float(trajs.theta0_deg[i])
+    return out
+
+
+def batch_metrics(trajs: Trajectories) -> dict[str, np.ndarray]:
+    """Vectorised ITAE (deg s^2), IAE (deg s) and control effort (rad), ``(N,)`` each.
+
+    Same definitions as :func:`envs.metrics.step_metrics`, over each env's valid samples,
+    for many envs at once (tuning).
+    """
+    v = trajs.valid
+    pair = v[:, 1:] & v[:, :-1]
+    t = np.where(v, trajs.time_s, 0.0)
+    abs_e = np.where(v, np.abs(np.rad2deg(trajs.theta_rad - trajs.theta_des_rad)), 0.0)
+    dt = np.diff(t, axis=1)
+
+    def trapz(f: np.ndarray) -> np.ndarray:
+        return np.sum(np.where(pair, 0.5 * (f[:, 1:] + f[:, :-1]) * dt, 0.0), axis=1)
+
+    d_de = np.where(pair, np.abs(np.diff(np.nan_to_num(trajs.delta_e_rad), axis=1)), 0.0)
+    return {
+        "iae_deg_s": trapz(abs_e),
+        "itae_deg_s2": trapz(t * abs_e),
+        "control_effort_rad": d_de.sum(axis=1),
+    }
+
+
+def _aggregate(values: Sequence[Any]) -> dict[str, float | int | None]:
+    finite = [float(x) for x in values if x is not None and np.isfinite(float(x))]
+    if not finite:
+        return {"mean": None, "max": None, "min": None, "n_finite": 0}
+    return {
+        "mean": float(np.mean(finite)),
+        "max": float(np.max(finite)),
+        "min": float(np.min(finite)),
+        "n_finite": len(finite),
+    }
+
+
+def summarize(trajs: Trajectories) -> dict[str, Any]:
+    """JSON-serialisable per-IC metric lists and their aggregates for one rollout."""
+    per_env = [trajectory_metrics(trajs, i) for i in range(trajs.num_envs)]
+    per_ic = {key: [m[key] for m in per_env] for key in per_env[0]}
+    aggregate = {
+        key: _aggregate(vals)
+        for key, vals in per_ic.items()
+        if key not in ("terminated", "diverged", "theta0_deg")
+    }
+    return {
+        "conditions": trajs.config,
+        "n_envs": trajs.num_envs,
+        "n_terminated": int(np.sum(trajs.terminated)),
+        "per_ic": per_ic,
+        "aggregate": aggregate,
+    }
+
+
+def evaluate(
+    controller: Any,
+    sets: Sequence[str | EvaluationSet] = tuple(EVALUATION_SETS),
+    task_overrides: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Roll a controller out on each set and summarise; the result dumps to JSON as is.
+
+    :param controller: object with SB3's ``predict``.
+    :param sets: set names (or sets); all of :data:`EVALUATION_SETS` by default.
+    :param task_overrides: ``make_task_config`` kwargs the controller needs.
+    :return: ``{set_name: {"description", "seed", "conditions", "n_envs",
+        "n_terminated", "per_ic": {metric: [...]}, "aggregate": {metric: {mean, max,
+        min, n_finite}}}}``.
+    """
+    results: dict[str, Any] = {}
+    for spec in sets:
+        eval_set = get_evaluation_set(spec)
+        summary = summarize(rollout(controller, eval_set, task_overrides))
+        results[eval_set.name] = {
+            "description": eval_set.description,
+            "seed": eval_set.seed,
+            **summary,
+        }
+    return results
+
+
+class NoControl:
+    """Holds the trim elevator: the "trimmed flight with no control" baseline.
+
+    :param trim_delta_e_rad: elevator to hold; ``None`` uses the cruise trim.
+    :param action_mode: the task's action mode; ``"absolute"`` returns the trim
+        deflection, ``"trim_offset"`` and ``"incremental"`` return 0.
+    """
+
+    def __init__(self, trim_delta_e_rad: float | None = None, action_mode: str = "absolute"):
+        if action_mode not in ("absolute", "trim_offset", "incremental"):
+            raise ValueError(f"unknown action_mode {action_mode!r}")
+        if trim_delta_e_rad is None:
+            from envs.pid import cruise_trim_delta_e_rad
+
+            trim_delta_e_rad = cruise_trim_delta_e_rad()
+        self.action_value = float(trim_delta_e_rad) if action_mode == "absolute" else 0.0
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        """SB3-style: the constant action for every observation row."""
+        obs = np.asarray(observation)
+        if obs.ndim == 1:
+            return np.array([self.action_value]), state
+        return np.full((obs.shape[0], 1), self.action_value), state
+
+
+def plot_rollouts(
+    trajs_by_controller: Mapping[str, Trajectories],
+    path: str,
+    title: str = "",
+    max_ics: int = 5,
+) -> str:
+    """Plot theta / theta_des and the elevator over time for several controllers.
+
+    :param trajs_by_controller: label -> trajectories (same set for all).
+    :param path: PNG file to write.
+    :param title: figure title.
+    :param max_ics: at most this many evenly spaced initial conditions per controller.
+    :return: ``path``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_theta, ax_de) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for c, (label, tr) in enumerate(trajs_by_controller.items()):
+        idx = np.unique(np.linspace(0, tr.num_envs - 1, min(max_ics, tr.num_envs)).round())
+        color = colors[c % len(colors)]
+        for j, i in enumerate(idx.astype(int)):
+            kw = {"label": label} if j == 0 else {}
+            ax_theta.plot(tr.time_s[i], np.rad2deg(tr.theta_rad[i]), color=color, lw=1, **kw)
+            ax_de.plot(tr.time_s[i], np.rad2deg(tr.delta_e_rad[i]), color=color, lw=1, **kw)
+            if c == 0:
+                ref_kw = {"label": "theta_des"} if j == 0 else {}
+                ax_theta.plot(tr.time_s[i], np.rad2deg(tr.theta_des_rad[i]), "k--", lw=1, **ref_kw)
+    ax_theta.set_ylabel("pitch angle (deg)")
+    ax_de.set_ylabel("elevator (deg)")
+    ax_de.set_xlabel("time (s)")
+    for ax in (ax_theta, ax_de):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
