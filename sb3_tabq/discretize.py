@@ -142,10 +142,12 @@ class BoxDiscretizer:
         """:param obs: ``(N, d)`` observations (or one ``(d,)`` observation)
         :return: ``(N,)`` int64 flat cell indices (C order, last dimension fastest)"""
         obs = np.asarray(obs).reshape(-1, self.obs_dim)
-        flat = np.searchsorted(self._inner[0], obs[:, 0], side="right")
+        # ndarray.searchsorted skips np.searchsorted's dispatch: this is the hot path
+        inner = self._inner
+        flat = inner[0].searchsorted(obs[:, 0], side="right")
         for d in range(1, self.obs_dim):
             flat *= self.shape[d]
-            flat += np.searchsorted(self._inner[d], obs[:, d], side="right")
+            flat += inner[d].searchsorted(obs[:, d], side="right")
         return flat
 
     @property

@@ -75,6 +75,15 @@ def test_uniform_needs_finite_bounds():
         make_indexer(spaces.Box(-np.inf, np.inf, (2,)))
 
 
+def test_none_edges_entry_means_uniform_for_that_dim():
+    space = spaces.Box(np.array([-1.0, -np.inf]), np.array([1.0, np.inf]))
+    d = make_indexer(space, [None, [-5.0, 0.0, 5.0]], n_bins=4)
+    assert d.shape == (4, 2)
+    np.testing.assert_allclose(d.edges[0], [-1, -0.5, 0, 0.5, 1])
+    with pytest.raises(ValueError, match="unbounded"):
+        make_indexer(space, [[-1, 1], None])
+
+
 def test_action_grid_uniform_nearest_and_bounds():
     g = ActionGrid.uniform([-1.0], [1.0], 5)
     np.testing.assert_allclose(g.levels[:, 0], [-1, -0.5, 0, 0.5, 1])
