@@ -10,11 +10,18 @@ Truncated episodes (time limits) bootstrap from ``infos[i]["terminal_observation
 ones do not.
 
 Batched update rule (any ``n_envs``): all TD errors of one vectorised step are computed from the
-table as it was before the step. Envs that hit the same ``(cell, action)`` in the same step have
-their TD errors **averaged**, and the entry gets one update ``Q += alpha * mean(td)``. So a
-duplicate never gets a step larger than ``alpha * max|td|`` (summing would multiply it by the
-number of duplicates and can diverge for ``alpha * n > 2``), and with ``n_envs=1`` the rule is
-exactly sequential Q-learning. It runs as ``np.add.at`` on flat ``cell * n_actions + action``
+table as it was before the step. The ``n`` envs that hit the same ``(cell, action)`` in the same
+step have their TD errors averaged, and the entry gets one update of that mean:
+
+* ``duplicate_update="compound"`` (default): ``Q += (1 - (1 - alpha)^n) * mean(td)``, which is
+  exactly what ``n`` sequential updates would do if the ``n`` targets were all equal to their
+  mean. A batch of 4096 envs therefore learns about as much per env step as one env does;
+* ``duplicate_update="mean"``: ``Q += alpha * mean(td)``, one plain update per step and entry,
+  whatever ``n`` is (a batch then learns per *vectorised* step, which is slow for large ``n``).
+
+Either way an entry never moves past the mean target (summing the ``n`` updates would multiply
+the step by ``n`` and diverge for ``alpha * n > 2``), and with ``n_envs=1`` both rules are exactly
+sequential Q-learning. It runs as ``np.add.at`` on flat ``cell * n_actions + action``
 indices with a preallocated count array: no Python loop over envs.
 
 The training loop is a lean ``learn`` on ``BaseAlgorithm`` (as sb3-contrib's ARS does): numpy
@@ -41,6 +48,7 @@ from sb3_tabq.policies import FAAPolicy, TabularQPolicy
 from sb3_tabq.schedules import check_schedule
 
 SelfTabularQ = TypeVar("SelfTabularQ", bound="TabularQ")
+DUPLICATE_UPDATES = ("compound", "mean")
 
 
 class TabularQ(BaseAlgorithm):
@@ -61,6 +69,8 @@ class TabularQ(BaseAlgorithm):
         pseudocode). For a Box action the FAA action is sent to the env and the TD update uses
         the nearest grid level.
     :param faa_window: FAA: only cells within this many cells per dimension (None: all)
+    :param duplicate_update: how envs that hit the same entry in one vectorised step combine:
+        ``"compound"`` (default) or ``"mean"`` (see the module docstring)
     :param stats_window_size: episodes averaged for ``rollout/ep_rew_mean``
     :param tensorboard_log: TensorBoard log directory (None: no TensorBoard)
     :param policy_kwargs: extra keyword arguments of the policy
@@ -90,6 +100,7 @@ class TabularQ(BaseAlgorithm):
         q_init: float = 0.0,
         train_with_faa: bool = False,
         faa_window: int | None = None,
+        duplicate_update: str = "compound",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -130,6 +141,10 @@ class TabularQ(BaseAlgorithm):
         self.q_init = float(q_init)
         self.train_with_faa = bool(train_with_faa)
         self.faa_window = faa_window
+        if duplicate_update not in DUPLICATE_UPDATES:
+            raise ValueError(f"unknown duplicate_update {duplicate_update!r}; valid: "
+                             f"{DUPLICATE_UPDATES}")
+        self.duplicate_update = duplicate_update
         self.exploration_rate = 0.0
         self._rng: np.random.Generator | None = None
         self._next_log_episode = 0
@@ -281,14 +296,16 @@ class TabularQ(BaseAlgorithm):
         return next_v
 
     def _update(self, flat: np.ndarray, td: np.ndarray, lr: float) -> None:
-        """``Q += lr * mean(td)`` per distinct flat index (see the module docstring)."""
+        """One update of the mean TD error per distinct flat index (see the module docstring)."""
         q_flat = self.policy.q_np.reshape(-1)
         if len(flat) == 1:
             q_flat[flat] += lr * td
         else:
             counts = self._counts
             np.add.at(counts, flat, 1)
-            np.add.at(q_flat, flat, lr * td / counts[flat])
+            n = counts[flat]
+            rate = lr if self.duplicate_update == "mean" else 1.0 - (1.0 - lr) ** n
+            np.add.at(q_flat, flat, rate * td / n)
             counts[flat] = 0
         self.policy.visited_np[flat] = True
         self._td_abs_sum += float(np.abs(td).sum())

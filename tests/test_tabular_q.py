@@ -56,16 +56,33 @@ def test_cartpole_learns_through_box_binning():
     assert greedy_return(model, "CartPole-v1", n=5) > 150
 
 
-def test_duplicate_hits_average_td_errors():
+def test_duplicate_hits_average_td_errors_mean_rule():
     # two envs in the same (cell, action) in one step, TD errors 1 and 3 -> one update by 2
     env = DummyVecEnv([lambda: OneStepEnv(1.0), lambda: OneStepEnv(3.0)])
-    model = TabularQ(env=env, learning_rate=0.5, epsilon=0.0, gamma=0.9, seed=0)
+    model = TabularQ(env=env, learning_rate=0.5, epsilon=0.0, gamma=0.9, seed=0,
+                     duplicate_update="mean")
     model.learn(2)
     assert model.q_table[0, 0] == pytest.approx(0.5 * (1.0 + 3.0) / 2)  # not 0.5 * (1 + 3)
     # the same as one env seeing the mean TD error sequentially
     single = TabularQ(env=DummyVecEnv([lambda: OneStepEnv(2.0)]), learning_rate=0.5, epsilon=0.0)
     single.learn(1)
     assert single.q_table[0, 0] == model.q_table[0, 0]
+
+
+def test_duplicate_hits_compound_equals_sequential_updates_to_the_mean():
+    # compound rule: n duplicates with mean target m move Q like n sequential updates toward m
+    env = DummyVecEnv([lambda: OneStepEnv(1.0), lambda: OneStepEnv(3.0)])
+    model = TabularQ(env=env, learning_rate=0.5, epsilon=0.0, gamma=0.9, seed=0)
+    model.learn(2)
+    sequential = 0.0
+    for _ in range(2):
+        sequential += 0.5 * (2.0 - sequential)
+    assert model.q_table[0, 0] == pytest.approx(sequential)  # 1.5, vs 1.0 for the mean rule
+
+
+def test_unknown_duplicate_rule_rejected():
+    with pytest.raises(ValueError, match="duplicate_update"):
+        TabularQ(env=DummyVecEnv([lambda: OneStepEnv(1.0)]), duplicate_update="sum")
 
 
 def test_many_duplicates_stay_stable():
