@@ -1,0 +1,429 @@
+"""Shared benchmark helpers: train a formulation, wrap controllers, evaluate, write results.
+
+* :func:`train_formulation` trains ``TabularQ`` on ``ChakaPitchVecEnv`` from a named
+  formulation (:mod:`benchmarks.formulations`) with an exact episode count, recording every
+  finished episode's return in episode order (:class:`EpisodeReturnCallback`).
+* :class:`Controller` pairs anything with SB3's ``predict`` with the task keywords it needs
+  at evaluation (observation layout, action mode); :func:`greedy_controller`,
+  :func:`faa_controller`, :func:`pid_controller` and :func:`no_control` build the usual ones.
+* :func:`evaluate_controller` rolls a controller out on the fixed evaluation sets of
+  :mod:`envs.evaluation` and returns the JSON-able metrics and the trajectories (for plots).
+* :func:`write_json` writes a result atomically and prints its path; :func:`markdown_table`
+  renders rows of numbers for the README.
+
+Scripts in ``benchmarks/`` run as files (``python benchmarks/x.py``); importing this module
+puts the repository root on ``sys.path`` so ``benchmarks.*`` and ``tuning.*`` import too.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+if str(REPO_ROOT) not in sys.path:
+    sys.path.insert(0, str(REPO_ROOT))
+
+from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
+
+from benchmarks.formulations import Formulation  # noqa: E402
+
+RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
+
+#: Task keywords that describe the controller's interface rather than the flight condition:
+#: a controller trained with them must be evaluated with them (every other condition comes
+#: from the evaluation set).
+CONTROLLER_TASK_KEYS = (
+    "observation",
+    "observe_error_integral",
+    "observe_previous_action",
+    "action_mode",
+    "action_limit_rad",
+    "error_integral_limit_rads",
+    "dt_s",
+)
+
+
+# --------------------------------------------------------------------------- JSON output
+def jsonable(obj: Any) -> Any:
+    """Convert numpy scalars/arrays, tuples, paths and schedule objects to JSON types.
+
+    Non-finite floats become ``None`` (JSON has no NaN); unknown objects their ``repr``.
+    """
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(float(obj)) else None
+    if obj is None or isinstance(obj, str):
+        return obj
+    if isinstance(obj, Path):
+        return str(obj)
+    return repr(obj)
+
+
+def write_json(path: str | Path, data: Mapping[str, Any]) -> Path:
+    """Write ``data`` as JSON atomically (temp file + ``os.replace``) and print the path.
+
+    :param path: target file; parent folders are created.
+    :param data: JSON-able mapping (passed through :func:`jsonable`).
+    :return: the path.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(jsonable(data), fh, indent=1, allow_nan=False)
+            fh.write("\n")
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; results are for everyone to read
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    print(path)
+    return path
+
+
+def load_json(path: str | Path) -> dict[str, Any]:
+    """Read a result file."""
+    with open(path) as fh:
+        return json.load(fh)
+
+
+def machine_load() -> dict[str, Any]:
+    """Load averages (1, 5, 15 min) and CPU count, to read timings against."""
+    try:
+        load = list(os.getloadavg())
+    except OSError:
+        load = None
+    return {"loadavg": load, "cpu_count": os.cpu_count(), "time": time.strftime("%H:%M:%S")}
+
+
+# --------------------------------------------------------------------------- training
+def resolve_tabularq_kwargs(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``TabularQ`` keywords: the preset named by ``kwargs["preset"]`` updated by the rest.
+
+    :param kwargs: keywords, optionally with ``"preset"``.
+    """
+    from sb3_tabq.presets import get_preset
+
+    kwargs = dict(kwargs)
+    name = kwargs.pop("preset", None)
+    return {**(get_preset(name) if name else {}), **kwargs}
+
+
+def episode_plan(episodes: int, n_envs: int, episode_steps: int) -> dict[str, int]:
+    """Envs and rounds that train for exactly ``episodes`` episodes.
+
+    All envs start together and run ``episode_steps`` steps per episode, so ``n_envs`` envs
+    finish ``n_envs`` episodes every round. The envs used are the largest divisor of
+    ``episodes`` not above ``n_envs`` (e.g. 20,000 with 200 envs is 100 rounds), so the
+    count is exact; ``n_envs_requested`` records what was asked.
+
+    :raises ValueError: for a non-positive count.
+    """
+    if episodes < 1 or n_envs < 1 or episode_steps < 1:
+        raise ValueError(
+            f"episodes, n_envs and episode_steps must be >= 1, got {episodes}, {n_envs}, "
+            f"{episode_steps}"
+        )
+    used = max(d for d in range(1, min(n_envs, episodes) + 1) if episodes % d == 0)
+    rounds = episodes // used
+    return {
+        "episodes": episodes,
+        "n_envs_requested": n_envs,
+        "n_envs": used,
+        "rounds": rounds,
+        "episode_steps": episode_steps,
+        "total_timesteps": episodes * episode_steps,
+    }
+
+
+class EpisodeReturnCallback(BaseCallback):
+    """Collect every finished episode's return and length, in the order episodes end.
+
+    Episodes that end on the same vectorised step are ordered by env index.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.returns: list[float] = []
+        self.lengths: list[int] = []
+
+    def _on_step(self) -> bool:
+        for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
+            if done and "episode" in info:
+                self.returns.append(float(info["episode"]["r"]))
+                self.lengths.append(int(info["episode"]["l"]))
+        return True
+
+
+@dataclass
+class TrainingRun:
+    """A trained model and what it took."""
+
+    name: str
+    model: Any
+    task_kwargs: dict[str, Any]
+    tabularq_kwargs: dict[str, Any]
+    plan: dict[str, int]
+    seed: int
+    wall_time_s: float
+    env_steps: int
+    episode_returns: np.ndarray
+    episode_lengths: np.ndarray
+    load_before: dict[str, Any] = field(default_factory=dict)
+
+    def record(self) -> dict[str, Any]:
+        """JSON-able summary (no model, no per-episode arrays)."""
+        r = self.episode_returns
+        return {
+            "formulation": self.name,
+            "task_kwargs": self.task_kwargs,
+            "tabularq_kwargs": self.tabularq_kwargs,
+            **self.plan,
+            "seed": self.seed,
+            "wall_time_s": round(self.wall_time_s, 3),
+            "env_steps": self.env_steps,
+            "env_steps_per_s": round(self.env_steps / max(self.wall_time_s, 1e-9)),
+            "episodes_finished": int(r.size),
+            "episodes_terminated_early": int(
+                np.sum(self.episode_lengths < self.plan["episode_steps"])
+            ),
+            "load_before": self.load_before,
+            "load_after": machine_load(),
+        }
+
+
+def train_formulation(
+    name: str,
+    formulation: Formulation,
+    episodes: int | None = None,
+    n_envs: int = 200,
+    seed: int = 0,
+    task_overrides: Mapping[str, Any] | None = None,
+    tensorboard_log: str | Path | None = None,
+    verbose: int = 0,
+) -> TrainingRun:
+    """Train ``TabularQ`` on ``ChakaPitchVecEnv`` for an exact number of episodes.
+
+    :param name: formulation name (TensorBoard run name, records).
+    :param formulation: ``(task_kwargs, tabularq_kwargs, episodes)``.
+    :param episodes: training episodes (``None``: the formulation's budget).
+    :param n_envs: envs requested (see :func:`episode_plan`).
+    :param seed: seed of the env (env i gets ``seed + i``) and of the exploration RNG.
+    :param task_overrides: task keywords over the formulation's (e.g. ``phase``).
+    :param tensorboard_log: TensorBoard folder (``None``: no TensorBoard).
+    :param verbose: TabularQ verbosity.
+    """
+    import envs
+    from sb3_tabq import TabularQ
+
+    task_kwargs = {**formulation.task_kwargs, **(task_overrides or {})}
+    tabq_kwargs = dict(formulation.tabularq_kwargs)
+    episodes = int(formulation.episodes if episodes is None else episodes)
+    steps = envs.make_task_config(**task_kwargs).episode_steps
+    plan = episode_plan(episodes, n_envs, steps)
+    load = machine_load()
+    t0 = time.perf_counter()
+    env = envs.ChakaPitchVecEnv(plan["n_envs"], seed=seed, **task_kwargs)
+    model = TabularQ(
+        env=env,
+        seed=seed,
+        verbose=verbose,
+        tensorboard_log=None if tensorboard_log is None else str(tensorboard_log),
+        **resolve_tabularq_kwargs(tabq_kwargs),
+    )
+    callback = EpisodeReturnCallback()
+    model.learn(
+        plan["total_timesteps"], callback=callback, log_interval=plan["n_envs"], tb_log_name=name
+    )
+    wall = time.perf_counter() - t0
+    return TrainingRun(
+        name=name,
+        model=model,
+        task_kwargs=task_kwargs,
+        tabularq_kwargs=tabq_kwargs,
+        plan=plan,
+        seed=seed,
+        wall_time_s=wall,
+        env_steps=int(model.num_timesteps),
+        episode_returns=np.asarray(callback.returns),
+        episode_lengths=np.asarray(callback.lengths, dtype=np.int64),
+        load_before=load,
+    )
+
+
+def moving_mean(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing mean over ``window`` values; entry k covers values ``k - window + 1 .. k``
+    (``len(values) - window + 1`` entries; empty when there are fewer values)."""
+    values = np.asarray(values, dtype=np.float64)
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    if values.size < window:
+        return np.empty(0)
+    c = np.cumsum(np.r_[0.0, values])
+    return (c[window:] - c[:-window]) / window
+
+
+def first_positive_episode(returns: np.ndarray, window: int = 100) -> int | None:
+    """First episode (1-based) at which the mean return of the last ``window`` episodes
+    (that episode included) is above 0; ``None`` if it never is."""
+    m = moving_mean(returns, window)
+    hits = np.flatnonzero(m > 0.0)
+    return None if hits.size == 0 else int(hits[0]) + window
+
+
+# --------------------------------------------------------------------------- controllers
+@dataclass
+class Controller:
+    """Something with SB3's ``predict`` and the task keywords it must be evaluated with.
+
+    :param label: name in tables and plots.
+    :param predictor: the object with ``predict``; or ``None`` with ``factory``.
+    :param task_overrides: controller-interface task keywords (:data:`CONTROLLER_TASK_KEYS`).
+    :param factory: ``phase -> predictor`` for controllers that depend on the flight phase
+        (the trim elevator of PID and no-control); used instead of ``predictor``.
+    """
+
+    label: str
+    predictor: Any = None
+    task_overrides: dict[str, Any] = field(default_factory=dict)
+    factory: Any = None
+
+    def for_phase(self, phase: str) -> Any:
+        """The predictor to use on a set flown with the ``phase`` derivatives."""
+        return self.factory(phase) if self.factory is not None else self.predictor
+
+
+def controller_overrides(task_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The controller-interface part of a formulation's task keywords."""
+    return {k: v for k, v in task_kwargs.items() if k in CONTROLLER_TASK_KEYS}
+
+
+def greedy_controller(label: str, run: TrainingRun) -> Controller:
+    """The greedy table policy of a trained model."""
+    return Controller(label, run.model, controller_overrides(run.task_kwargs))
+
+
+def faa_controller(label: str, run: TrainingRun) -> Controller:
+    """The fuzzy-action-assignment policy on a trained model's table (Eqs. 15-16)."""
+    return Controller(label, run.model.faa_policy(), controller_overrides(run.task_kwargs))
+
+
+def trim_delta_e_rad(phase: str) -> float:
+    """Trim elevator of a flight phase (rad)."""
+    from envs.trim import trim
+
+    return float(trim(phase=phase).delta_e_rad)
+
+
+def pid_controller(label: str = "PID") -> Controller:
+    """The tuned PID (``PIDController.tuned()``), offset by the set's own trim elevator."""
+    from envs.pid import PIDController
+
+    return Controller(
+        label, factory=lambda phase: PIDController.tuned(trim_delta_e_rad=trim_delta_e_rad(phase))
+    )
+
+
+def no_control(label: str = "no control") -> Controller:
+    """Trimmed flight: hold the set's trim elevator."""
+    from envs.evaluation import NoControl
+
+    return Controller(label, factory=lambda phase: NoControl(trim_delta_e_rad(phase)))
+
+
+# --------------------------------------------------------------------------- evaluation
+def reduced_sets(names: Iterable[str], n_ic: int | None, max_seconds: float | None) -> list[Any]:
+    """Evaluation sets, optionally cut to ``n_ic`` evenly spaced initial conditions and at
+    most ``max_seconds`` long (smoke tests); ``None`` keeps the set as fixed."""
+    from envs.evaluation import get_evaluation_set
+
+    out = []
+    for name in names:
+        s = get_evaluation_set(name)
+        theta0 = s.theta0_deg
+        if n_ic is not None and n_ic < len(theta0):
+            idx = np.unique(np.linspace(0, len(theta0) - 1, n_ic).round().astype(int))
+            theta0 = tuple(theta0[i] for i in idx)
+        kwargs = dict(s.task_kwargs)
+        if max_seconds is not None:
+            kwargs["episode_seconds"] = min(kwargs.get("episode_seconds", 5.0), max_seconds)
+        out.append(replace(s, theta0_deg=tuple(theta0), task_kwargs=kwargs))
+    return out
+
+
+def evaluate_controller(
+    controller: Controller, sets: Sequence[Any]
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Roll a controller out on each set.
+
+    :param controller: the controller.
+    :param sets: ``EvaluationSet`` objects (or names).
+    :return: ``(metrics, trajectories)``, both keyed by set name; metrics as
+        :func:`envs.evaluation.evaluate` returns them.
+    """
+    from envs.evaluation import get_evaluation_set, rollout, summarize
+
+    metrics, trajs = {}, {}
+    for spec in sets:
+        s = get_evaluation_set(spec)
+        predictor = controller.for_phase(s.task_kwargs.get("phase", "cruise"))
+        tr = rollout(predictor, s, controller.task_overrides)
+        metrics[s.name] = {"description": s.description, "seed": s.seed, **summarize(tr)}
+        trajs[s.name] = tr
+    return metrics, trajs
+
+
+def mean_metric(result: Mapping[str, Any], set_name: str, metric: str) -> float | None:
+    """Mean over initial conditions of one metric of one set (``None`` if absent)."""
+    try:
+        return result[set_name]["aggregate"][metric]["mean"]
+    except (KeyError, TypeError):
+        return None
+
+
+# --------------------------------------------------------------------------- markdown
+def fmt(value: Any, digits: int = 3) -> str:
+    """A number for a table: ``digits`` significant digits, ``-`` for missing."""
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, (int, np.integer)):
+        return f"{int(value):,}"
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if not math.isfinite(v):
+            return "-"
+        if v != 0 and (abs(v) >= 10 ** (digits + 2) or abs(v) < 10 ** (-digits)):
+            return f"{v:.{digits - 1}e}"
+        return f"{v:.{digits}g}" if abs(v) < 10**digits else f"{v:,.0f}"
+    return str(value)
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+    """A GitHub markdown table; cells are passed through :func:`fmt`."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in rows:
+        lines.append("| " + " | ".join(fmt(c) for c in row) + " |")
+    return "\n".join(lines)

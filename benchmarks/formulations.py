@@ -1,0 +1,92 @@
+"""The one registry of training formulations the benchmarks can train by name.
+
+A formulation is what it takes to train a tabular controller: the env's task keywords
+(``envs.task.make_task_config`` fields, e.g. ``observation``, ``reward``, ``action_mode``),
+the ``TabularQ`` keywords and the number of training episodes. ``tabularq_kwargs`` may
+name a ``sb3_tabq.presets`` preset under the key ``"preset"``; the other entries override
+the preset's (see :func:`benchmarks.common.resolve_tabularq_kwargs`). Keeping the entries
+JSON-able (preset names, not schedule objects) lets every result file record exactly what
+was trained.
+
+Add an improved formulation with :func:`register_formulation` (or a literal entry below);
+``benchmarks/reproduce_paper.py --formulation NAME`` then trains it beside the paper's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, NamedTuple
+
+__all__ = ["FORMULATIONS", "Formulation", "get_formulation", "register_formulation"]
+
+#: Training conditions of the paper (section 4, Table 5): 5 s episodes, theta_des 1 deg,
+#: theta0 uniform in [0, 2] deg, cruise derivatives, the paper's reward.
+PAPER_TASK: dict[str, Any] = {
+    "phase": "cruise",
+    "reference": "constant",
+    "reward": "paper",
+    "theta0_range_deg": (0.0, 2.0),
+    "episode_seconds": 5.0,
+}
+
+
+class Formulation(NamedTuple):
+    """``(task_kwargs, tabularq_kwargs, episodes)`` plus a label and a one-line description.
+
+    :param task_kwargs: keyword arguments of the training env (``ChakaPitchVecEnv``).
+    :param tabularq_kwargs: keyword arguments of ``TabularQ``; ``"preset"`` names a preset.
+    :param episodes: training episodes of the full budget.
+    :param label: short name for tables and plots.
+    :param description: one line for reports.
+    """
+
+    task_kwargs: Mapping[str, Any]
+    tabularq_kwargs: Mapping[str, Any]
+    episodes: int
+    label: str = ""
+    description: str = ""
+
+
+FORMULATIONS: dict[str, Formulation] = {
+    "paper_mdp": Formulation(
+        {**PAPER_TASK, "observation": "mdp"},
+        {"preset": "paper_mdp"},
+        20_000,
+        "MDP",
+        "paper: observe [theta - theta_des, q], Table 5 bins, 21 levels, reward Eqs. 11-13",
+    ),
+    "paper_pomdp": Formulation(
+        {**PAPER_TASK, "observation": "pomdp"},
+        {"preset": "paper_pomdp"},
+        20_000,
+        "POMDP",
+        "paper: observe theta - theta_des only, Table 5 bins, 21 levels, reward Eqs. 11-13",
+    ),
+}
+
+
+def get_formulation(name: str) -> Formulation:
+    """The registered formulation ``name``.
+
+    :param name: a key of :data:`FORMULATIONS`.
+    :raises ValueError: for an unknown name (the message lists the registered ones).
+    """
+    if name not in FORMULATIONS:
+        raise ValueError(f"unknown formulation {name!r}; registered: {sorted(FORMULATIONS)}")
+    return FORMULATIONS[name]
+
+
+def register_formulation(name: str, formulation: Formulation, overwrite: bool = False) -> None:
+    """Add a formulation to the registry.
+
+    :param name: registry key.
+    :param formulation: the formulation.
+    :param overwrite: replace an existing entry instead of raising.
+    :raises ValueError: if ``name`` exists and ``overwrite`` is False, or the episode count
+        is not a positive integer.
+    """
+    if name in FORMULATIONS and not overwrite:
+        raise ValueError(f"formulation {name!r} is already registered")
+    if int(formulation.episodes) != formulation.episodes or formulation.episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {formulation.episodes}")
+    FORMULATIONS[name] = formulation
