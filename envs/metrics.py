@@ -6,7 +6,8 @@ Definitions (``s = theta_des - theta0`` is the commanded step, ``e = theta - the
 
 * rise time: time from the first 10 % to the first 90 % crossing of the normalised
   response ``y = (theta - theta0) / s``, crossings linearly interpolated between samples;
-* overshoot: ``max(0, max(y) - 1) * 100`` (% of the step);
+* overshoot: ``max(0, max(y) - 1) * 100`` (% of the step), and the same in degrees
+  (``overshoot_deg``), which stays readable when small steps meet disturbances;
 * settling time: the last time ``|e|`` leaves the band ``max(2 % * |s|, floor)``
   (interpolated), measured from the first sample; ``None`` if the final sample is
   outside the band. The floor (:data:`SETTLING_BAND_FLOOR_DEG`, 0.005 deg, a quarter of
@@ -190,6 +191,7 @@ def _step_shape(
         "step_deg": None,
         "rise_time_s": None,
         "overshoot_pct": None,
+        "overshoot_deg": None,
         "settling_time_s": None,
     }
     if np.ptp(theta_des) > CONSTANT_REFERENCE_TOL_DEG:
@@ -201,9 +203,11 @@ def _step_shape(
         return {**undefined, "step_deg": step}
     y = (theta - theta0) / step
     band = max(SETTLING_FRACTION * abs(step), SETTLING_BAND_FLOOR_DEG)
+    overshoot = overshoot_pct(y)
     return {
         "step_deg": step,
         "rise_time_s": rise_time_s(t, y),
-        "overshoot_pct": overshoot_pct(y),
+        "overshoot_pct": overshoot,
+        "overshoot_deg": overshoot / 100.0 * abs(step),
         "settling_time_s": settling_time_s(t, np.abs(theta - target), band),
     }

@@ -204,43 +204,52 @@ class PIDController:
         )
 
 
+def _as_set_names(sets: str | Sequence[str]) -> tuple[str, ...]:
+    names = (sets,) if isinstance(sets, str) else tuple(sets)
+    if not names:
+        raise ValueError("need at least one evaluation set to tune on")
+    return names
+
+
 def pid_objective(
     gains: np.ndarray,
-    set_name: str = "nominal",
+    sets: str | Sequence[str] = "nominal",
     effort_weight: float = DEFAULT_EFFORT_WEIGHT,
     terminated_penalty: float = 1.0e3,
 ) -> np.ndarray:
-    """Tuning cost of each gain triple, all of them rolled out in one batched task.
+    """Tuning cost of each gain triple, all of them rolled out in one batched task per set.
 
     ``cost = mean_IC ITAE (deg s^2) + effort_weight * mean_IC sum|d dE| (rad)
-    + terminated_penalty * fraction of ICs that left the envelope``.
+    + terminated_penalty * fraction of ICs that left the envelope``, averaged over ``sets``.
 
     :param gains: ``(S, 3)`` rows ``(kp, ki, kd)``.
-    :param set_name: evaluation set whose conditions and initial angles are used.
+    :param sets: evaluation set name(s) whose conditions and initial angles are used.
     :param effort_weight: weight of the control-effort term.
     :param terminated_penalty: cost added per unit fraction of terminated episodes.
     :return: ``(S,)`` costs.
     """
-    from envs.evaluation import EVALUATION_SETS, batch_metrics, rollout
+    from envs.evaluation import batch_metrics, get_evaluation_set, rollout
 
     gains = np.atleast_2d(np.asarray(gains, dtype=np.float64))
-    if gains.shape[1] != 3:
+    if gains.ndim != 2 or gains.shape[1] != 3:
         raise ValueError(f"gains must have shape (S, 3) of (kp, ki, kd), got {gains.shape}")
-    n_ic = len(EVALUATION_SETS[set_name].theta0_deg)
-    per_env = np.repeat(gains, n_ic, axis=0)  # candidate-major: env = s * n_ic + ic
-    controller = PIDController(per_env[:, 0], per_env[:, 1], per_env[:, 2])
-    trajs = rollout(controller, set_name, repeats=gains.shape[0])
-    metrics = batch_metrics(trajs)
-    itae = metrics["itae_deg_s2"].reshape(-1, n_ic)
-    effort = metrics["control_effort_rad"].reshape(-1, n_ic)
-    terminated = trajs.terminated.reshape(-1, n_ic)
-    cost = itae.mean(axis=1) + effort_weight * effort.mean(axis=1)
-    cost = cost + terminated_penalty * terminated.mean(axis=1)
+    names = _as_set_names(sets)
+    cost = np.zeros(gains.shape[0])
+    for name in names:
+        n_ic = len(get_evaluation_set(name).theta0_deg)
+        per_env = np.repeat(gains, n_ic, axis=0)  # candidate-major: env = s * n_ic + ic
+        controller = PIDController(per_env[:, 0], per_env[:, 1], per_env[:, 2])
+        trajs = rollout(controller, name, repeats=gains.shape[0])
+        metrics = batch_metrics(trajs)
+        itae = metrics["itae_deg_s2"].reshape(-1, n_ic).mean(axis=1)
+        effort = metrics["control_effort_rad"].reshape(-1, n_ic).mean(axis=1)
+        terminated = trajs.terminated.reshape(-1, n_ic).mean(axis=1)
+        cost += (itae + effort_weight * effort + terminated_penalty * terminated) / len(names)
     return np.where(np.isfinite(cost), cost, terminated_penalty * 10.0)
 
 
 def tune_pid(
-    set_name: str = "nominal",
+    sets: str | Sequence[str] = "nominal",
     effort_weight: float = DEFAULT_EFFORT_WEIGHT,
     bounds: dict[str, tuple[float, float]] | None = None,
     seed: int = 0,
@@ -250,7 +259,8 @@ def tune_pid(
 ) -> dict[str, Any]:
     """Tune (kp, ki, kd) by differential evolution on log10 gains.
 
-    :param set_name: evaluation set supplying conditions and initial pitch angles.
+    :param sets: evaluation set name(s) supplying conditions and initial pitch angles; the
+        cost is averaged over them.
     :param effort_weight: weight on sum|d dE| (rad) against ITAE (deg s^2).
     :param bounds: per-gain ``(low, high)``; defaults to :data:`DEFAULT_GAIN_BOUNDS`.
     :param seed: DE seed, fixed so that the tuning is reproducible.
@@ -263,19 +273,20 @@ def tune_pid(
     from scipy.optimize import differential_evolution
 
     bounds = dict(DEFAULT_GAIN_BOUNDS if bounds is None else bounds)
-    names = ("kp", "ki", "kd")
-    missing = [n for n in names if n not in bounds]
+    names = _as_set_names(sets)
+    gain_names = ("kp", "ki", "kd")
+    missing = [n for n in gain_names if n not in bounds]
     if missing:
-        raise ValueError(f"bounds lack {missing}; need (low, high) for each of {names}")
+        raise ValueError(f"bounds lack {missing}; need (low, high) for each of {gain_names}")
     log_bounds: Sequence[tuple[float, float]] = []
-    for name in names:
+    for name in gain_names:
         low, high = bounds[name]
         if not 0 < low < high:
             raise ValueError(f"bounds[{name!r}] must satisfy 0 < low < high, got {(low, high)}")
         log_bounds.append((np.log10(low), np.log10(high)))
 
     def cost(log_gains: np.ndarray) -> np.ndarray:  # (3, S) from DE's vectorized mode
-        return pid_objective(10.0 ** np.asarray(log_gains).T, set_name, effort_weight)
+        return pid_objective(10.0 ** np.asarray(log_gains).T, names, effort_weight)
 
     start = time.perf_counter()
     result = differential_evolution(
@@ -289,17 +300,17 @@ def tune_pid(
         vectorized=True,
         updating="deferred",
     )
-    gains = {n: float(10.0**v) for n, v in zip(names, result.x, strict=True)}
+    gains = {n: float(10.0**v) for n, v in zip(gain_names, result.x, strict=True)}
     return {
         "gains": gains,
         "objective": float(result.fun),
         "effort_weight": float(effort_weight),
-        "set_name": set_name,
+        "sets": list(names),
         "method": (
             f"scipy.optimize.differential_evolution on log10 gains, seed={seed}, "
             f"maxiter={maxiter}, popsize={popsize}, tol={tol}, vectorized, no polish"
         ),
-        "bounds": {n: list(bounds[n]) for n in names},
+        "bounds": {n: list(bounds[n]) for n in gain_names},
         "n_evaluations": int(result.nfev),
         "converged": bool(result.success),
         "message": str(result.message),

@@ -48,6 +48,7 @@ def test_known_overshoot_of_second_order_response():
     m = step_metrics(t, x, np.ones_like(t))
     expected = 100.0 * np.exp(-np.pi * zeta / np.sqrt(1 - zeta**2))  # about 37.2 %
     assert m["overshoot_pct"] == pytest.approx(expected, abs=1e-3)
+    assert m["overshoot_deg"] == pytest.approx(expected / 100, abs=1e-5)
     # the envelope enters the 2 % band near ln(50 / sqrt(1 - zeta^2)) / (zeta wn)
     assert m["settling_time_s"] < np.log(50 / np.sqrt(1 - zeta**2)) / (zeta * wn) + 1e-3
 
@@ -83,6 +84,7 @@ def test_tiny_step_and_tracking_reference_leave_shape_metrics_undefined():
     tiny = step_metrics(t, np.full_like(t, 0.98), np.ones_like(t))  # 0.02 deg step
     assert tiny["step_deg"] == pytest.approx(0.02)
     assert tiny["rise_time_s"] is None and tiny["overshoot_pct"] is None
+    assert tiny["overshoot_deg"] is None
     assert tiny["settling_time_s"] is None
     assert tiny["iae_deg_s"] == pytest.approx(0.02 * 5.0)
     tracking = step_metrics(t, np.sin(t), np.sin(t))

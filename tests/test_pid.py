@@ -122,3 +122,26 @@ def test_default_effort_weight_matches_results_file():
     from envs.pid import DEFAULT_EFFORT_WEIGHT
 
     assert json.loads(RESULTS.read_text())["effort_weight"] == DEFAULT_EFFORT_WEIGHT
+
+
+def test_tuned_gains_are_a_local_optimum_of_the_objective():
+    """Moving kp or kd by 20 % either way raises the tuning cost (ki sits at its bound)."""
+    from envs.evaluation import evaluate
+    from envs.pid import DEFAULT_EFFORT_WEIGHT, pid_objective
+
+    base = np.array([TUNED_GAINS["kp"], TUNED_GAINS["ki"], TUNED_GAINS["kd"]])
+    candidates = [base]
+    for i in (0, 2):
+        for factor in (0.8, 1.2):
+            g = base.copy()
+            g[i] *= factor
+            candidates.append(g)
+    cost = pid_objective(np.array(candidates))
+    assert np.all(cost[1:] > cost[0])
+    # and the cost is what its definition says, from the per-IC metrics
+    agg = evaluate(PIDController.tuned(), sets=("nominal",))["nominal"]["aggregate"]
+    expected = (
+        agg["itae_deg_s2"]["mean"] + DEFAULT_EFFORT_WEIGHT * agg["control_effort_rad"]["mean"]
+    )
+    assert cost[0] == pytest.approx(expected, rel=1e-9)
+    assert cost[0] == pytest.approx(json.loads(RESULTS.read_text())["objective"], rel=1e-9)
