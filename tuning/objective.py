@@ -1,0 +1,195 @@
+"""Train one parameter set on the batched env and score it without the training reward.
+
+The score is the PID tuning objective of ``envs.pid.pid_objective`` applied to the FAA
+policy of the learned table, averaged over the chosen fixed evaluation sets
+(``envs.evaluation.EVALUATION_SETS``, SPEC section 3; ``nominal`` by default)::
+
+    score = mean over sets of [ mean_IC ITAE (deg s^2)
+                                + effort_weight * mean_IC sum|d dE| (rad)
+                                + terminated_penalty * fraction of ICs that left the envelope ]
+
+Lower is better. It never looks at the reward, so trials with different rewards compare
+fairly, and a reward that pays for sitting still (SPEC section 5) scores badly.
+
+Training runs once for the whole budget (schedules see the true progress); a callback
+scores the policy ``n_evals`` times, at equal fractions of the budget, logs ``eval/score``
+to the trial's TensorBoard run and hands the value to a ``report`` function, which may stop
+training (pruning).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from tuning.faa import faa_controller
+from tuning.search_space import DEFAULT_GROUPS, TrialSpec
+
+# Task keys that define the controller's interface; the evaluation sets fix the conditions.
+INTERFACE_KEYS = ("observation", "observe_error_integral", "observe_previous_action",
+                  "action_mode", "action_limit_rad", "error_integral_limit_rads")
+TERMINATED_PENALTY = 1.0e3
+
+__all__ = ["ObjectiveConfig", "ScoreCallback", "score_controller", "train_and_score"]
+
+
+@dataclass
+class ObjectiveConfig:
+    """How each trial is trained and scored.
+
+    :param total_timesteps: training budget per trial, env steps summed over envs
+        (episodes * 500 for 5 s episodes)
+    :param n_envs: envs of the batched training env
+    :param n_evals: scored evaluations during training (the last one at the end)
+    :param eval_sets: evaluation set names averaged in the score
+    :param effort_weight: weight of sum|d dE| (rad) against ITAE (deg s^2); the PID's
+    :param seed: training seed (the same for every trial: common random numbers)
+    :param base: values of the groups that are not tuned
+    :param groups: the tuned groups
+    """
+
+    total_timesteps: int = 2_000_000
+    n_envs: int = 4096
+    n_evals: int = 4
+    eval_sets: tuple[str, ...] = ("nominal",)
+    effort_weight: float = 1.0
+    seed: int = 0
+    base: TrialSpec | None = None
+    groups: tuple[str, ...] = DEFAULT_GROUPS
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.total_timesteps < self.n_envs:
+            raise ValueError(f"total_timesteps ({self.total_timesteps}) must be at least "
+                             f"n_envs ({self.n_envs})")
+        if self.n_evals < 1:
+            raise ValueError(f"n_evals must be >= 1, got {self.n_evals}")
+        from envs.evaluation import get_evaluation_set
+
+        for name in self.eval_sets:
+            get_evaluation_set(name)  # ValueError lists the valid names
+
+
+def score_controller(
+    controller: Any,
+    eval_sets: Sequence[str] = ("nominal",),
+    task_kwargs: Mapping[str, Any] | None = None,
+    effort_weight: float = 1.0,
+) -> tuple[float, dict[str, dict[str, float]]]:
+    """The tuning score of a controller and its parts per set.
+
+    :param controller: anything with SB3's ``predict``
+    :param eval_sets: evaluation set names
+    :param task_kwargs: the training task's keywords; only the interface keys
+        (observation, action mode, ...) are passed on, the sets fix the conditions
+    :param effort_weight: weight of the control effort
+    :return: ``(score, {set: {"itae_deg_s2", "control_effort_rad", "terminated_fraction",
+        "score"}})``
+    """
+    from envs.evaluation import batch_metrics, rollout
+
+    overrides = {k: v for k, v in (task_kwargs or {}).items() if k in INTERFACE_KEYS}
+    parts: dict[str, dict[str, float]] = {}
+    for name in eval_sets:
+        trajs = rollout(controller, name, overrides)
+        m = batch_metrics(trajs)
+        itae = float(np.mean(m["itae_deg_s2"]))
+        effort = float(np.mean(m["control_effort_rad"]))
+        term = float(np.mean(trajs.terminated))
+        value = itae + effort_weight * effort + TERMINATED_PENALTY * term
+        if not math.isfinite(value):
+            value = 10.0 * TERMINATED_PENALTY
+        parts[name] = {"itae_deg_s2": itae, "control_effort_rad": effort,
+                       "terminated_fraction": term, "score": value}
+    score = float(np.mean([p["score"] for p in parts.values()]))
+    return score, parts
+
+
+class ScoreCallback(BaseCallback):
+    """Scores the model's FAA policy at given env-step counts during ``learn``.
+
+    :param eval_at: increasing env-step counts at which to score
+    :param score_fn: model -> (score, parts)
+    :param report: ``(score, step) -> stop``; returning True stops training (pruned)
+    """
+
+    def __init__(self, eval_at: Sequence[int], score_fn: Callable[[Any], tuple[float, dict]],
+                 report: Callable[[float, int], bool] | None = None):
+        super().__init__(verbose=0)
+        self.eval_at = list(eval_at)
+        self.score_fn = score_fn
+        self.report = report
+        self.history: list[tuple[int, float]] = []
+        self.last_parts: dict[str, Any] = {}
+        self.stopped = False
+
+    def _on_step(self) -> bool:
+        if not self.eval_at or self.num_timesteps < self.eval_at[0]:
+            return True
+        while self.eval_at and self.num_timesteps >= self.eval_at[0]:
+            self.eval_at.pop(0)
+        score, self.last_parts = self.score_fn(self.model)
+        self.history.append((self.num_timesteps, score))
+        self.logger.record("eval/score", score)
+        for set_name, part in self.last_parts.items():
+            self.logger.record(f"eval/{set_name}_itae_deg_s2", part["itae_deg_s2"])
+            self.logger.record(f"eval/{set_name}_control_effort_rad", part["control_effort_rad"])
+        self.logger.dump(step=self.num_timesteps)
+        if self.report is not None and self.report(score, self.num_timesteps):
+            self.stopped = True
+            return False
+        return True
+
+
+def eval_points(total_timesteps: int, n_envs: int, n_evals: int) -> list[int]:
+    """Env-step counts of the ``n_evals`` evaluations: equal fractions, the last at the end,
+    rounded up to whole vectorised steps (the counts ``learn`` actually reaches)."""
+    steps = [math.ceil(total_timesteps * k / n_evals / n_envs) * n_envs
+             for k in range(1, n_evals + 1)]
+    return sorted(set(steps))
+
+
+def train_and_score(
+    spec: TrialSpec,
+    config: ObjectiveConfig,
+    report: Callable[[float, int], bool] | None = None,
+    tensorboard_log: str | None = None,
+    seed: int | None = None,
+) -> tuple[float, dict[str, Any], Any]:
+    """Train TabularQ with ``spec`` on ``ChakaPitchVecEnv`` and score its FAA policy.
+
+    :param spec: the parameters
+    :param config: budget, envs, evaluation sets
+    :param report: see :class:`ScoreCallback`
+    :param tensorboard_log: TensorBoard folder of this run (None: none)
+    :param seed: training seed (None: ``config.seed``)
+    :return: ``(final score, info, model)``; ``info`` has ``parts`` (per set), ``history``
+        ``[(steps, score), ...]`` and ``stopped`` (True when ``report`` stopped it)
+    """
+    import envs
+    from sb3_tabq import TabularQ
+
+    seed = config.seed if seed is None else seed
+    env = envs.ChakaPitchVecEnv(config.n_envs, seed=seed, **spec.task_kwargs)
+    kwargs = {"policy": "TabularQPolicy", **spec.tabularq_kwargs}
+    model = TabularQ(env=env, seed=seed, tensorboard_log=tensorboard_log, **kwargs)
+
+    def score_fn(m: Any) -> tuple[float, dict]:
+        return score_controller(faa_controller(m, spec.faa), config.eval_sets,
+                                spec.task_kwargs, config.effort_weight)
+
+    cb = ScoreCallback(eval_points(config.total_timesteps, config.n_envs, config.n_evals),
+                       score_fn, report)
+    # log the rollout statistics each time every env has finished one more episode
+    model.learn(config.total_timesteps, callback=cb, log_interval=config.n_envs,
+                tb_log_name="tabq")
+    env.close()
+    if not cb.history:
+        raise RuntimeError("training ended before the first evaluation")
+    info = {"parts": cb.last_parts, "history": cb.history, "stopped": cb.stopped}
+    return cb.history[-1][1], info, model

@@ -1,0 +1,120 @@
+"""Study plots (PNG) and the README section rendered from ``benchmarks/results/tuning.json``."""
+
+from __future__ import annotations
+
+import logging
+import pathlib
+import warnings
+from collections.abc import Mapping
+from typing import Any
+
+import optuna
+
+__all__ = ["render_markdown", "save_study_plots"]
+
+_RESULTS_BEGIN = "<!-- tuning-results:begin (rendered by tuning/report.py, do not edit) -->"
+_RESULTS_END = "<!-- tuning-results:end -->"
+
+
+def save_study_plots(study: optuna.Study, out_dir: str | pathlib.Path,
+                     prefix: str = "") -> dict[str, str]:
+    """Optimisation history, intermediate values and (with >1 completed trial) parameter
+    importances, via ``optuna.visualization.matplotlib``.
+
+    :param study: the study
+    :param out_dir: folder of the PNGs
+    :param prefix: file-name prefix
+    :return: ``{plot name: path}`` of the plots written
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from optuna.visualization import matplotlib as ovm
+
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
+    plots = {"history": ovm.plot_optimization_history,
+             "intermediate": ovm.plot_intermediate_values}
+    if len(complete) > 1:
+        plots["importance"] = ovm.plot_param_importances
+    written: dict[str, str] = {}
+    for name, fn in plots.items():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # ExperimentalWarning of the matplotlib backend
+            try:
+                ax = fn(study)
+            except (ValueError, RuntimeError) as exc:  # e.g. importances of constant params
+                logging.getLogger(__name__).warning("plot %s skipped: %s", name, exc)
+                continue
+        fig = (ax.flat[0] if hasattr(ax, "flat") else ax).get_figure()
+        fig.set_size_inches(8, 5)
+        fig.tight_layout()
+        path = out / f"{prefix}{name}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written[name] = str(path)
+    return written
+
+
+def _fmt(x: Any, digits: int = 3) -> str:
+    if x is None:
+        return "n/a"
+    if isinstance(x, float):
+        return f"{x:.{digits}g}" if abs(x) < 1e4 else f"{x:.3e}"
+    return str(x)
+
+
+def render_markdown(results: Mapping[str, Any]) -> str:
+    """The results block of ``docs/tuning_readme.md`` from ``tuning.json`` (no hand-typed
+    numbers).
+
+    :param results: the dict written by ``tuning/benchmark.py``
+    """
+    s = results["study"]
+    cmp = results["comparison"]
+    lines = [
+        _RESULTS_BEGIN,
+        f"Study `{s['name']}`: {s['n_trials']} trials ({s['n_complete']} complete, "
+        f"{s['n_pruned']} pruned, {s['n_failed']} failed) in {_fmt(s['wall_s'] / 60, 3)} min "
+        f"wall time, sampler {s['sampler']}, pruner {s['pruner']}, groups "
+        f"{', '.join(s['groups'])}; {_fmt(s['total_timesteps'])} env steps per trial "
+        f"({_fmt(s['total_timesteps'] / 500)} episodes of 500 steps) on "
+        f"{s['n_envs']} envs. Score = {results['metric']} (lower is better).",
+        "",
+        f"Both parameter sets retrained with the same budget on seeds "
+        f"{', '.join(str(x) for x in cmp['seeds'])} (not the tuning seed {s['seed']}):",
+        "",
+        "| parameters | score (mean ± sd over seeds) | " + " | ".join(
+            f"{k} ITAE (deg s²) / effort (rad)" for k in cmp["eval_sets"]) + " |",
+        "|---|---|" + "---|" * len(cmp["eval_sets"]),
+    ]
+    for label, row in cmp["rows"].items():
+        cells = [f"{_fmt(row['parts_mean'][k]['itae_deg_s2'])} / "
+                 f"{_fmt(row['parts_mean'][k]['control_effort_rad'])}"
+                 for k in cmp["eval_sets"]]
+        lines.append(f"| {label} | {_fmt(row['score_mean'])} ± {_fmt(row['score_std'], 2)} | "
+                     + " | ".join(cells) + " |")
+    lines += [
+        "",
+        f"Best trial #{s['best_trial']} scored {_fmt(s['best_value'])} during the study "
+        f"(tuning seed; the table's retrained figure is the fair one). Its parameters are in "
+        f"`{results['best_params_file']}`; plots: "
+        + ", ".join(f"`{p}`" for p in results.get("plots", {}).values()) + ".",
+        _RESULTS_END,
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def update_readme_section(path: str | pathlib.Path, block: str) -> None:
+    """Replace the results block between the markers of ``path`` (appended if absent)."""
+    path = pathlib.Path(path)
+    text = path.read_text() if path.exists() else ""
+    if _RESULTS_BEGIN in text and _RESULTS_END in text:
+        head, rest = text.split(_RESULTS_BEGIN, 1)
+        _, tail = rest.split(_RESULTS_END, 1)
+        text = head + block.rstrip("\n") + tail
+    else:
+        text = text + ("\n" if text and not text.endswith("\n") else "") + block
+    path.write_text(text)
