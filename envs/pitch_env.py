@@ -33,6 +33,7 @@ term, as floats.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -40,6 +41,8 @@ import numpy as np
 
 from envs.dynamics import THETA
 from envs.task import PitchTrackingTask, make_task_config
+
+RESET_OPTIONS = ("theta0_deg",)
 
 
 class ChakaPitchEnv(gym.Env):
@@ -65,36 +68,47 @@ class ChakaPitchEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode.
+
+        :param seed: seeds the env's generator (gymnasium's rules: ``None`` continues it).
+        :param options: ``{"theta0_deg": x}`` fixes the initial pitch angle (deg); the
+            random draw still happens, so the generator stays on the same stream.
+        """
         super().reset(seed=seed)
         # The task draws from the env's own generator, so seeding follows gymnasium's rules.
         self.task.generators[0] = self.np_random
         theta0 = None
-        if options and "theta0_deg" in options:
-            theta0 = np.deg2rad(float(options["theta0_deg"]))
+        if options:
+            unknown = sorted(set(options) - set(RESET_OPTIONS))
+            if unknown:
+                raise ValueError(f"unknown reset option(s) {unknown}; valid: {RESET_OPTIONS}")
+            if options.get("theta0_deg") is not None:
+                theta0 = math.radians(float(options["theta0_deg"]))
         obs = self.task.reset(theta0_rad=theta0)
         self._history = []
         self._record()
-        return obs[0].astype(np.float32), self._state_info()
+        return obs[0].astype(np.float32), self._state_info(self.task.state[0].tolist())
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.task.step(action)
-        out = self._state_info()
-        out["gust_w_mps"] = float(np.ravel(info["gust_w_mps"])[0])
-        out["action_clipped"] = bool(info["action_clipped"][0])
-        out["diverged"] = bool(info["diverged"][0])
-        out["reward_terms"] = {k: float(info[k][0]) for k in self.task.reward_term_names}
-        self._record()
-        return (obs[0].astype(np.float32), float(reward[0]), bool(terminated[0]),
-                bool(truncated[0]), out)
+        obs, reward, terminated, truncated, info = self.task.step_single(action)
+        out = self._state_info(info["state"])
+        out["gust_w_mps"] = info["gust_w_mps"]
+        out["action_clipped"] = info["action_clipped"]
+        out["diverged"] = info["diverged"]
+        out["reward_terms"] = {name: info[name] for name in self.task.reward_term_names}
+        if self.render_mode is not None:
+            self._record()
+        return np.array(obs, dtype=np.float32), reward, terminated, truncated, out
 
-    def _state_info(self) -> dict[str, Any]:
-        u, w, q, theta, _, z = self.task.state[0].tolist()
-        theta_des = float(self.task.theta_des_rad[0])
+    def _state_info(self, state: list[float] | tuple[float, ...]) -> dict[str, Any]:
+        u, w, q, theta, _, z = state
+        task = self.task
+        theta_des = task.theta_des_rad.item()
         return {"theta_rad": theta, "q_radps": q, "u_mps": u, "w_mps": w,
-                "alpha_rad": float(np.arctan2(w, u)), "altitude_m": -z,
+                "alpha_rad": math.atan2(w, u), "altitude_m": -z,
                 "theta_des_rad": theta_des, "error_rad": theta - theta_des,
-                "delta_e_rad": float(self.task.delta_e_rad[0]),
-                "time_s": float(self.task.step_count[0] * self.task.dt_s)}
+                "delta_e_rad": task.delta_e_rad.item(),
+                "time_s": task.step_count.item() * task.dt_s}
 
     def _record(self) -> None:
         if self.render_mode is None:

@@ -66,3 +66,15 @@ class NoiseBlocks:
         out = self._blocks[self._rows, self._cursor]
         self._cursor += 1
         return out
+
+    def draw_env(self, i: int) -> list[float]:
+        """The next white-noise vector of env ``i`` alone, as floats (the N = 1 fast path).
+
+        The same stream as row ``i`` of :meth:`draw`; it advances env ``i`` only.
+        """
+        c = int(self._cursor[i])
+        if c == self.block_steps:
+            self._fill(i)
+            c = 0
+        self._cursor[i] = c + 1
+        return self._blocks[i, c].tolist()

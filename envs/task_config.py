@@ -1,0 +1,129 @@
+"""Configuration of the pitch-tracking task (:class:`TaskConfig`) and its keyword front end.
+
+Split from :mod:`envs.task` so that the task module holds only the dynamics of a step;
+``envs.task`` re-exports everything here.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+from envs.aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
+
+OBSERVATIONS = ("mdp", "pomdp")
+ACTION_MODES = ("absolute", "trim_offset", "incremental")
+DEFAULT_TURBULENCE_SIGMA_MPS = 10.0
+DEFAULT_SENSOR_NOISE = 0.1
+# Observation-space limits (sensor ranges); the envelope terminates well inside them.
+ERROR_LIMIT_RAD = math.pi
+Q_LIMIT_RADPS = 5.0
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Everything that defines the task (see :mod:`envs.task`).
+
+    :param phase: derivative set, ``"cruise"`` or ``"takeoff"``.
+    :param observation: ``"mdp"`` ([error, q]) or ``"pomdp"`` ([error]).
+    :param observe_error_integral: append the integral of the measured error (rad s),
+        limited to +-``error_integral_limit_rads``.
+    :param observe_previous_action: append the elevator applied at the previous step (rad).
+    :param action_mode: ``"absolute"``, ``"trim_offset"`` or ``"incremental"``.
+    :param action_limit_rad: half-width of the action space; ``None`` is 0.25 rad for
+        absolute and trim-offset actions and 0.01 rad (1 rad/s) for incremental ones.
+    :param turbulence_sigma_mps: Dryden sigma_w (0 = off).
+    :param turbulence_length_m: Dryden L_w.
+    :param sensor_noise: relative sensor noise (0.1 = 10 %, 0 = off).
+    :param reference: theta_des signal, anything :func:`envs.references.make_reference` takes.
+    :param reward: reward preset name, :class:`RewardConfig` or dict of overrides.
+    :param theta0_range_deg: initial pitch angle is drawn uniformly in this range.
+    :param episode_seconds: truncation time.
+    :param dt_s: integration and control step.
+    :param airspeed_mps: trim airspeed.
+    :param altitude_m: trim altitude (``None``: where trim alpha is 0.39 deg).
+    :param error_integral_limit_rads: anti-windup limit of the observed error integral.
+    """
+
+    phase: str = "cruise"
+    observation: str = "mdp"
+    observe_error_integral: bool = False
+    observe_previous_action: bool = False
+    action_mode: str = "absolute"
+    action_limit_rad: float | None = None
+    turbulence_sigma_mps: float = 0.0
+    turbulence_length_m: float = 100.0
+    sensor_noise: float = 0.0
+    reference: Any = "constant"
+    reward: Any = "paper"
+    theta0_range_deg: tuple[float, float] = (0.0, 2.0)
+    episode_seconds: float = 5.0
+    dt_s: float = 0.01
+    airspeed_mps: float = REFERENCE_AIRSPEED_MPS
+    altitude_m: float | None = None
+    error_integral_limit_rads: float = 0.05
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.phase, str):
+            raise ValueError(f"phase must be a name, got {self.phase!r}")
+        for name in ("turbulence_sigma_mps", "turbulence_length_m", "sensor_noise",
+                     "episode_seconds", "dt_s", "airspeed_mps", "error_integral_limit_rads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ValueError(f"{name} must be a number, got {value!r}")
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(f"unknown observation {self.observation!r}; valid: {OBSERVATIONS}")
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"unknown action_mode {self.action_mode!r}; valid: {ACTION_MODES}")
+        for name in ("turbulence_sigma_mps", "sensor_noise"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+        for name in ("episode_seconds", "dt_s", "turbulence_length_m",
+                     "error_integral_limit_rads"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
+        if self.action_limit_rad is not None and not (0.0 < self.action_limit_rad <= 1.0):
+            raise ValueError(f"action_limit_rad must be in (0, 1] rad, got {self.action_limit_rad}")
+        low, high = self.theta0_range_deg
+        if not (math.isfinite(low) and math.isfinite(high) and low <= high):
+            raise ValueError(f"theta0_range_deg must be finite with low <= high, got "
+                             f"{self.theta0_range_deg}")
+
+    @property
+    def episode_steps(self) -> int:
+        return int(round(self.episode_seconds / self.dt_s))
+
+    @property
+    def resolved_action_limit_rad(self) -> float:
+        if self.action_limit_rad is not None:
+            return float(self.action_limit_rad)
+        return 0.01 if self.action_mode == "incremental" else ELEVATOR_LIMIT_RAD
+
+
+def make_task_config(**kwargs: Any) -> TaskConfig:
+    """A :class:`TaskConfig` from user-friendly keywords.
+
+    ``turbulence`` (bool or sigma_w in m/s) and ``sensor_noise`` (bool or a fraction) are
+    accepted beside the dataclass fields; ``True`` means the paper's 10 m/s and 10 %.
+    ``config=TaskConfig(...)`` starts from an existing configuration.
+    Unknown keywords raise ``ValueError`` listing the valid ones.
+    """
+    base = kwargs.pop("config", None) or TaskConfig()
+    if "turbulence" in kwargs:
+        turb = kwargs.pop("turbulence")
+        kwargs["turbulence_sigma_mps"] = (
+            DEFAULT_TURBULENCE_SIGMA_MPS if turb is True else float(turb or 0.0))
+    if isinstance(kwargs.get("sensor_noise"), bool):
+        kwargs["sensor_noise"] = DEFAULT_SENSOR_NOISE if kwargs["sensor_noise"] else 0.0
+    valid = {f.name for f in fields(TaskConfig)}
+    unknown = sorted(set(kwargs) - valid)
+    if unknown:
+        raise ValueError(f"unknown task option(s) {unknown}; valid: "
+                         f"{sorted(valid | {'turbulence', 'config'})}")
+    if "theta0_range_deg" in kwargs:
+        kwargs["theta0_range_deg"] = tuple(float(v) for v in kwargs["theta0_range_deg"])
+    return replace(base, **kwargs)
