@@ -1,0 +1,202 @@
+"""Tuning: study runs, resumes, survives failing trials, shares a storage between workers;
+parameter files round-trip; the search families are valid by construction."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import optuna
+import pytest
+
+from tuning import objective as objective_module
+from tuning import optimize
+from tuning.faa import faa_controller
+from tuning.params import load_param_file, load_params, save_params
+from tuning.search_space import (
+    TrialSpec,
+    geometric_edges,
+    parse_groups,
+    suggest,
+    trim_centred_levels,
+)
+
+TINY = ["--timesteps", "2048", "--n-envs", "64", "--n-evals", "2"]
+
+
+def _argv(tmp_path, name="s", *extra):
+    return [*TINY, "--run-dir", str(tmp_path / "runs"), "--study-name", name, *extra]
+
+
+def _study(tmp_path, name="s", storage=None):
+    url = storage or f"sqlite:///{tmp_path / 'runs' / 'studies.db'}"
+    if url.startswith("journal:"):
+        from optuna.storages.journal import JournalFileBackend, JournalStorage
+
+        url = JournalStorage(JournalFileBackend(url[len("journal:"):]))
+    return optuna.load_study(study_name=name, storage=url)
+
+
+# --------------------------------------------------------------------------- studies
+def test_three_trial_study_writes_loadable_best_params_and_resumes(tmp_path):
+    summary = optimize.main(_argv(tmp_path, "s", "--n-trials", "3"))
+    assert summary["n_trials"] == 3
+    study = _study(tmp_path)
+    assert all(t.state.is_finished() for t in study.trials)
+    doc = load_param_file(summary["best_params"])
+    assert doc["score"] == pytest.approx(study.best_value)
+    assert doc["study"]["trial"] == study.best_trial.number
+    assert doc["training"] == {"total_timesteps": 2048, "n_envs": 64, "seed": 0}
+    # each trial reported after each of its training chunks, at env-step counts
+    steps = sorted(study.best_trial.intermediate_values)
+    assert steps == [1024, 2048]
+    assert (tmp_path / "runs" / "s" / "trial_0").is_dir()  # TensorBoard logs
+    assert (tmp_path / "runs" / "s" / "history.png").is_file()
+
+    # the file is usable as is by a training script
+    import envs
+    from sb3_tabq import TabularQ
+
+    task_kwargs, tq_kwargs = load_params(summary["best_params"])
+    model = TabularQ(env=envs.ChakaPitchVecEnv(4, seed=0, **task_kwargs), **tq_kwargs)
+    assert model.q_table.shape[0] == np.prod([len(e) - 1 for e in tq_kwargs["obs_edges"]])
+
+    # same name again: the same study continues
+    optimize.main(_argv(tmp_path, "s", "--n-trials", "2"))
+    again = _study(tmp_path)
+    assert again._study_id == study._study_id
+    assert [t.number for t in again.trials] == [0, 1, 2, 3, 4]
+
+
+def test_rerun_with_another_budget_is_refused(tmp_path):
+    optimize.main(_argv(tmp_path, "s", "--n-trials", "1", "--pruner", "none"))
+    argv = _argv(tmp_path, "s", "--n-trials", "1")
+    argv[argv.index("2048")] = "4096"
+    with pytest.raises(ValueError, match="total_timesteps"):
+        optimize.main(argv)
+
+
+def test_failing_trial_is_recorded_and_the_study_goes_on(tmp_path, monkeypatch):
+    real = objective_module.train_and_score
+    calls = []
+
+    def flaky(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise RuntimeError("injected failure")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(objective_module, "train_and_score", flaky)
+    summary = optimize.main(_argv(tmp_path, "f", "--n-trials", "3", "--no-tensorboard"))
+    states = [t.state for t in _study(tmp_path, "f").trials]
+    assert states[1] == optuna.trial.TrialState.FAIL
+    assert states.count(optuna.trial.TrialState.FAIL) == 1 and len(states) == 3
+    assert summary["best_params"] is not None
+
+
+def test_two_workers_share_one_journal_storage(tmp_path):
+    journal = f"journal:{tmp_path / 'study.log'}"
+    summary = optimize.main(_argv(tmp_path, "w", "--n-trials", "4", "--workers", "2",
+                                  "--storage", journal, "--no-tensorboard"))
+    trials = _study(tmp_path, "w", journal).trials
+    assert sorted(t.number for t in trials) == [0, 1, 2, 3]  # each trial recorded once
+    assert all(t.state.is_finished() for t in trials)
+    assert summary["n_trials"] == 4
+
+
+def test_bad_options_are_rejected(tmp_path):
+    with pytest.raises(ValueError, match="unknown tuning group"):
+        optimize.main(_argv(tmp_path, "b", "--groups", "reward,colour"))
+    with pytest.raises(ValueError, match="unknown evaluation set"):
+        optimize.main(_argv(tmp_path, "b", "--eval-sets", "nominal,moon"))
+    assert optimize.split_trials(5, 2) == [3, 2]
+    assert parse_groups("all")[-1] == "actions"
+
+
+# --------------------------------------------------------------------------- families
+def test_geometric_edges_hand_derived():
+    # widths 1, 2 per side, edge at 0, catch-all to 10
+    assert geometric_edges(2, 2.0, smallest_width=1.0, outer_limit=10).tolist() == [
+        -10, -3, -1, 0, 1, 3, 10]
+    # uniform (growth 1), central cell: span 0.04 in 4 widths of 0.01
+    np.testing.assert_allclose(geometric_edges(4, 1.0, span=0.04, zero_edge=False),
+                               [-10, -0.04, -0.03, -0.02, -0.01, 0.01, 0.02, 0.03, 0.04, 10])
+    with pytest.raises(ValueError, match="outer_limit"):
+        geometric_edges(3, 2.0, span=20.0)
+    with pytest.raises(ValueError, match="exactly one"):
+        geometric_edges(3, 2.0)
+
+
+def test_every_sampled_spec_is_valid():
+    from envs.reward import get_reward_config
+    from sb3_tabq.presets import get_preset
+
+    base = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"))
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=3))
+    for _ in range(40):
+        trial = study.ask()
+        spec = suggest(trial, base, parse_groups("all"))
+        for e in spec.tabularq_kwargs["obs_edges"]:
+            assert np.all(np.diff(e) > 0) and e[0] == -10 and e[-1] == 10
+        levels = spec.tabularq_kwargs["action_levels"]
+        assert np.all(np.diff(levels) > 0) and levels[0] == -0.25 and levels[-1] == 0.25
+        get_reward_config(spec.task_kwargs["reward"])
+        study.tell(trial, 0.0)
+    assert base.task_kwargs == {"reward": "paper"}  # the base is never modified
+
+
+def test_trim_centred_levels_hold_the_trim():
+    levels = trim_centred_levels(21, -0.0235)
+    assert np.min(np.abs(levels + 0.0235)) < 1e-12
+    assert levels[0] == -0.25 and levels[-1] == 0.25 and np.all(np.diff(levels) > 0)
+    np.testing.assert_allclose(np.diff(levels)[1:-1], 0.025)
+
+
+# --------------------------------------------------------------------------- files, FAA
+def test_params_file_round_trip(tmp_path):
+    from sb3_tabq.presets import get_preset
+
+    preset = get_preset("paper_mdp")
+    path = save_params(tmp_path / "p.json", {"reward": "paper"}, preset, {"sigma_scale": 2.0},
+                       score=float("nan"))
+    doc = json.loads(path.read_text())
+    assert doc["tabularq_kwargs"]["epsilon"] == {"schedule": "linear", "start": 0.1,
+                                                 "end": 0.04, "end_fraction": 1.0}
+    assert doc["score"] is None  # NaN is not JSON
+    task_kwargs, kw = load_params(path)
+    assert task_kwargs == {"reward": "paper"}
+    assert kw["learning_rate"](0.5) == pytest.approx(0.011)
+    for a, b in zip(kw["obs_edges"], preset["obs_edges"], strict=True):
+        np.testing.assert_array_equal(a, b)
+    (tmp_path / "bad.json").write_text('{"task_kwargs": {}}')
+    with pytest.raises(ValueError, match="schema"):
+        load_params(tmp_path / "bad.json")
+
+
+def test_faa_sigma_scale_narrow_memberships_give_the_greedy_action():
+    import envs
+    from sb3_tabq import TabularQ
+    from sb3_tabq.presets import get_preset
+
+    model = TabularQ(env=envs.ChakaPitchVecEnv(2, seed=0), seed=0, **get_preset("paper_mdp"))
+    rng = np.random.default_rng(0)
+    model.q_table[:] = rng.normal(size=model.q_table.shape)
+    centres, _ = model.policy.indexer.membership_params()
+    obs = np.array([[centres[0][i], centres[1][j]] for i in (3, 14, 20) for j in (1, 4)])
+    greedy, _ = model.policy.predict(obs)
+    narrow, _ = faa_controller(model, {"sigma_scale": 1e-3}).predict(obs)
+    np.testing.assert_allclose(narrow, greedy, atol=1e-6)
+    paper, _ = faa_controller(model, {}).predict(obs)
+    np.testing.assert_array_equal(paper, model.faa_policy().predict(obs)[0])
+    assert not np.allclose(paper, greedy)  # the paper's sigma does blend neighbours
+    with pytest.raises(ValueError, match="sigma_scale"):
+        faa_controller(model, {"sigma_scale": 0.0})
+
+
+def test_score_of_a_constant_elevator_is_its_itae():
+    from envs.evaluation import NoControl, batch_metrics, rollout
+
+    score, parts = objective_module.score_controller(NoControl(), ["nominal"])
+    itae = float(np.mean(batch_metrics(rollout(NoControl(), "nominal"))["itae_deg_s2"]))
+    assert parts["nominal"]["control_effort_rad"] == 0.0
+    assert score == pytest.approx(itae)
