@@ -95,7 +95,10 @@ class ChakaPitchVecEnv(VecEnv):
             infos[i]["episode"] = {"r": float(self._episode_returns[i]), "l": int(lengths[k]),
                                    "t": elapsed}
         self._episode_returns[ids] = 0.0
-        return self.task.reset(mask=done)
+        # only the reset rows change: the others keep this step's (noisy) measurement
+        obs = obs.copy()
+        obs[ids] = self.task.reset(mask=done)[ids]
+        return obs
 
     def close(self) -> None:
         return None
