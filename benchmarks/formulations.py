@@ -17,6 +17,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, NamedTuple
 
+from sb3_tabq.presets import (
+    TRACKING_ELEVATOR_OFFSETS_RAD,
+    TRACKING_Q_EDGES_RADPS,
+    TRACKING_THETA_EDGES_RAD,
+)
+
 __all__ = ["FORMULATIONS", "Formulation", "get_formulation", "register_formulation"]
 
 #: Training conditions of the paper (section 4, Table 5): 5 s episodes, theta_des 1 deg,
@@ -90,3 +96,39 @@ def register_formulation(name: str, formulation: Formulation, overwrite: bool = 
     if int(formulation.episodes) != formulation.episodes or formulation.episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {formulation.episodes}")
     FORMULATIONS[name] = formulation
+
+
+# ------------------------------------------------------------------ issue 8: the ladder
+# Each rung adds one change to the one before; benchmarks/formulation_study.py trains and
+# evaluates them all. The last rung is the improved formulation ("tracking").
+_TRIM = {**PAPER_TASK, "observation": "mdp", "action_mode": "trim_offset"}
+_FINE_LEVELS = [float(v) for v in TRACKING_ELEVATOR_OFFSETS_RAD]
+_FINE_EDGES = [[float(v) for v in TRACKING_THETA_EDGES_RAD],
+               [float(v) for v in TRACKING_Q_EDGES_RADPS]]
+_TRACKING_TQ = {"preset": "tracking_mdp"}
+FORMULATIONS.update({
+    "ladder_trim_centred": Formulation(
+        _TRIM, {"preset": "paper_mdp"}, 20_000, "+trim-centred levels",
+        "paper MDP, but the 21 levels are offsets from trim (a level sits at trim)",
+    ),
+    "ladder_fine_levels": Formulation(
+        _TRIM,
+        {"preset": "paper_mdp", "action_levels": _FINE_LEVELS},
+        20_000, "+fine levels",
+        "+ 15 offsets from trim, finest near trim (0, +-1 ... +-64 mrad)",
+    ),
+    "ladder_fine_bins": Formulation(
+        _TRIM,
+        {"preset": "paper_mdp", "action_levels": _FINE_LEVELS, "obs_edges": _FINE_EDGES},
+        20_000, "+fine bins",
+        "+ geometric theta/q edges finest at zero (0.1 mrad, 0.2 mrad/s)",
+    ),
+    "ladder_tracking_reward": Formulation(
+        {**_TRIM, "reward": "tracking_tight"}, _TRACKING_TQ, 20_000, "+tracking reward",
+        "+ reward tracking_tight (quadratic error/rate cost, small bonuses) and its schedules",
+    ),
+    "tracking": Formulation(
+        {**_TRIM, "reward": "tracking_tight", "dt_s": 0.05}, _TRACKING_TQ, 80_000, "tracking",
+        "+ decisions at 20 Hz in training (dt 0.05 s, 80,000 episodes); flown at 100 Hz",
+    ),
+})

@@ -49,6 +49,12 @@ Presets:
     bonus of 1 so that leaving the flight envelope early never pays (a constant per
     step does not change the ranking of policies that survive). Per-step rewards are
     O(1): 1.5 on target and still, about 0 at 1 deg error.
+``"tracking_tight"``
+    ``"tracking"`` with the cost scales that made the tabular controller track (issue 8's
+    formulation study): ``(err / 0.2 deg)^2 + (q / 1 deg/s)^2``, no elevator-change cost
+    (the FAA policy smooths the elevator; an absolute-action table cannot see the previous
+    action the cost would depend on). At 1 deg error a step costs 25, so the error term, not
+    the bonuses, decides the policy; 0.05 deg and 0.02 deg still earn the small bonuses.
 """
 
 from __future__ import annotations
@@ -152,6 +158,20 @@ REWARD_PRESETS: dict[str, RewardConfig] = {
         err_weight=1.0 / _DEG,  # cost 1 at 1 deg error
         q_weight=1.0 / (5.0 * _DEG),  # cost 1 at 5 deg/s
         delta_e_change_weight=1.0 / 0.1,  # cost 1 at a 0.1 rad elevator jump
+        quadratic_always=True,
+        alive_bonus=1.0,
+    ),
+    "tracking_tight": RewardConfig(
+        rate_limit_rad=0.1,
+        rate_penalty=-5.0,
+        rate_mode="absolute",
+        err_thresholds_deg=(0.05, 0.02),
+        err_bonuses=(0.25, 0.25),
+        q_thresholds_degps=(),
+        q_bonuses=(),
+        err_weight=1.0 / (0.2 * _DEG),  # cost 1 at 0.2 deg error
+        q_weight=1.0 / _DEG,  # cost 1 at 1 deg/s
+        delta_e_change_weight=0.0,
         quadratic_always=True,
         alive_bonus=1.0,
     ),

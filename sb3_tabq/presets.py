@@ -1,4 +1,4 @@
-"""The paper's discretisation, elevator levels and schedules (Table 5), by name.
+"""The paper's discretisation, elevator levels and schedules (Table 5), and improved ones, by name.
 
 Table 5 lists the negative half of each edge set and says the positive half is symmetric.
 For theta the list ends in 0, so 0 is an edge (cells ``[-0.001, 0)`` and ``[0, 0.001)``).
@@ -12,7 +12,11 @@ from typing import Any
 
 import numpy as np
 
-from sb3_tabq.schedules import paper_epsilon_schedule, paper_learning_rate_schedule
+from sb3_tabq.schedules import (
+    linear_schedule,
+    paper_epsilon_schedule,
+    paper_learning_rate_schedule,
+)
 
 _THETA_POS = np.r_[0.001, np.arange(1, 13) * 0.002, 10.0]
 #: theta-error edges (rad): [-10, -0.024, -0.022, ..., -0.002, -0.001, 0, 0.001, ..., 0.024, 10]
@@ -45,7 +49,48 @@ def _paper_pomdp() -> dict[str, Any]:
     return {**_paper_common(), "obs_edges": [PAPER_THETA_EDGES_RAD.copy()]}
 
 
-PRESETS = {"paper_mdp": _paper_mdp, "paper_pomdp": _paper_pomdp}
+def geometric_edges(smallest: float, ratio: float, n: int, outer: float = 10.0) -> np.ndarray:
+    """Symmetric edges ``0, +-smallest, +-smallest*ratio, ..., +-smallest*ratio^(n-1), +-outer``.
+
+    Cells are finest at zero, where a tracking controller spends its time, and grow
+    geometrically outwards; ``+-outer`` closes the catch-all cells.
+
+    :param smallest: width of the two central cells (> 0)
+    :param ratio: growth ratio of successive widths (> 1)
+    :param n: number of geometric edges per side
+    :param outer: outermost edge (must exceed the last geometric edge)
+    """
+    if not (smallest > 0 and ratio > 1 and n >= 1):
+        raise ValueError(f"need smallest > 0, ratio > 1, n >= 1; got {smallest}, {ratio}, {n}")
+    pos = smallest * ratio ** np.arange(n)
+    if not outer > pos[-1]:
+        raise ValueError(f"outer edge {outer} must exceed the last geometric edge {pos[-1]}")
+    pos = np.r_[pos, outer]
+    return np.round(np.r_[-pos[::-1], 0.0, pos], 15)
+
+
+#: theta-error edges of the tracking preset (rad): 0, +-0.1 mrad ... +-25.6 mrad (1.5 deg), +-10
+TRACKING_THETA_EDGES_RAD: np.ndarray = geometric_edges(1e-4, 2.0, 9)
+#: pitch-rate edges of the tracking preset (rad/s): 0, +-0.2 mrad/s ... +-25.6 mrad/s, +-10
+TRACKING_Q_EDGES_RADPS: np.ndarray = geometric_edges(2e-4, 2.0, 8)
+#: elevator offsets from trim of the tracking preset (rad): 0, +-1 mrad ... +-64 mrad (15 levels)
+TRACKING_ELEVATOR_OFFSETS_RAD: np.ndarray = np.round(
+    np.r_[-(1e-3 * 2.0 ** np.arange(6, -1, -1)), 0.0, 1e-3 * 2.0 ** np.arange(7)], 15
+)
+
+
+def _tracking_mdp() -> dict[str, Any]:
+    """Fine bins near zero, levels centred on trim (use the env's ``action_mode="trim_offset"``)."""
+    return {
+        "learning_rate": linear_schedule(0.2, 0.01, 1.0),
+        "epsilon": linear_schedule(0.3, 0.02, 1.0),
+        "gamma": 0.97,
+        "action_levels": TRACKING_ELEVATOR_OFFSETS_RAD.copy(),
+        "obs_edges": [TRACKING_THETA_EDGES_RAD.copy(), TRACKING_Q_EDGES_RADPS.copy()],
+    }
+
+
+PRESETS = {"paper_mdp": _paper_mdp, "paper_pomdp": _paper_pomdp, "tracking_mdp": _tracking_mdp}
 
 
 def get_preset(name: str) -> dict[str, Any]:
@@ -54,6 +99,10 @@ def get_preset(name: str) -> dict[str, Any]:
     ``"paper_mdp"``: obs edges [theta error, q]; ``"paper_pomdp"``: theta error only. Both use
     the 21 elevator levels, gamma 0.99, epsilon 0.1 -> 0.04 and learning rate
     0.02 -> 0.002 linear over the whole training.
+    ``"tracking_mdp"`` (issue 8's improved formulation): geometric [theta error, q] edges
+    finest at zero, 15 elevator *offsets from trim* (0, +-1 ... +-64 mrad; train it on an env
+    with ``action_mode="trim_offset"``), gamma 0.97, epsilon 0.3 -> 0.02, learning rate
+    0.2 -> 0.01.
 
     :param name: the preset name
     :raises ValueError: for an unknown name (the message lists the valid ones)

@@ -1,0 +1,171 @@
+"""Which change buys what: the paper's formulation, then each improvement added (issue 8).
+
+Trains every rung of the ladder in :mod:`benchmarks.formulations` (``paper_mdp`` ->
+``ladder_*`` -> ``tracking``) for several seeds, flies the FAA and greedy policies of each
+table at 100 Hz (dt 0.01 s, whatever rate a rung was trained at) on the fixed evaluation
+sets, beside the tuned PID, and checks the issue's targets for the last rung.
+
+Writes ``benchmarks/results/formulation.json`` and ``formulation.png`` (bar chart of ITAE,
+control effort and steady-state error per rung) and prints the JSON path::
+
+    python benchmarks/formulation_study.py                 # 3 seeds, full budgets (~10 min)
+    python benchmarks/formulation_study.py --quick         # smoke test (seconds)
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks.common import (  # noqa: E402
+    RESULTS_DIR,
+    Controller,
+    controller_overrides,
+    evaluate_controller,
+    pid_controller,
+    reduced_sets,
+    train_formulation,
+    write_json,
+)
+from benchmarks.formulations import get_formulation  # noqa: E402
+
+LADDER = ("paper_mdp", "ladder_trim_centred", "ladder_fine_levels", "ladder_fine_bins",
+          "ladder_tracking_reward", "tracking")
+BEST = "tracking"
+FULL_SETS = ("nominal", "turbulence_noise", "takeoff", "tracking", "tracking_disturbed")
+METRICS = ("steady_state_error_deg", "overshoot_pct", "itae_deg_s2", "control_effort_rad",
+           "reversals_per_s", "rms_error_deg", "settling_time_s")
+
+
+def flight_overrides(task_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Controller interface for evaluation: as trained, but always flown at dt = 0.01 s."""
+    over = controller_overrides(task_kwargs)
+    over.pop("dt_s", None)
+    return over
+
+
+def summary(metrics: dict[str, Any], set_name: str) -> dict[str, Any]:
+    """Mean (and max for the steady-state error) of the headline metrics of one set."""
+    agg = metrics[set_name]["aggregate"]
+    out = {m: agg[m]["mean"] for m in METRICS if m in agg}
+    out["steady_state_error_max_deg"] = agg["steady_state_error_deg"]["max"]
+    out["overshoot_max_pct"] = agg["overshoot_pct"]["max"]
+    out["n_terminated"] = metrics[set_name]["n_terminated"]
+    return out
+
+
+def targets(best: dict[str, Any], pid: dict[str, Any]) -> dict[str, Any]:
+    """The issue's pass/fail checks for one seed of the best rung (FAA policy)."""
+    nominal, pid_nom = best["nominal"], pid["nominal"]
+    checks = {
+        "sse_below_0.02deg_every_ic": nominal["steady_state_error_max_deg"] < 0.02,
+        "overshoot_below_5pct_every_ic": (nominal["overshoot_max_pct"] or 0.0) < 5.0,
+        "itae_at_most_2x_pid": nominal["itae_deg_s2"] <= 2.0 * pid_nom["itae_deg_s2"],
+        "itae_beats_pid": nominal["itae_deg_s2"] < pid_nom["itae_deg_s2"],
+        "effort_not_above_pid": nominal["control_effort_rad"] <= pid_nom["control_effort_rad"],
+    }
+    for s in ("turbulence_noise", "takeoff"):
+        if s in best:
+            checks[f"{s}_stable"] = best[s]["n_terminated"] == 0
+            checks[f"{s}_rms_within_2x_pid"] = (
+                best[s]["rms_error_deg"] <= 2.0 * pid[s]["rms_error_deg"])
+    for s in ("tracking", "tracking_disturbed"):
+        if s in best:
+            checks[f"{s}_stable"] = best[s]["n_terminated"] == 0
+            checks[f"{s}_rms_within_2x_pid"] = (
+                best[s]["rms_error_deg"] <= 2.0 * pid[s]["rms_error_deg"])
+    return checks
+
+
+def run_rung(name: str, seed: int, episodes: int | None, n_envs: int, sets: list[Any],
+             tb_dir: Path | None) -> dict[str, Any]:
+    form = get_formulation(name)
+    run = train_formulation(name, form, episodes=episodes, n_envs=n_envs, seed=seed,
+                            tensorboard_log=tb_dir)
+    over = flight_overrides(run.task_kwargs)
+    out: dict[str, Any] = {"training": run.record()}
+    for label, predictor in (("faa", run.model.faa_policy()), ("greedy", run.model)):
+        metrics, _ = evaluate_controller(Controller(label, predictor, over), sets)
+        out[label] = {s: summary(metrics, s) for s in metrics}
+    return out
+
+
+def bar_chart(result: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rungs = result["ladder"]
+    labels = [get_formulation(r).label or r for r in rungs]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for ax, metric, title in zip(axes, ("itae_deg_s2", "control_effort_rad",
+                                        "steady_state_error_deg"),
+                                 ("ITAE [deg s^2]", "control effort [rad]",
+                                  "steady-state error [deg]"), strict=True):
+        per_seed = np.array([[result["rungs"][r][str(s)]["faa"]["nominal"][metric]
+                              for s in result["seeds"]] for r in rungs], dtype=float)
+        ax.bar(range(len(rungs)), per_seed.mean(axis=1), yerr=per_seed.std(axis=1),
+               color="C0", label="FAA (mean, std over seeds)")
+        ax.axhline(result["pid"]["nominal"][metric], color="C3", ls="--", label="tuned PID")
+        ax.set_xticks(range(len(rungs)), labels, rotation=35, ha="right", fontsize=8)
+        ax.set_yscale("log")
+        ax.set_title(title + ", nominal")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> Path:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--n-envs", type=int, default=256)
+    parser.add_argument("--episode-scale", type=float, default=1.0,
+                        help="multiply every rung's episode budget (smoke tests)")
+    parser.add_argument("--quick", action="store_true",
+                        help="tiny budgets, 2 initial conditions, 1 s episodes (seconds)")
+    parser.add_argument("--out", type=Path, default=RESULTS_DIR)
+    parser.add_argument("--tensorboard", type=Path, default=None)
+    args = parser.parse_args(argv)
+    scale = 0.002 if args.quick else args.episode_scale
+    n_ic, max_s = (2, 1.0) if args.quick else (None, None)
+    nominal_sets = reduced_sets(("nominal",), n_ic, max_s)
+    best_sets = reduced_sets(FULL_SETS, n_ic, max_s)
+    t0 = time.perf_counter()
+    pid_metrics, _ = evaluate_controller(pid_controller(), best_sets)
+    result: dict[str, Any] = {
+        "ladder": list(LADDER), "best": BEST, "seeds": args.seeds, "n_envs": args.n_envs,
+        "episode_scale": scale, "flown_at_dt_s": 0.01,
+        "pid": {s: summary(pid_metrics, s) for s in pid_metrics}, "rungs": {},
+    }
+    for name in LADDER:
+        episodes = max(1, int(round(get_formulation(name).episodes * scale)))
+        sets = best_sets if name == BEST else nominal_sets
+        result["rungs"][name] = {
+            str(seed): run_rung(name, seed, episodes, args.n_envs, sets, args.tensorboard)
+            for seed in args.seeds
+        }
+        print(name, {s: round(v["faa"]["nominal"]["itae_deg_s2"], 3)
+                     for s, v in result["rungs"][name].items()}, flush=True)
+    result["targets"] = {
+        str(seed): targets(result["rungs"][BEST][str(seed)]["faa"], result["pid"])
+        for seed in args.seeds
+    }
+    result["all_targets_met_every_seed"] = all(
+        all(v.values()) for v in result["targets"].values())
+    result["wall_time_s"] = round(time.perf_counter() - t0, 1)
+    args.out.mkdir(parents=True, exist_ok=True)
+    bar_chart(result, args.out / "formulation.png")
+    return write_json(args.out / "formulation.json", result)  # prints the path
+
+
+if __name__ == "__main__":
+    main()
