@@ -78,6 +78,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--run-dir", default="runs/tuning")
     p.add_argument("--groups", default="reward,bins,schedules,faa,actions")
     p.add_argument("--eval-sets", default="nominal")
+    p.add_argument("--n-evals", type=int, default=8)
+    p.add_argument("--prune-warmup-evals", type=int, default=4)
     p.add_argument("--report-sets", default="nominal,turbulence_noise",
                    help="sets whose ITAE/effort the comparison reports")
     p.add_argument("--seeds", default="1,2,3", help="retraining seeds of the comparison")
@@ -93,7 +95,9 @@ def main(argv: list[str] | None = None) -> None:
     opt_argv = ["--n-trials", str(args.n_trials), "--timeout", str(args.minutes * 60),
                 "--timesteps", str(args.timesteps), "--study-name", args.study_name,
                 "--run-dir", args.run_dir, "--groups", args.groups,
-                "--eval-sets", args.eval_sets, "--best-out", str(best_out)]
+                "--eval-sets", args.eval_sets, "--best-out", str(best_out),
+                "--n-evals", str(args.n_evals),
+                "--prune-warmup-evals", str(args.prune_warmup_evals)]
     t0 = time.time()
     # --skip-study: zero new trials, but the outputs (best, plots) are rewritten
     summary = optimize.main(opt_argv + (["--n-trials", "0"] if args.skip_study else []))

@@ -55,7 +55,7 @@ class ObjectiveConfig:
 
     total_timesteps: int = 2_000_000
     n_envs: int = 4096
-    n_evals: int = 4
+    n_evals: int = 8
     eval_sets: tuple[str, ...] = ("nominal",)
     effort_weight: float = 1.0
     seed: int = 0

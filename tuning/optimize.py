@@ -50,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     budget.add_argument("--episodes", type=int, default=None,
                         help="training episodes per trial (x 500 env steps)")
     p.add_argument("--n-envs", type=int, default=4096, help="envs of the training VecEnv")
-    p.add_argument("--n-evals", type=int, default=4, help="scored evaluations per trial")
+    p.add_argument("--n-evals", type=int, default=8, help="scored evaluations per trial")
     p.add_argument("--eval-sets", default="nominal",
                    help="comma-separated envs.evaluation sets averaged in the score")
     p.add_argument("--effort-weight", type=float, default=None,
@@ -58,8 +58,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sampler", choices=study_lib.SAMPLERS, default="tpe")
     p.add_argument("--pruner", choices=study_lib.PRUNERS, default="median")
     p.add_argument("--prune-startup-trials", type=int, default=5)
-    p.add_argument("--prune-warmup-evals", type=int, default=1,
-                   help="evaluations of each trial before it may be pruned")
+    # the score of a Q-table is far from monotone while epsilon and alpha are still high
+    # (measured: 256 -> 295 -> 29 -> 5.9 at 25/50/75/100 %), so prune in the second half only
+    p.add_argument("--prune-warmup-evals", type=int, default=4,
+                   help="a trial may be pruned from its K-th evaluation on")
     p.add_argument("--seed", type=int, default=0, help="training seed and sampler seed")
     p.add_argument("--study-name", default="tabq")
     p.add_argument("--storage", default=None,

@@ -83,8 +83,10 @@ def render_markdown(results: Mapping[str, Any]) -> str:
         f"({_fmt(s['total_timesteps'] / 500)} episodes of 500 steps) on "
         f"{s['n_envs']} envs. Score = {results['metric']} (lower is better).",
         "",
-        f"Both parameter sets retrained with the same budget on seeds "
-        f"{', '.join(str(x) for x in cmp['seeds'])} (not the tuning seed {s['seed']}):",
+        f"Every trained row is retrained with the same budget on seeds "
+        f"{', '.join(str(x) for x in cmp['seeds'])} (not the tuning seed {s['seed']}) and "
+        f"scored on {', '.join(s['eval_sets'])}; the last columns give the mean ITAE and "
+        f"control effort per set:",
         "",
         "| parameters | score (mean ± sd over seeds) | " + " | ".join(
             f"{k} ITAE (deg s²) / effort (rad)" for k in cmp["eval_sets"]) + " |",
@@ -94,7 +96,9 @@ def render_markdown(results: Mapping[str, Any]) -> str:
         cells = [f"{_fmt(row['parts_mean'][k]['itae_deg_s2'])} / "
                  f"{_fmt(row['parts_mean'][k]['control_effort_rad'])}"
                  for k in cmp["eval_sets"]]
-        lines.append(f"| {label} | {_fmt(row['score_mean'])} ± {_fmt(row['score_std'], 2)} | "
+        spread = (f" ± {_fmt(row['score_std'], 2)}" if len(row["scores"]) > 1
+                  else " (not trained)")
+        lines.append(f"| {label} | {_fmt(row['score_mean'])}{spread} | "
                      + " | ".join(cells) + " |")
     lines += [
         "",
@@ -118,3 +122,17 @@ def update_readme_section(path: str | pathlib.Path, block: str) -> None:
     else:
         text = text + ("\n" if text and not text.endswith("\n") else "") + block
     path.write_text(text)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python tuning/report.py RESULTS.json README.md``: re-render the results block."""
+    import json
+    import sys
+
+    results_path, readme = (sys.argv[1:] if argv is None else argv)
+    update_readme_section(readme, render_markdown(json.loads(pathlib.Path(results_path)
+                                                             .read_text())))
+
+
+if __name__ == "__main__":
+    main()
