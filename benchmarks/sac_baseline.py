@@ -9,7 +9,7 @@ and writes ``benchmarks/results/sac.json`` (``sac_<reward>.json`` for other rewa
 and the learning curve ``sac_learning_curve.png``::
 
     .venv/bin/python benchmarks/sac_baseline.py [--reward paper] [--timesteps N]
-        [--minutes M] [--n-envs 4] [--seed 0]
+        [--minutes 15] [--n-envs 4] [--seed 0]
 
 Scaling. SB3 expects actions in [-1, 1]; SAC squashes its Gaussian with tanh. The model
 sees ``obs / obs_scales`` (fixed physical scales, default 0.02 rad of error and
@@ -29,7 +29,9 @@ the reproduction can include SAC without retraining.
 Cost. With torch on one CPU thread and [64, 64] networks SAC does roughly 100-170
 gradient steps per second on this machine (measured at the time of writing, under load
 from other jobs); with 4 envs per vectorised step and one gradient step each, that is
-roughly 400-600 env steps per second. The default budget is sized for about 15 minutes.
+roughly 250-600 env steps per second, depending on the load. The default budget is
+360,000 env steps or 15 minutes of wall-clock time, whichever comes first (the result
+JSON records what was done).
 """
 
 from __future__ import annotations
@@ -48,6 +50,10 @@ import numpy as np
 if __package__ in (None, ""):  # run as a script: make ``envs`` and ``benchmarks`` importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.sac_report import (  # noqa: E402
+    sac_table_markdown,
+    update_readme_section,
+)
 from benchmarks.sac_scaling import (  # noqa: E402
     DEFAULT_REWARD_SCALES,
     EVAL_TASK_OVERRIDES,
@@ -60,7 +66,9 @@ RESULTS_DIR = Path(__file__).resolve().parent / "results"
 MODELS_DIR = RESULTS_DIR / "models"
 TB_DIR = RESULTS_DIR / "tb"
 DEFAULT_MODEL_PATH = MODELS_DIR / "sac_chaka.zip"
+README_SECTION = RESULTS_DIR.parent.parent / "docs" / "sac_readme.md"
 DEFAULT_TIMESTEPS = 360_000  # about 15 min at ~400 env steps/s (see the module docstring)
+DEFAULT_MINUTES = 15.0  # wall-clock cap: the machine is shared, its speed varies with load
 
 __all__ = [
     "DEFAULT_MODEL_PATH",
@@ -311,48 +319,6 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-TABLE_METRICS = (
-    ("rise_time_s", "rise (s)", "{:.2f}"),
-    ("overshoot_pct", "overshoot (%)", "{:.1f}"),
-    ("settling_time_s", "settling 2 % (s)", "{:.2f}"),
-    ("steady_state_error_deg", "ss error (deg)", "{:.4f}"),
-    ("iae_deg_s", "IAE (deg s)", "{:.3f}"),
-    ("itae_deg_s2", "ITAE (deg s^2)", "{:.3f}"),
-    ("control_effort_rad", "effort (rad)", "{:.3f}"),
-    ("reversals_per_s", "reversals/s", "{:.1f}"),
-    ("episode_reward", "episode reward", "{:,.0f}"),
-)
-
-
-def sac_table_markdown(json_path: str | Path = RESULTS_DIR / "sac.json") -> str:
-    """The README table of a SAC result JSON: one row per evaluation set, means over ICs.
-
-    A settling time that is undefined for some ICs shows as ``mean (k/n)``.
-    """
-    data = json.loads(Path(json_path).read_text())
-    head = ["set", *[label for _, label, _ in TABLE_METRICS], "terminated"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for name, res in data["evaluation"].items():
-        cells = [name]
-        for key, _, fmt in TABLE_METRICS:
-            agg = res["aggregate"].get(key, {})
-            mean, k = agg.get("mean"), agg.get("n_finite", 0)
-            cell = "n/a" if mean is None else fmt.format(mean)
-            if mean is not None and k < res["n_envs"]:
-                cell += f" ({k}/{res['n_envs']})"
-            cells.append(cell)
-        cells.append(f"{res['n_terminated']}/{res['n_envs']}")
-        lines.append("| " + " | ".join(cells) + " |")
-    t = data["training"]
-    lines.append("")
-    lines.append(
-        f"SAC trained with reward `{data['reward']}` for {t['env_steps']:,} env steps "
-        f"({t['gradient_steps']:,} gradient steps) in {t['wall_time_s'] / 60:.1f} min "
-        f"({t['env_steps_per_s']:.0f} env steps/s, torch {t['torch_threads']} CPU thread)."
-    )
-    return "\n".join(lines)
-
-
 def run(
     cfg: SACConfig,
     out_json: Path,
@@ -400,7 +366,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--reward", default="paper", help="reward preset (paper, tracking, ...)")
     p.add_argument("--reward-scale", type=float, default=None)
     p.add_argument("--timesteps", type=int, default=DEFAULT_TIMESTEPS)
-    p.add_argument("--minutes", type=float, default=None, help="wall-clock budget")
+    p.add_argument(
+        "--minutes", type=float, default=DEFAULT_MINUTES, help="wall-clock cap (0 = none)"
+    )
     p.add_argument("--n-envs", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--learning-starts", type=int, default=5_000)
@@ -408,21 +376,31 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", default=None, help="result JSON (default results/sac[_REWARD].json)")
     p.add_argument("--model", default=None, help="model zip (default models/sac_chaka[_R].zip)")
     p.add_argument("--verbose", type=int, default=1)
+    p.add_argument(
+        "--readme-only",
+        action="store_true",
+        help="only re-render the table(s) of docs/sac_readme.md from the JSON",
+    )
     a = p.parse_args(argv)
     suffix = "" if a.reward == "paper" else f"_{a.reward}"
     out = Path(a.out) if a.out else RESULTS_DIR / f"sac{suffix}.json"
     model_path = Path(a.model) if a.model else MODELS_DIR / f"sac_chaka{suffix}.zip"
+    if a.readme_only:
+        print(update_readme_section(README_SECTION, out))
+        return
     cfg = SACConfig(
         reward=a.reward,
         reward_scale=a.reward_scale,
         timesteps=a.timesteps,
-        minutes=a.minutes,
+        minutes=a.minutes or None,
         n_envs=a.n_envs,
         seed=a.seed,
         learning_starts=a.learning_starts,
         eval_every_steps=a.eval_every,
     )
     run(cfg, out, model_path, verbose=a.verbose)
+    if a.out is None:
+        update_readme_section(README_SECTION, out)
     print(out)
 
 

@@ -17,6 +17,7 @@ from benchmarks.sac_baseline import (  # noqa: E402
     load_sac_controller,
     run,
     sac_table_markdown,
+    update_readme_section,
 )
 from benchmarks.sac_scaling import PitchScaling, ScaledVecEnv, make_scaled_env  # noqa: E402
 from envs import ChakaPitchEnv, ChakaPitchVecEnv  # noqa: E402
@@ -25,8 +26,9 @@ from envs.evaluation import EVALUATION_SETS  # noqa: E402
 
 def test_action_map_endpoints_and_round_trip():
     s = PitchScaling()
-    np.testing.assert_allclose(s.action_to_raw(np.array([-1.0, 0.0, 0.5, 1.0])),
-                               [-0.25, 0.0, 0.125, 0.25])
+    np.testing.assert_allclose(
+        s.action_to_raw(np.array([-1.0, 0.0, 0.5, 1.0])), [-0.25, 0.0, 0.125, 0.25]
+    )
     raw = np.random.default_rng(0).uniform(-0.25, 0.25, size=(100, 1))
     np.testing.assert_allclose(s.action_to_raw(s.action_to_model(raw)), raw, atol=1e-15)
     # model actions outside [-1, 1] saturate at the elevator limit
@@ -76,8 +78,15 @@ def test_scaled_vec_env_matches_raw_env():
 def test_smoke_train_evaluate_save_load(tmp_path):
     """A few hundred SAC steps, the shared evaluation on 2 ICs, the JSON, load and table."""
     small = dataclasses.replace(EVALUATION_SETS["nominal"], theta0_deg=(0.0, 2.0))
-    cfg = SACConfig(timesteps=400, n_envs=2, learning_starts=100, batch_size=32,
-                    eval_every_steps=200, checkpoint_every_steps=200, n_eval_episodes=2)
+    cfg = SACConfig(
+        timesteps=400,
+        n_envs=2,
+        learning_starts=100,
+        batch_size=32,
+        eval_every_steps=200,
+        checkpoint_every_steps=200,
+        n_eval_episodes=2,
+    )
     model_path = tmp_path / "sac.zip"
     out = tmp_path / "sac.json"
     run(cfg, out, model_path, sets=(small,), tensorboard=False)
@@ -105,3 +114,12 @@ def test_smoke_train_evaluate_save_load(tmp_path):
 
     table = sac_table_markdown(out)
     assert table.count("| nominal |") == 1 and "400 env steps" in table
+    md = tmp_path / "section.md"
+    md.write_text(
+        "intro\n<!-- sac-table:start (sac.json) -->\nold\n<!-- sac-table:end (sac.json) -->\nend\n"
+    )
+    assert update_readme_section(md, out)
+    text = md.read_text()
+    assert (
+        "old" not in text and table in text and text.startswith("intro") and text.endswith("end\n")
+    )

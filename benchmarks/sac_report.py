@@ -1,0 +1,79 @@
+"""README table of the SAC baseline, rendered from its result JSON (no number typed by hand).
+
+``sac_table_markdown(json_path)`` renders one row per evaluation set;
+``update_readme_section(md_path, json_path)`` replaces the table between the markers
+``<!-- sac-table:start (<json name>) -->`` and ``<!-- sac-table:end (<json name>) -->``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+RESULTS_DIR = Path(__file__).resolve().parent / "results"
+
+
+TABLE_METRICS = (
+    ("rise_time_s", "rise (s)", "{:.2f}"),
+    ("overshoot_pct", "overshoot (%)", "{:.1f}"),
+    ("settling_time_s", "settling 2 % (s)", "{:.2f}"),
+    ("steady_state_error_deg", "ss error (deg)", "{:.4f}"),
+    ("iae_deg_s", "IAE (deg s)", "{:.3f}"),
+    ("itae_deg_s2", "ITAE (deg s^2)", "{:.3f}"),
+    ("control_effort_rad", "effort (rad)", "{:.3f}"),
+    ("reversals_per_s", "reversals/s", "{:.1f}"),
+    ("episode_reward", "episode reward", "{:,.0f}"),
+)
+
+
+def sac_table_markdown(json_path: str | Path = RESULTS_DIR / "sac.json") -> str:
+    """The README table of a SAC result JSON: one row per evaluation set, means over ICs.
+
+    A settling time that is undefined for some ICs shows as ``mean (k/n)``.
+    """
+    data = json.loads(Path(json_path).read_text())
+    head = ["set", *[label for _, label, _ in TABLE_METRICS], "terminated"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, res in data["evaluation"].items():
+        cells = [name]
+        for key, _, fmt in TABLE_METRICS:
+            agg = res["aggregate"].get(key, {})
+            mean, k = agg.get("mean"), agg.get("n_finite", 0)
+            cell = "n/a" if mean is None else fmt.format(mean)
+            if mean is not None and k < res["n_envs"]:
+                cell += f" ({k}/{res['n_envs']})"
+            cells.append(cell)
+        cells.append(f"{res['n_terminated']}/{res['n_envs']}")
+        lines.append("| " + " | ".join(cells) + " |")
+    t = data["training"]
+    lines.append("")
+    lines.append(
+        f"SAC trained with reward `{data['reward']}` for {t['env_steps']:,} env steps "
+        f"({t['gradient_steps']:,} gradient steps) in {t['wall_time_s'] / 60:.1f} min "
+        f"({t['env_steps_per_s']:.0f} env steps/s, torch {t['torch_threads']} CPU thread)."
+    )
+    return "\n".join(lines)
+
+
+README_START = "<!-- sac-table:start ({name}) -->"
+README_END = "<!-- sac-table:end ({name}) -->"
+
+
+def update_readme_section(md_path: str | Path, json_path: str | Path) -> bool:
+    """Replace the table between the ``sac-table`` markers of ``md_path`` for this JSON.
+
+    The markers carry the JSON's file name, e.g. ``<!-- sac-table:start (sac.json) -->``.
+
+    :return: whether the markers were found (the file is left alone otherwise).
+    """
+    md_path, json_path = Path(md_path), Path(json_path)
+    if not md_path.exists():
+        return False
+    text = md_path.read_text()
+    start, end = (m.format(name=json_path.name) for m in (README_START, README_END))
+    if start not in text or end not in text:
+        return False
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    md_path.write_text(f"{head}{start}\n{sac_table_markdown(json_path)}\n{end}{tail}")
+    return True
