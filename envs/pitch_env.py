@@ -17,18 +17,25 @@ reward and termination are documented there and in :mod:`envs.dynamics`.
 
 ### Action space
 ``Box(-0.25, 0.25, (1,), float32)``: the elevator deflection delta_e in rad (positive
-trailing edge down, nose down), or an offset from trim / an increment for the other
-``action_mode`` values. An action outside the bounds is clipped and ``info["action_clipped"]``
-is True; a NaN or infinite action raises ``ValueError``.
+trailing edge down, nose down), or an offset from trim (``action_mode="trim_offset"``) or
+an increment, +-0.01 rad a step (``"incremental"``). An action outside the bounds is
+clipped, and so is an elevator command beyond +-0.25 rad; either sets
+``info["action_clipped"]``. A NaN or infinite action raises ``ValueError``.
 
 ### Episode
-Starts in trimmed level flight with theta0 ~ U(0 deg, 2 deg) (or ``options={"theta0_deg": x}``),
-theta_des = 1 deg by default; terminates when the aircraft leaves the physical envelope
-(``info["diverged"]``), truncates after 5 s (500 steps of 0.01 s).
+Starts in trimmed level flight with theta0 ~ U(0 deg, 2 deg) (or
+``reset(options={"theta0_deg": x})``), theta_des = 1 deg by default; terminates when the
+aircraft leaves the physical envelope (``info["diverged"]``), truncates after
+``episode_seconds`` (5 s = 500 steps of 0.01 s). The env truncates itself, so the ids are
+registered without ``max_episode_steps`` (a TimeLimit wrapper would ignore
+``episode_seconds``).
 
 ### Info
-The true (noise-free) state, theta_des, the applied elevator, the gust and each reward
-term, as floats.
+Floats of the true (noise-free) aircraft after the step: ``theta_rad``, ``q_radps``,
+``u_mps``, ``w_mps``, ``alpha_rad``, ``altitude_m``, ``theta_des_rad``,
+``error_rad`` (= theta - theta_des), ``delta_e_rad`` (applied elevator), ``time_s``; after
+a step also ``gust_w_mps``, ``action_clipped``, ``diverged`` and ``reward_terms``
+(``rate_penalty``, ``bonus``, ``quadratic``, ``alive``: they sum to the reward).
 """
 
 from __future__ import annotations

@@ -58,7 +58,14 @@ from envs.aircraft import ELEVATOR_LIMIT_RAD
 from envs.dynamics import THETA, Q, U, W, Z, make_flight_model, rk4_step, rk4_step_scalar
 from envs.random_streams import NoiseBlocks, make_generators
 from envs.references import Reference, make_reference
-from envs.reward import TERM_NAMES, RewardConfig, compute_reward, get_reward_config
+from envs.reward import (  # the float core of compute_reward: its public path wraps arrays
+    TERM_NAMES,
+    RewardConfig,
+    _reward_core,
+    _where_scalar,
+    compute_reward,
+    get_reward_config,
+)
 from envs.task_config import (
     ACTION_MODES,
     DEFAULT_SENSOR_NOISE,
@@ -157,6 +164,7 @@ class PitchTrackingTask:
         self.step_count = np.zeros(n, dtype=np.int64)
         self.theta_des_rad = np.zeros(n)
         self.reference_params = np.zeros((n, self.reference.n_params))
+        self._theta_des_table: list[float] = []
 
     # ----------------------------------------------------------------- construction
     def _seed_list(self, seed: int | None) -> list[int | None]:
@@ -218,9 +226,18 @@ class PitchTrackingTask:
         self.step_count[ids] = 0
         self.theta_des_rad[ids] = self.reference.value(
             np.zeros(len(ids)), self.reference_params[ids])
+        if self.scalar_path:
+            self._tabulate_reference()
         err, q = measure(self.state[:, THETA], self.state[:, Q], self.theta_des_rad, 0.0,
                          None, None)
         return self._observe(err, q)
+
+    def _tabulate_reference(self) -> None:
+        """theta_des of env 0 at every step of the episode, in one call of the reference
+        (each time a row of the batch), so that the scalar step reads a list."""
+        k = np.arange(self.config.episode_steps + 1)
+        params = np.repeat(self.reference_params[:1], len(k), axis=0)
+        self._theta_des_table = self.reference.value(k * self.dt_s, params).tolist()
 
     # ----------------------------------------------------------------- step
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
@@ -301,8 +318,9 @@ class PitchTrackingTask:
         self.state[0] = new
         k = self.step_count.item() + 1
         self.step_count[0] = k
-        theta_des = self.reference.value(np.array((k * self.dt_s,)),
-                                         self.reference_params).item()
+        table = self._theta_des_table
+        theta_des = table[k] if k < len(table) else self.reference.value(
+            np.array((k * self.dt_s,)), self.reference_params).item()
         self.theta_des_rad[0] = theta_des
         theta, q = new[THETA], new[Q]
         sigma = self.config.sensor_noise
@@ -311,16 +329,16 @@ class PitchTrackingTask:
         limit = self.config.error_integral_limit_rads
         integral = min(max(self.error_integral_rads.item() + m_err * self.dt_s, -limit), limit)
         self.error_integral_rads[0] = integral
-        reward, terms = compute_reward(self.reward_config, theta - theta_des, q, delta_e, prev,
-                                       integral)
+        cfg = self.reward_config
+        reward, rate_term, bonus, quadratic = _reward_core(
+            cfg, theta - theta_des, q, delta_e, prev, integral, _where_scalar)
         self.delta_e_rad[0] = delta_e
         truncated = k >= self.config.episode_steps and not diverged
         info = {"state": new, "theta_des_rad": theta_des, "error_rad": theta - theta_des,
                 "delta_e_rad": delta_e, "gust_w_mps": gust, "action_clipped": clipped,
-                "diverged": diverged}
-        for name, value in terms.items():
-            info[name] = value.item()
-        return (self._observe_single(m_err, m_q, integral, delta_e), reward.item(), diverged,
+                "diverged": diverged, "rate_penalty": float(rate_term), "bonus": float(bonus),
+                "quadratic": float(quadratic), "alive": cfg.alive_bonus}
+        return (self._observe_single(m_err, m_q, integral, delta_e), float(reward), diverged,
                 truncated, info)
 
     # ----------------------------------------------------------------- helpers

@@ -9,8 +9,13 @@ this env too; it then overwrites the entry with the same numbers).
 
 Seeding follows ``DummyVecEnv``: ``seed(s)`` (or ``ChakaPitchVecEnv(..., seed=s)``) gives
 env i the seed ``s + i``, so the trajectories equal those of ``num_envs`` separate
-``ChakaPitch-v0`` envs reset with ``seed=s + i``. ``set_options([{"theta0_deg": x}, ...])``
-fixes the initial pitch angle of the next ``reset()``.
+``ChakaPitch-v0`` envs reset with ``seed=s + i`` and auto-reset without a seed: the same
+random numbers (initial theta, gust, sensor noise) bit for bit, the same dones, and
+observations and rewards equal to rounding (about 1e-13 relative: numpy's vectorised
+sin/cos/atan2 and the single env's ``math`` functions may differ in the last bit; one env,
+``num_envs=1``, takes the single env's path and is bit-identical). Rewards are float32,
+as in ``DummyVecEnv``. ``set_options([{"theta0_deg": x}, ...])`` (or one dict for all
+envs) fixes the initial pitch angle of the next ``reset()`` only; auto-resets draw theta0.
 
 The per-step infos of the single env (true state etc.) are not copied into N dicts: they
 are the arrays of :attr:`last_info`, one row per env.
