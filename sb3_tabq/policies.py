@@ -33,6 +33,8 @@ class TabularQPolicy(BasePolicy):
     :param q_init: initial value of every table entry
     :param faa_window: FAA only: consider cells within this many cells of the observation's
         cell in each dimension (``None``: all cells)
+    :param faa_sigma_scale: FAA only: membership sigma as a fraction of the cell width (the
+        paper's 0.5, "half the cell width"; larger blends more neighbours, smoother output)
     """
 
     q_table: th.Tensor
@@ -47,8 +49,11 @@ class TabularQPolicy(BasePolicy):
         action_grid: ActionGrid | None = None,
         q_init: float = 0.0,
         faa_window: int | None = None,
+        faa_sigma_scale: float = 0.5,
     ) -> None:
         super().__init__(observation_space, action_space)
+        if not (np.isfinite(faa_sigma_scale) and faa_sigma_scale > 0):
+            raise ValueError(f"faa_sigma_scale must be finite and > 0, got {faa_sigma_scale}")
         if indexer is None:
             raise ValueError("TabularQPolicy needs an observation indexer")
         if isinstance(action_space, spaces.Box) and action_grid is None:
@@ -57,6 +62,7 @@ class TabularQPolicy(BasePolicy):
         self.action_grid = action_grid
         self.q_init = float(q_init)
         self.faa_window = faa_window
+        self.faa_sigma_scale = float(faa_sigma_scale)
         self.n_actions = action_grid.n_actions if action_grid is not None else int(action_space.n)
         self._action_start = int(getattr(action_space, "start", 0))
         self.register_buffer(
@@ -86,6 +92,7 @@ class TabularQPolicy(BasePolicy):
             action_grid=self.action_grid,
             q_init=self.q_init,
             faa_window=self.faa_window,
+            faa_sigma_scale=self.faa_sigma_scale,
         )
         return data
 
@@ -176,7 +183,8 @@ class FAAPolicy(TabularQPolicy):
     For a ``Box`` observation the action is the membership-weighted mean of the greedy action
     values of the cells: ``a = sum_c MF_c a*(c) / sum_c MF_c``, with the separable Gaussian
     ``MF_c = prod_d exp(-0.5 ((x_d - centre_cd) / sigma_cd)^2)`` and ``sigma = half the cell
-    width``. Centres and widths come from ``BoxDiscretizer.membership_params`` (outer catch-all
+    width`` (``faa_sigma_scale`` times the width; 0.5 is the paper's). Centres and widths
+    come from ``BoxDiscretizer.membership_params`` (outer catch-all
     cells take their neighbour's width, see there).
 
     Cost: per dimension an ``(N, n_bins_d)`` membership matrix, then contraction with the
@@ -194,7 +202,7 @@ class FAAPolicy(TabularQPolicy):
         super().__init__(*args, **kwargs)
         if isinstance(self.indexer, BoxDiscretizer):
             self._centres, widths = self.indexer.membership_params()
-            self._sigmas = [0.5 * w for w in widths]
+            self._sigmas = [self.faa_sigma_scale * w for w in widths]
         if self.faa_window is not None and self.faa_window < 0:
             raise ValueError(f"faa_window must be >= 0 or None, got {self.faa_window}")
 

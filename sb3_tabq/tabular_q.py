@@ -43,6 +43,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import FloatSchedule, safe_mean
 
 from sb3_tabq.discretize import check_spaces, make_action_grid, make_indexer
+from sb3_tabq.fast_paths import batched_update, learn_one_env, row_greedy, use_row_tables
 from sb3_tabq.persistence import atomic_save
 from sb3_tabq.policies import FAAPolicy, TabularQPolicy
 from sb3_tabq.schedules import check_schedule
@@ -69,6 +70,7 @@ class TabularQ(BaseAlgorithm):
         pseudocode). For a Box action the FAA action is sent to the env and the TD update uses
         the nearest grid level.
     :param faa_window: FAA: only cells within this many cells per dimension (None: all)
+    :param faa_sigma_scale: FAA: membership sigma as a fraction of the cell width (paper: 0.5)
     :param duplicate_update: how envs that hit the same entry in one vectorised step combine:
         ``"compound"`` (default) or ``"mean"`` (see the module docstring)
     :param stats_window_size: episodes averaged for ``rollout/ep_rew_mean``
@@ -100,6 +102,7 @@ class TabularQ(BaseAlgorithm):
         q_init: float = 0.0,
         train_with_faa: bool = False,
         faa_window: int | None = None,
+        faa_sigma_scale: float = 0.5,
         duplicate_update: str = "compound",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -141,6 +144,7 @@ class TabularQ(BaseAlgorithm):
         self.q_init = float(q_init)
         self.train_with_faa = bool(train_with_faa)
         self.faa_window = faa_window
+        self.faa_sigma_scale = float(faa_sigma_scale)
         if duplicate_update not in DUPLICATE_UPDATES:
             raise ValueError(f"unknown duplicate_update {duplicate_update!r}; valid: "
                              f"{DUPLICATE_UPDATES}")
@@ -166,7 +170,8 @@ class TabularQ(BaseAlgorithm):
             self._predict_rng = np.random.default_rng(None if self.seed is None else self.seed + 1)
         self._faa_helper = self.policy if isinstance(self.policy, FAAPolicy) else self.faa_policy()
 
-    def _make_policy(self, policy_class: type[TabularQPolicy]) -> TabularQPolicy:
+    def _make_policy(self, policy_class: type[TabularQPolicy], **overrides: Any) -> TabularQPolicy:
+        """A fresh policy of ``policy_class`` on this model's spaces (``overrides``: its kwargs)."""
         indexer = make_indexer(self.observation_space, self.obs_edges, self.n_bins)
         grid = make_action_grid(self.action_space, self.action_levels, self.n_action_levels)
         return policy_class(
@@ -177,7 +182,7 @@ class TabularQ(BaseAlgorithm):
             action_grid=grid,
             q_init=self.q_init,
             faa_window=self.faa_window,
-            **self.policy_kwargs,
+            **{"faa_sigma_scale": self.faa_sigma_scale, **self.policy_kwargs, **overrides},
         )
 
     def set_random_seed(self, seed: int | None = None) -> None:
@@ -192,7 +197,7 @@ class TabularQ(BaseAlgorithm):
         self._predict_rng = np.random.default_rng(seed + 1)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_faa_helper", "_counts"]
+        return [*super()._excluded_save_params(), "_faa_helper", "_counts", "_action_table"]
 
     # --- policies --------------------------------------------------------------------------
     def _policy_class_of(self, policy: str | type[TabularQPolicy]) -> type[TabularQPolicy]:
@@ -209,9 +214,14 @@ class TabularQ(BaseAlgorithm):
         self.policy = new
         self._faa_helper = new if isinstance(new, FAAPolicy) else self.faa_policy()
 
-    def faa_policy(self) -> FAAPolicy:
-        """An ``FAAPolicy`` that shares this model's Q-table (no copy; later training shows)."""
-        helper = self._make_policy(FAAPolicy)
+    def faa_policy(self, sigma_scale: float | None = None) -> FAAPolicy:
+        """An ``FAAPolicy`` that shares this model's Q-table (no copy; later training shows).
+
+        :param sigma_scale: membership width for this policy (``None``: the model's
+            ``faa_sigma_scale``)
+        """
+        scale = self.faa_sigma_scale if sigma_scale is None else float(sigma_scale)
+        helper = self._make_policy(FAAPolicy, faa_sigma_scale=scale)
         helper.q_table = self.policy.q_table
         helper.visited = self.policy.visited
         helper.bind_numpy()
@@ -224,12 +234,14 @@ class TabularQ(BaseAlgorithm):
 
     # --- acting --------------------------------------------------------------------------------
     def _explore(
-        self, obs: np.ndarray, cells: np.ndarray, eps: float
+        self, obs: np.ndarray, cells: np.ndarray, eps: float, greedy: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Epsilon-greedy over a batch: ``(env actions, action indices)``.
 
         One uniform draw per env decides both: ``u < eps`` explores, and then ``u / eps`` is
         itself uniform on [0, 1), which picks the random action.
+
+        :param greedy: the greedy action of every table row, if already computed
         """
         pol = self.policy
         k = pol.n_actions
@@ -244,11 +256,11 @@ class TabularQ(BaseAlgorithm):
                 acts = acts.copy()
                 acts[explore] = pol.index_to_action(r)
             return acts, idx
-        idx = pol.q_np[cells].argmax(axis=1)
+        idx = pol.q_np[cells].argmax(axis=1) if greedy is None else greedy.take(cells)
         if eps > 0.0:
             rand = np.minimum((u * (k / eps)).astype(np.int64), k - 1)
             idx = np.where(explore, rand, idx)
-        return pol.index_to_action(idx), idx
+        return self._action_table[idx], idx
 
     def predict(
         self,
@@ -279,35 +291,37 @@ class TabularQ(BaseAlgorithm):
 
     # --- training ----------------------------------------------------------------------------
     def _bootstrap_values(
-        self, next_cells: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]
+        self,
+        next_cells: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+        row_max: np.ndarray | None = None,
     ) -> np.ndarray:
-        """``max_a Q(s', a)``, with terminal envs 0 and truncated ones from terminal_observation."""
+        """``max_a Q(s', a)``, with terminal envs 0 and truncated ones from terminal_observation.
+
+        :param row_max: ``max_a Q`` of every table row, if already computed
+        """
         q = self.policy.q_np
-        next_v = q[next_cells].max(axis=1)
+        next_v = q[next_cells].max(axis=1) if row_max is None else row_max.take(next_cells)
         if dones.any():
             done_idx = np.flatnonzero(dones)
             trunc = [i for i in done_idx if infos[i].get("TimeLimit.truncated", False)]
             next_v[done_idx] = 0.0
             if trunc:
                 term_obs = np.stack([infos[i]["terminal_observation"] for i in trunc])
-                next_v[trunc] = q[self.policy.indexer.index(term_obs)].max(axis=1)
+                term_cells = self.policy.indexer.index(term_obs)
+                next_v[trunc] = (
+                    q[term_cells].max(axis=1) if row_max is None else row_max.take(term_cells)
+                )
             self._episode_num += len(done_idx)
             self._update_info_buffer([infos[i] for i in done_idx], dones[done_idx])
         return next_v
 
     def _update(self, flat: np.ndarray, td: np.ndarray, lr: float) -> None:
         """One update of the mean TD error per distinct flat index (see the module docstring)."""
-        q_flat = self.policy.q_np.reshape(-1)
-        if len(flat) == 1:
-            q_flat[flat] += lr * td
-        else:
-            counts = self._counts
-            np.add.at(counts, flat, 1)
-            n = counts[flat]
-            rate = lr if self.duplicate_update == "mean" else 1.0 - (1.0 - lr) ** n
-            np.add.at(q_flat, flat, rate * td / n)
-            counts[flat] = 0
-        self.policy.visited_np[flat] = True
+        pol = self.policy
+        compound = self.duplicate_update == "compound"
+        batched_update(pol.q_np.reshape(-1), pol.visited_np, flat, td, lr, compound, self._counts)
         self._td_abs_sum += float(np.abs(td).sum())
         self._td_count += len(td)
 
@@ -338,10 +352,26 @@ class TabularQ(BaseAlgorithm):
         self._counts = np.zeros(self.policy.q_np.size, dtype=np.int64)
         callback.on_training_start(locals(), globals())
         callback.on_rollout_start()
+        if self.env.num_envs == 1 and not self.train_with_faa:
+            learn_one_env(self, total_timesteps, callback, log_interval)
+        else:
+            self._learn_batched(total_timesteps, callback, log_interval)
+        callback.on_rollout_end()
+        callback.on_training_end()
+        return self
+
+    def _learn_batched(
+        self, total_timesteps: int, callback: MaybeCallback, log_interval: int | None
+    ) -> None:
+        """The vectorised training loop (any ``n_envs``; see the module docstring)."""
         env, n_envs, gamma = self.env, self.env.num_envs, self.gamma
-        k = self.policy.n_actions
-        index = self.policy.indexer.index
-        q_flat = self.policy.q_np.reshape(-1)
+        pol = self.policy
+        k = pol.n_actions
+        index = pol.indexer.index
+        q, q_flat = pol.q_np, pol.q_np.reshape(-1)
+        self._action_table = pol.index_to_action(np.arange(k))
+        rows = np.arange(pol.indexer.n_cells) * k if use_row_tables(len(q), n_envs) else None
+        greedy = row_max = None
         obs = self._last_obs
         cells = index(obs)
         while self.num_timesteps < total_timesteps:
@@ -349,12 +379,14 @@ class TabularQ(BaseAlgorithm):
             self._current_progress_remaining = progress
             eps = self.exploration_rate = self.exploration_schedule(progress)
             lr = self.lr_schedule(progress)
-            actions, a_idx = self._explore(obs, cells, eps)
+            if rows is not None:  # all from the table as it is before this step's update
+                greedy, row_max = row_greedy(q, rows)
+            actions, a_idx = self._explore(obs, cells, eps, greedy)
             new_obs, rewards, dones, infos = env.step(actions)
             next_cells = index(new_obs)
-            target = rewards + gamma * self._bootstrap_values(next_cells, dones, infos)
+            target = rewards + gamma * self._bootstrap_values(next_cells, dones, infos, row_max)
             flat = cells * k + a_idx
-            self._update(flat, target - q_flat[flat], lr)
+            self._update(flat, target - q_flat.take(flat), lr)
             self._n_updates += 1
             obs, cells = new_obs, next_cells
             self._last_obs, self._last_episode_starts = new_obs, dones
@@ -365,9 +397,6 @@ class TabularQ(BaseAlgorithm):
             if log_interval and self._episode_num >= self._next_log_episode:
                 self.dump_logs()
                 self._next_log_episode = (self._episode_num // log_interval + 1) * log_interval
-        callback.on_rollout_end()
-        callback.on_training_end()
-        return self
 
     def dump_logs(self) -> None:
         """Record and write the rollout, train and time statistics (SB3 logger keys)."""

@@ -103,9 +103,35 @@ def test_greedy_trained_model_evaluates_with_faa(tmp_path):
 
 def test_train_with_faa_sends_continuous_actions():
     env = PointEnv(1)
-    model = TabularQ(env=env, n_bins=6, n_action_levels=5, train_with_faa=True, epsilon=0.0)
+    model = TabularQ(env=env, n_bins=6, n_action_levels=5, train_with_faa=True, epsilon=0.0,
+                     seed=0)  # unseeded, the last obs could land where all neighbours agree
     model.q_table[:] = np.random.default_rng(0).normal(size=model.q_table.shape)
     model.learn(30)
     levels = model.policy.action_grid.levels[:, 0]
     assert np.min(np.abs(levels - env.last_action[0])) > 1e-6  # a blend, not a grid level
     assert model.policy.visited_np.any()
+
+
+def test_sigma_scale_widens_the_blend():
+    # two cells, greedy levels -0.25 and +0.25; at the centre x = -0.5 the other cell's
+    # membership is exp(-0.5 (1 / (k w))^2) for sigma = k * width, width 1
+    model = TabularQ(env=PointEnv(1), n_bins=2, n_action_levels=3)
+    model.q_table[:] = [[1, 0, 0], [0, 0, 1]]
+    x = np.array([-0.5])
+    for k in (0.5, 1.0, 2.0):
+        m = np.exp(-0.5 * (1.0 / k) ** 2)
+        expected = (-0.25 + 0.25 * m) / (1 + m)
+        assert model.faa_policy(sigma_scale=k).predict(x)[0][0] == pytest.approx(expected, rel=1e-6)
+    # the model's own setting is the default, and the paper's 0.5 is the default of that
+    assert model.faa_policy().predict(x)[0][0] == pytest.approx(
+        model.faa_policy(sigma_scale=0.5).predict(x)[0][0])
+    wide = TabularQ(env=PointEnv(1), n_bins=2, n_action_levels=3, faa_sigma_scale=2.0)
+    wide.q_table[:] = model.q_table
+    assert wide.faa_policy().predict(x)[0][0] == pytest.approx(
+        model.faa_policy(sigma_scale=2.0).predict(x)[0][0])
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
+def test_bad_sigma_scale_rejected(bad):
+    with pytest.raises(ValueError, match="faa_sigma_scale"):
+        TabularQ(env=PointEnv(1), n_bins=2, faa_sigma_scale=bad)
