@@ -324,9 +324,19 @@ def greedy_controller(label: str, run: TrainingRun) -> Controller:
     return Controller(label, run.model, controller_overrides(run.task_kwargs))
 
 
-def faa_controller(label: str, run: TrainingRun) -> Controller:
-    """The fuzzy-action-assignment policy on a trained model's table (Eqs. 15-16)."""
-    return Controller(label, run.model.faa_policy(), controller_overrides(run.task_kwargs))
+def faa_controller(label: str, run: TrainingRun, sigma_scale: float = 1.0) -> Controller:
+    """The fuzzy-action-assignment policy on a trained model's table (Eqs. 15-16).
+
+    :param sigma_scale: widen the memberships (``tuning.faa``); 1 is the paper's sigma.
+    """
+    if sigma_scale == 1.0:
+        policy = run.model.faa_policy()
+    else:
+        import importlib
+
+        tuning_faa = importlib.import_module("tuning.faa")
+        policy = tuning_faa.faa_controller(run.model, {"sigma_scale": sigma_scale})
+    return Controller(label, policy, controller_overrides(run.task_kwargs))
 
 
 def trim_delta_e_rad(phase: str) -> float:

@@ -43,7 +43,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks import common  # noqa: E402
+from benchmarks import faa_diagnostics as diag  # noqa: E402
 from benchmarks import paper_claims as claims  # noqa: E402
+from benchmarks import reproduction_report as report  # noqa: E402
 from benchmarks.formulations import Formulation, get_formulation  # noqa: E402
 
 #: Extra step set for Figs. 3 and 6: one aircraft from theta0 = 0 deg to theta_des = 1 deg.
@@ -102,33 +104,39 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--quick",
         action="store_true",
-        help="reduced evaluation sets (2 initial conditions, at most 5 s): smoke tests",
+        help="reduced evaluation sets (2 initial conditions, at most 2 s): smoke tests",
     )
     p.add_argument("--out-dir", type=Path, default=common.RESULTS_DIR)
     return p.parse_args(argv)
 
 
-def load_params_formulation(path: str) -> tuple[str, Formulation]:
-    """A formulation from a tuning result file (``tuning.params.load_params``).
+#: FAA settings of formulations loaded with ``--params`` (``{"sigma_scale": ...}``), by name.
+FAA_SETTINGS: dict[str, dict[str, Any]] = {}
 
-    Accepts a ``Formulation``, an object with ``task_kwargs`` / ``tabularq_kwargs``
-    attributes, or a mapping with those keys (``episodes`` optional: 20,000).
+
+def load_params_formulation(path: str) -> tuple[str, Formulation]:
+    """A formulation from a tuning parameter file (``tuning.params``), named ``params:<stem>``.
+
+    The episode budget is the file's ``training.total_timesteps`` over the episode length
+    (20,000 when absent); its FAA settings go to :data:`FAA_SETTINGS`.
     """
-    load_params = importlib.import_module("tuning.params").load_params
-    p = load_params(path)
-    if isinstance(p, Formulation):
-        f = p
-    else:
-        get = p.get if isinstance(p, dict) else lambda k, d=None: getattr(p, k, d)
-        if get("task_kwargs") is None or get("tabularq_kwargs") is None:
-            raise ValueError(f"{path}: load_params gave no task_kwargs/tabularq_kwargs")
-        f = Formulation(
-            dict(get("task_kwargs")),
-            dict(get("tabularq_kwargs")),
-            int(get("episodes", 20_000) or 20_000),
-        )
+    import envs
+
+    params = importlib.import_module("tuning.params")
+    task_kwargs, tabq_kwargs = params.load_params(path)
+    doc = params.load_param_file(path) if hasattr(params, "load_param_file") else {}
+    steps = envs.make_task_config(**task_kwargs).episode_steps
+    total = (doc.get("training") or {}).get("total_timesteps")
+    episodes = max(1, int(total) // steps) if total else 20_000
     name = f"params:{Path(path).stem}"
-    return name, f._replace(label=f.label or Path(path).stem)
+    FAA_SETTINGS[name] = dict(doc.get("faa") or {})
+    return name, Formulation(
+        dict(task_kwargs),
+        dict(tabq_kwargs),
+        episodes,
+        Path(path).stem,
+        f"tuned parameters from {path}",
+    )
 
 
 def sac_controller() -> common.Controller | None:
@@ -141,10 +149,7 @@ def sac_controller() -> common.Controller | None:
         return None
     if got is None:
         return None
-    overrides: dict[str, Any] = {}
-    if isinstance(got, tuple):
-        got, overrides = got
-    overrides = dict(overrides or getattr(got, "task_overrides", {}) or {})
+    overrides = dict(getattr(mod, "EVAL_TASK_OVERRIDES", None) or {})
     return common.Controller("SAC", got, common.controller_overrides(overrides))
 
 
@@ -177,7 +182,8 @@ def table_controllers(
     for name, run in runs.items():
         label = PAPER_LABELS.get(name) or forms[name].label or name
         out.append(common.greedy_controller(label + suffix, run))
-        out.append(common.faa_controller(f"{label}+FAA{suffix}", run))
+        sigma_scale = float(FAA_SETTINGS.get(name, {}).get("sigma_scale", 1.0))
+        out.append(common.faa_controller(f"{label}+FAA{suffix}", run, sigma_scale))
     return out
 
 
@@ -187,7 +193,7 @@ def evaluation_sets(quick: bool) -> list[Any]:
     from envs.evaluation import EVALUATION_SETS
 
     names = list(EVALUATION_SETS)
-    sets = common.reduced_sets(names, 2, 5.0) if quick else common.reduced_sets(names, None, None)
+    sets = common.reduced_sets(names, 2, 2.0) if quick else common.reduced_sets(names, None, None)
     step = replace(
         EVALUATION_SETS["nominal"],
         name=STEP_SET_NAME,
@@ -296,14 +302,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "figures": figures,
     }
     data["claims"] = claims.check_claims(data)
-    data["faa_diagnostics"] = claims.faa_diagnostics(runs, trajs)
-    data["notes"] = claims.notes(data)
+    data["faa_diagnostics"] = diag.faa_diagnostics(runs, trajs)
+    data["notes"] = diag.notes(data)
     data["total_wall_time_s"] = round(time.perf_counter() - t_start, 2)
     data["machine_load_end"] = common.machine_load()
     data = common.jsonable(data)
     common.write_json(args.out_dir / "reproduction.json", data)
     md = args.out_dir / "reproduction.md"
-    md.write_text(claims.render_markdown(data) + "\n")
+    md.write_text(report.render_markdown(data) + "\n")
     print(md)
     return data
 
@@ -321,7 +327,7 @@ def write_figures(args, runs, forms, trajs, labels) -> dict[str, str]:
         out / FIGURES["step"],
         "Step to theta_des = 1 deg from theta0 = 0 deg (Figs. 3 and 6)",
     )
-    tracking_labels = [lab for lab in labels if lab not in ("no control",)]
+    tracking_labels = [lab for lab in labels if "POMDP" not in lab and lab != "no control"]
     plot_sets(
         trajs,
         tracking_labels,
@@ -336,7 +342,7 @@ def write_figures(args, runs, forms, trajs, labels) -> dict[str, str]:
         out / FIGURES["tracking_disturbed"],
         "Variable theta tracking, turbulence + 10 % sensor noise (Figs. 7b, 8b)",
     )
-    takeoff_labels = [lab for lab in trajs if "takeoff" in trajs[lab]]
+    takeoff_labels = [lab for lab in trajs if "takeoff" in trajs[lab] and "POMDP" not in lab]
     plot_sets(
         trajs,
         takeoff_labels,

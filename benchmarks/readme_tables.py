@@ -1,0 +1,113 @@
+"""Regenerate the README's generated tables from ``benchmarks/results/*.json``.
+
+A generated block is everything between ``<!-- BEGIN name -->`` and ``<!-- END name -->``
+(each on its own line). For each block whose ``name`` is in :data:`TABLES`, the block is
+replaced by the table that ``TABLES[name]`` renders from its JSON file, so no number in
+the README is typed by hand. Blocks with other names are left as they are (a warning
+names them); a block whose JSON file is missing is left too, with a warning.
+
+Usage::
+
+    python benchmarks/readme_tables.py                     # rewrite README.md in place
+    python benchmarks/readme_tables.py docs/reproduction_readme.md
+    python benchmarks/readme_tables.py --check             # exit 1 if a block is stale
+    python benchmarks/readme_tables.py --list              # the block names it knows
+
+Add a table with :func:`register_table` (or an entry in :data:`TABLES`): a JSON file name
+under the results folder and a function ``data -> markdown``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks import common  # noqa: E402
+from benchmarks import reproduction_report as report  # noqa: E402
+
+Renderer = Callable[[Mapping[str, Any]], str]
+
+#: block name -> (JSON file name in the results folder, renderer)
+TABLES: dict[str, tuple[str, Renderer]] = {
+    name: ("reproduction.json", fn) for name, fn in report.RENDERERS.items()
+}
+
+_BLOCK = re.compile(
+    r"(?P<begin>^[ \t]*<!-- BEGIN (?P<name>[\w.:-]+) -->[ \t]*\n)(?P<body>.*?)"
+    r"(?P<end>^[ \t]*<!-- END (?P=name) -->[ \t]*$)",
+    re.DOTALL | re.MULTILINE,
+)
+
+
+def register_table(name: str, json_name: str, renderer: Renderer) -> None:
+    """Make ``<!-- BEGIN name -->`` blocks render ``renderer(load(json_name))``."""
+    TABLES[name] = (json_name, renderer)
+
+
+def render_blocks(
+    text: str, results_dir: Path, warn: Callable[[str], None] = print
+) -> tuple[str, list[str]]:
+    """Replace every known block of ``text``.
+
+    :param text: the markdown document.
+    :param results_dir: folder of the JSON files.
+    :param warn: receives one line per block left unchanged.
+    :return: ``(new text, names of the blocks rendered)``.
+    """
+    cache: dict[str, Mapping[str, Any] | None] = {}
+    rendered: list[str] = []
+
+    def load(json_name: str) -> Mapping[str, Any] | None:
+        if json_name not in cache:
+            path = results_dir / json_name
+            cache[json_name] = common.load_json(path) if path.exists() else None
+        return cache[json_name]
+
+    def substitute(m: re.Match[str]) -> str:
+        name = m["name"]
+        if name not in TABLES:
+            warn(f"unknown block {name!r} left as is (known: {sorted(TABLES)})")
+            return m.group(0)
+        json_name, renderer = TABLES[name]
+        data = load(json_name)
+        if data is None:
+            warn(f"block {name!r}: {results_dir / json_name} missing, left as is")
+            return m.group(0)
+        rendered.append(name)
+        body = renderer(data).strip("\n")
+        return f"{m['begin']}{body}\n{m['end']}"
+
+    return _BLOCK.sub(substitute, text), rendered
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description="Regenerate README tables from results JSON.")
+    p.add_argument("files", nargs="*", type=Path, default=[common.REPO_ROOT / "README.md"])
+    p.add_argument("--results-dir", type=Path, default=common.RESULTS_DIR)
+    p.add_argument("--check", action="store_true", help="do not write; exit 1 if stale")
+    p.add_argument("--list", action="store_true", help="print the known block names")
+    args = p.parse_args(argv)
+    if args.list:
+        print("\n".join(sorted(TABLES)))
+        return 0
+    stale = False
+    for path in args.files:
+        old = path.read_text()
+        new, names = render_blocks(old, args.results_dir, warn=lambda s, p=path: print(f"{p}: {s}"))
+        if new != old:
+            stale = True
+            if not args.check:
+                path.write_text(new)
+        state = "stale" if new != old and args.check else "updated" if new != old else "current"
+        print(f"{path}: {state} ({', '.join(names) or 'no known blocks'})")
+    return 1 if args.check and stale else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,134 @@
+"""Markdown tables of a reproduction (``benchmarks/results/reproduction.json``).
+
+Used by ``benchmarks/reproduce_paper.py`` (``reproduction.md``) and by
+``benchmarks/readme_tables.py`` (the README's generated blocks), so that every number in
+the README comes from the JSON.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from benchmarks import common
+from benchmarks.common import fmt, markdown_table
+from benchmarks.paper_claims import metric_mean, n_terminated
+
+NOMINAL_COLUMNS = (
+    ("rise_time_s", "rise (s)"),
+    ("overshoot_pct", "overshoot (%)"),
+    ("settling_time_s", "settling (s)"),
+    ("steady_state_error_deg", "ss error (deg)"),
+    ("iae_deg_s", "IAE (deg s)"),
+    ("itae_deg_s2", "ITAE (deg s^2)"),
+    ("control_effort_rad", "effort (rad)"),
+    ("reversals_per_s", "reversals (1/s)"),
+    ("episode_reward", "reward"),
+)
+
+
+def render_training(data: Mapping[str, Any]) -> str:
+    rows = []
+    for name, t in data["training"].items():
+        cur = data["reward_curves"].get(name, {})
+        rows.append(
+            [
+                name,
+                t["episodes"],
+                f"{t['n_envs']} x {t['rounds']}",
+                t["env_steps"],
+                t["wall_time_s"],
+                t["env_steps_per_s"],
+                cur.get("first_positive_episode"),
+                cur.get("mean_first_10pct"),
+                cur.get("mean_last_10pct"),
+            ]
+        )
+    header = [
+        "formulation",
+        "episodes",
+        "envs x rounds",
+        "env steps",
+        "wall (s)",
+        "steps/s",
+        f"first positive mean ({data['budget']['window']} ep.)",
+        "mean return, first 10 %",
+        "last 10 %",
+    ]
+    load = next(iter(data["training"].values()), {}).get("load_before", {}).get("loadavg")
+    return markdown_table(header, rows) + f"\n\nLoad average before training: {fmt(load)}."
+
+
+def render_nominal(data: Mapping[str, Any], set_name: str = "nominal") -> str:
+    rows = [
+        [
+            lab,
+            *(metric_mean(data, lab, set_name, m) for m, _ in NOMINAL_COLUMNS),
+            n_terminated(data, lab, set_name),
+        ]
+        for lab in data["controllers"]
+    ]
+    header = ["controller", *(h for _, h in NOMINAL_COLUMNS), "terminated"]
+    return markdown_table(header, rows)
+
+
+def render_sets(data: Mapping[str, Any], metric: str = "itae_deg_s2") -> str:
+    sets = [s for s in data["evaluation_sets"] if s != "step_theta0_0"]
+    rows = [
+        [lab, *(metric_mean(data, lab, s, metric) for s in sets)] for lab in data["controllers"]
+    ]
+    return f"Mean {metric} per evaluation set:\n\n" + markdown_table(["controller", *sets], rows)
+
+
+def render_takeoff(data: Mapping[str, Any]) -> str:
+    cols = ("itae_deg_s2", "steady_state_error_deg", "reversals_per_s")
+    rows = [
+        [lab, "cruise", *(metric_mean(data, lab, "takeoff", m) for m in cols)]
+        for lab in data["controllers"]
+    ]
+    tt = (data.get("takeoff") or {}).get("takeoff_trained") or {}
+    for lab, res in tt.get("metrics", {}).items():
+        rows.append([lab, "takeoff", *(common.mean_metric(res, "takeoff", m) for m in cols)])
+    return markdown_table(["controller", "trained on", *cols], rows)
+
+
+def render_claims(data: Mapping[str, Any]) -> str:
+    mark = {True: "yes", False: "**no**", None: "n/a"}
+    rows = [[c["claim"], mark[c["holds"]], c["evidence"]] for c in data["claims"]]
+    held = sum(c["holds"] is True for c in data["claims"])
+    checked = sum(c["holds"] is not None for c in data["claims"])
+    return f"{held} of {checked} checked claims hold.\n\n" + markdown_table(
+        ["paper's claim", "holds", "evidence"], rows
+    )
+
+
+def render_notes(data: Mapping[str, Any]) -> str:
+    return "\n".join(f"- {n}" for n in data.get("notes", []))
+
+
+RENDERERS: dict[str, Callable[[Mapping[str, Any]], str]] = {
+    "reproduction-training": render_training,
+    "reproduction-nominal": render_nominal,
+    "reproduction-sets": render_sets,
+    "reproduction-takeoff": render_takeoff,
+    "reproduction-claims": render_claims,
+    "reproduction-notes": render_notes,
+}
+
+
+def render_markdown(data: Mapping[str, Any]) -> str:
+    """All tables of a reproduction, in reading order."""
+    parts = [
+        f"Command: `{data['command']}`",
+        "### Training\n\n" + render_training(data),
+        "### Step to theta_des = 1 deg, nominal set (means over initial conditions)\n\n"
+        + render_nominal(data),
+        "### Every evaluation set\n\n" + render_sets(data),
+        "### Take-off derivatives\n\n" + render_takeoff(data),
+        "### The paper's claims\n\n" + render_claims(data),
+        "### Why FAA does (not) settle\n\n" + render_notes(data),
+    ]
+    return "\n\n".join(parts)
+
+
+RENDERERS["reproduction"] = render_markdown

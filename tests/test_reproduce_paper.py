@@ -1,0 +1,205 @@
+"""benchmarks/reproduce_paper.py end to end on a tiny budget, and its helpers.
+
+The smoke run trains both paper formulations for 40 episodes on 8 envs (cruise and
+take-off), evaluates every controller on the reduced evaluation sets and checks the JSON
+schema and the figures. The helper tests use hand-derived numbers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks import common, faa_diagnostics, paper_claims, readme_tables  # noqa: E402
+from benchmarks import reproduce_paper as rp  # noqa: E402
+from benchmarks.formulations import (  # noqa: E402
+    FORMULATIONS,
+    Formulation,
+    get_formulation,
+    register_formulation,
+)
+
+#: SPEC section 3: every metric each controller gets on each set.
+SPEC_METRICS = (
+    "rise_time_s",
+    "overshoot_pct",
+    "settling_time_s",
+    "steady_state_error_deg",
+    "iae_deg_s",
+    "itae_deg_s2",
+    "control_effort_rad",
+    "reversals_per_s",
+    "episode_reward",
+)
+CONTROLLERS = ("MDP", "MDP+FAA", "POMDP", "POMDP+FAA", "PID", "no control")
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro")
+    argv = ["--episodes", "40", "--n-envs", "8", "--quick", "--out-dir", str(out)]
+    returned = rp.main(argv)
+    return out, returned
+
+
+def test_smoke_json_schema(smoke):
+    out, returned = smoke
+    data = json.loads((out / "reproduction.json").read_text())
+    assert data == returned
+    for name in ("paper_mdp", "paper_pomdp"):
+        t = data["training"][name]
+        # 40 episodes on 8 envs: 5 rounds of 500 steps each, exactly.
+        assert (t["episodes"], t["n_envs"], t["rounds"]) == (40, 8, 5)
+        assert t["env_steps"] == 40 * 500
+        assert t["episodes_finished"] == 40
+        assert t["wall_time_s"] > 0 and t["seed"] == 0
+        assert data["reward_curves"][name]["episodes"] == 40
+    assert set(CONTROLLERS) <= set(data["controllers"])
+    sets = data["evaluation_sets"]
+    assert {"nominal", "turbulence_noise", "takeoff", "tracking", "tracking_disturbed"} <= set(sets)
+    for label in data["controllers"]:
+        for s in sets:
+            agg = data["metrics"][label][s]["aggregate"]
+            assert set(SPEC_METRICS) <= set(agg), (label, s)
+            assert data["metrics"][label][s]["n_envs"] >= 1
+    # Trimmed flight never moves the elevator.
+    assert data["metrics"]["no control"]["nominal"]["aggregate"]["control_effort_rad"]["max"] == 0
+    tt = data["takeoff"]["takeoff_trained"]
+    assert set(tt["training"]) == {"paper_mdp", "paper_pomdp"}
+    assert tt["training"]["paper_mdp"]["task_kwargs"]["phase"] == "takeoff"
+    assert "takeoff" in tt["metrics"]["MDP+FAA (takeoff-trained)"]
+    ids = {c["id"] for c in data["claims"]}
+    assert {"faa_beats_pid_itae", "pomdp_never_positive", "mdp_first_positive"} <= ids
+    assert all(c["holds"] in (True, False, None) for c in data["claims"])
+    assert data["faa_diagnostics"]["table_cells"] == 28 * 7
+    assert data["notes"] and "load_before" in data["training"]["paper_mdp"]
+
+
+def test_smoke_figures_and_markdown(smoke):
+    out, data = smoke
+    for fname in data["figures"].values():
+        path = out / fname
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", fname
+    md = (out / "reproduction.md").read_text()
+    assert "| MDP+FAA |" in md and "checked claims hold" in md
+    assert any((out / "tb").iterdir())  # TensorBoard runs were written
+
+
+def test_readme_blocks_render_from_json(smoke, tmp_path):
+    out, data = smoke
+    readme = tmp_path / "README.md"
+    readme.write_text(
+        "intro\n<!-- BEGIN reproduction-claims -->\nSTALE-TEXT\n<!-- END reproduction-claims -->\n"
+        "<!-- BEGIN someone-else -->\nkeep\n<!-- END someone-else -->\n"
+    )
+    assert readme_tables.main([str(readme), "--results-dir", str(out), "--check"]) == 1
+    assert readme_tables.main([str(readme), "--results-dir", str(out)]) == 0
+    text = readme.read_text()
+    assert "STALE-TEXT" not in text and "keep" in text and "checked claims hold" in text
+    assert data["claims"][0]["claim"] in text
+    # Idempotent: a second pass finds nothing stale.
+    assert readme_tables.main([str(readme), "--results-dir", str(out), "--check"]) == 0
+
+
+def test_episode_plan_is_exact():
+    p = common.episode_plan(20_000, 200, 500)
+    assert (p["n_envs"], p["rounds"], p["total_timesteps"]) == (200, 100, 10_000_000)
+    p = common.episode_plan(20_000, 4096, 500)  # largest divisor of 20,000 below 4096
+    assert (p["n_envs"], p["rounds"], p["n_envs_requested"]) == (4000, 5, 4096)
+    assert common.episode_plan(7, 4, 500)["n_envs"] == 1  # 7 is prime
+    with pytest.raises(ValueError, match="episodes"):
+        common.episode_plan(0, 4, 500)
+
+
+def test_first_positive_episode_trailing_mean():
+    r = np.array([-1.0, -1.0, -1.0, -1.0, 5.0, -1.0])
+    # window 4: means at episodes 4, 5, 6 are -1, 0.5, 0.5 -> first positive at 5
+    assert common.first_positive_episode(r, 4) == 5
+    assert common.first_positive_episode(-np.ones(10), 4) is None
+    assert common.first_positive_episode(np.ones(3), 4) is None  # fewer than a window
+    np.testing.assert_allclose(common.moving_mean(np.arange(5.0), 2), [0.5, 1.5, 2.5, 3.5])
+
+
+def test_episode_callback_keeps_episode_order():
+    cb = common.EpisodeReturnCallback()
+    for dones, rets in (([False, True], [None, 2.0]), ([True, True], [3.0, 4.0])):
+        infos = [{} if r is None else {"episode": {"r": r, "l": 500}} for r in rets]
+        cb.locals = {"infos": infos, "dones": np.array(dones)}
+        cb._on_step()
+    assert cb.returns == [2.0, 3.0, 4.0] and cb.lengths == [500, 500, 500]
+
+
+def test_write_json_converts_and_is_readable(tmp_path, capsys):
+    path = common.write_json(
+        tmp_path / "x.json", {"a": np.arange(3), "b": float("nan"), "c": (np.float32(1.5),)}
+    )
+    assert str(path) in capsys.readouterr().out
+    assert json.loads(path.read_text()) == {"a": [0, 1, 2], "b": None, "c": [1.5]}
+    assert path.stat().st_mode & 0o044 == 0o044
+    assert not list(tmp_path.glob(".*tmp"))
+
+
+def _data(itae_faa, itae_pid):
+    agg = lambda v: {"nominal": {"aggregate": {"itae_deg_s2": {"mean": v}}}}  # noqa: E731
+    return {"metrics": {"MDP+FAA": agg(itae_faa), "PID": agg(itae_pid)}, "reward_curves": {}}
+
+
+def test_claims_follow_the_numbers():
+    def faa_vs_pid(data):
+        return next(c for c in paper_claims.check_claims(data) if c["id"] == "faa_beats_pid_itae")
+
+    assert faa_vs_pid(_data(1.0, 2.0))["holds"] is True
+    assert faa_vs_pid(_data(3.0, 2.0))["holds"] is False
+    assert faa_vs_pid({"metrics": {}, "reward_curves": {}})["holds"] is None
+    curves = {
+        "paper_pomdp": paper_claims.curve_summary(np.array([-5.0, -1.0, 2.0]), 2),
+        "paper_mdp": paper_claims.curve_summary(-np.ones(3), 2),
+    }
+    c = {x["id"]: x for x in paper_claims.check_claims({"metrics": {}, "reward_curves": curves})}
+    assert c["pomdp_never_positive"]["holds"] is False  # episode 3 earned 2.0
+    assert "first positive episode 3" in c["pomdp_never_positive"]["evidence"]
+
+
+def test_faa_rest_error_of_a_linear_law():
+    class Linear:  # dE = trim + 2 (e - 0.003): rests at e = 0.003 rad
+        def predict(self, obs):
+            return -0.02 + 2.0 * (obs[:, :1] - 0.003), None
+
+    roots = faa_diagnostics.faa_equilibrium_errors_rad(Linear(), -0.02)
+    assert len(roots) == 1 and math.isclose(roots[0], 0.003, abs_tol=1e-6)
+
+
+def test_formulation_registry_and_params(monkeypatch):
+    f = get_formulation("paper_mdp")
+    assert f.task_kwargs["observation"] == "mdp" and f.episodes == 20_000
+    kw = common.resolve_tabularq_kwargs({**f.tabularq_kwargs, "gamma": 0.9})
+    assert kw["gamma"] == 0.9 and len(kw["obs_edges"]) == 2
+    with pytest.raises(ValueError, match="registered"):
+        get_formulation("nope")
+    with pytest.raises(ValueError, match="already"):
+        register_formulation("paper_mdp", f)
+    fake = types.ModuleType("tuning.params")
+    doc = {
+        "task_kwargs": {"observation": "mdp"},
+        "tabularq_kwargs": {"gamma": 0.95},
+        "training": {"total_timesteps": 150_000, "n_envs": 100},
+        "faa": {"sigma_scale": 2.0},
+    }
+    fake.load_params = lambda path: (doc["task_kwargs"], doc["tabularq_kwargs"])
+    fake.load_param_file = lambda path: doc
+    monkeypatch.setitem(sys.modules, "tuning.params", fake)
+    name, g = rp.load_params_formulation("tuning/best.json")
+    # 150,000 steps of 500-step (5 s at 0.01 s) episodes: 300 episodes
+    assert name == "params:best" and g.episodes == 300 and g.label == "best"
+    assert g.tabularq_kwargs == {"gamma": 0.95}
+    assert rp.FAA_SETTINGS[name] == {"sigma_scale": 2.0}
+    assert "params:best" not in FORMULATIONS  # loading does not register
+    assert isinstance(g, Formulation)
