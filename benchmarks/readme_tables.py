@@ -35,7 +35,8 @@ Renderer = Callable[[Mapping[str, Any]], str]
 
 #: block name -> (JSON file name in the results folder, renderer)
 TABLES: dict[str, tuple[str, Renderer]] = {
-    name: ("reproduction.json", fn) for name, fn in report.RENDERERS.items()
+    **{name: ("reproduction.json", fn) for name, fn in report.RENDERERS.items()},
+    "reproduction-sensitivity": ("reproduction_sensitivity.json", report.render_sensitivity),
 }
 
 _BLOCK = re.compile(

@@ -132,3 +132,35 @@ def render_markdown(data: Mapping[str, Any]) -> str:
 
 
 RENDERERS["reproduction"] = render_markdown
+
+
+def render_sensitivity(data: Mapping[str, Any]) -> str:
+    """Table of ``reproduction_sensitivity.json``: batch size and seed against the result."""
+    rows = [
+        [
+            r["n_envs"],
+            r["seed"],
+            r["wall_time_s"],
+            r["first_positive_episode"],
+            r["MDP"]["itae_deg_s2"],
+            r["MDP+FAA"]["itae_deg_s2"],
+            r["MDP+FAA"]["steady_state_error_deg"],
+            r["MDP+FAA"]["reversals_per_s"],
+        ]
+        for r in data["runs"]
+    ]
+    pid = data["pid_nominal"]
+    header = [
+        "envs",
+        "seed",
+        "wall (s)",
+        f"first positive mean ({data['window']} ep.)",
+        "MDP ITAE",
+        "MDP+FAA ITAE",
+        "MDP+FAA ss error (deg)",
+        "MDP+FAA reversals (1/s)",
+    ]
+    return markdown_table(header, rows) + (
+        f"\n\nTuned PID on the same set: ITAE {fmt(pid['itae_deg_s2'])}, steady-state error "
+        f"{fmt(pid['steady_state_error_deg'])} deg, {fmt(pid['reversals_per_s'])} reversals/s."
+    )
