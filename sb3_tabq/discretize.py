@@ -17,6 +17,7 @@ action space (and back, to the nearest level).
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from collections.abc import Sequence
 from typing import Any
 
@@ -41,6 +42,52 @@ def _check_edges(edges: ArrayLike, dim: int) -> np.ndarray:
             f"bin edges of observation dim {dim} must be strictly increasing, got {arr.tolist()}"
         )
     return arr
+
+
+class _BinLookup:
+    """Branch-free ``inner.searchsorted(x, side="right")`` for large batches, exact.
+
+    ``searchsorted`` on unsorted keys costs ~50 ns per key (a mispredicted branch per
+    bisection level), the largest cost of a 4096-env step. Instead: a uniform grid of step
+    ``h = min_gap / 2`` over ``[inner[0], inner[-1]]`` gives each key a guess ``lut[j]``
+    (the count at the grid point below it). Key and grid point are less than one minimum gap
+    apart, so the guess is off by at most one, and one comparison up and one down fix it.
+    The comparisons are the same float64 ones ``searchsorted`` makes (NaN ends last, as there).
+
+    :param inner: the strictly increasing inner edges of one dimension (at least 2)
+    """
+
+    MAX_GRID = 1 << 16
+
+    def __init__(self, inner: np.ndarray) -> None:
+        gap = float(np.diff(inner).min())
+        self.lo = float(inner[0])
+        self.inv_h = 2.0 / gap
+        span = (float(inner[-1]) - self.lo) * self.inv_h
+        self.top = float(np.ceil(span))  # grid point `top` lies at or above inner[-1]
+        grid = self.lo + np.arange(int(self.top) + 1) / self.inv_h
+        self.lut = inner.searchsorted(grid, side="right")
+        # NaN sentinels: `x >= nan` and `x < nan` are False, so no move past either end
+        self.up = np.r_[inner, np.nan]
+        self.down = np.r_[np.nan, inner]
+
+    @classmethod
+    def maybe(cls, inner: np.ndarray) -> _BinLookup | None:
+        """A lookup for ``inner``, or None where the grid would be too fine (or too few edges)."""
+        if len(inner) < 2:
+            return None
+        span = (inner[-1] - inner[0]) / (float(np.diff(inner).min()) / 2.0)
+        return cls(inner) if span < cls.MAX_GRID else None
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        t = np.subtract(x, self.lo, dtype=np.float64)
+        t *= self.inv_h
+        np.fmin(t, self.top, out=t)  # fmin/fmax send NaN to `top` (lut = all edges)
+        np.fmax(t, 0.0, out=t)
+        r = self.lut.take(t.astype(np.intp))
+        r += x >= self.up.take(r)
+        r -= x < self.down.take(r)
+        return r
 
 
 class DiscreteIndexer:
@@ -104,6 +151,8 @@ class BoxDiscretizer:
             raise ValueError("BoxDiscretizer needs bin edges for at least one dimension")
         self.edges = [_check_edges(e, d) for d, e in enumerate(edges)]
         self._inner = [e[1:-1].copy() for e in self.edges]
+        self._inner_lists = [e.tolist() for e in self._inner]
+        self._lookups = [_BinLookup.maybe(e) for e in self._inner]
         self.shape = tuple(len(e) - 1 for e in self.edges)
         self.n_cells = int(np.prod(self.shape))
         self.obs_dim = len(self.shape)
@@ -142,12 +191,31 @@ class BoxDiscretizer:
         """:param obs: ``(N, d)`` observations (or one ``(d,)`` observation)
         :return: ``(N,)`` int64 flat cell indices (C order, last dimension fastest)"""
         obs = np.asarray(obs).reshape(-1, self.obs_dim)
-        # ndarray.searchsorted skips np.searchsorted's dispatch: this is the hot path
-        inner = self._inner
-        flat = inner[0].searchsorted(obs[:, 0], side="right")
+        flat = self._index_dim(obs[:, 0], 0)
         for d in range(1, self.obs_dim):
             flat *= self.shape[d]
-            flat += inner[d].searchsorted(obs[:, d], side="right")
+            flat += self._index_dim(obs[:, d], d)
+        return flat
+
+    #: batches from this size on use the lookup grid (below it searchsorted's few calls win)
+    LOOKUP_MIN_BATCH = 64
+
+    def _index_dim(self, x: np.ndarray, d: int) -> np.ndarray:
+        lookup = self._lookups[d]
+        if lookup is not None and len(x) >= self.LOOKUP_MIN_BATCH:
+            return lookup(x)
+        # ndarray.searchsorted skips np.searchsorted's dispatch
+        return self._inner[d].searchsorted(x, side="right")
+
+    def index_one(self, obs: np.ndarray) -> int:
+        """The flat cell of one ``(d,)`` observation, in plain Python (the one-env hot path).
+
+        ``bisect_right`` on the edges as floats makes the same float64 comparisons as
+        :meth:`index` (NaN goes to the last cell there too).
+        """
+        flat = 0
+        for d, x in enumerate(obs.tolist()):
+            flat = flat * self.shape[d] + bisect_right(self._inner_lists[d], x)
         return flat
 
     @property
