@@ -60,6 +60,8 @@ class NoiseBlocks:
 
     def draw(self) -> np.ndarray:
         """The next white-noise vector of every env, ``(N, n_channels)``."""
+        if self.n_channels == 0:
+            return self._blocks[:, 0]  # (N, 0): nothing to draw or refill
         exhausted = np.flatnonzero(self._cursor == self.block_steps)
         for i in exhausted:
             self._fill(int(i))

@@ -91,21 +91,22 @@ __all__ = [
 ]
 
 ALPHA_LIMIT_RAD = math.radians(30.0)
+_TAN_ALPHA_LIMIT = math.tan(ALPHA_LIMIT_RAD)
 THETA_LIMIT_RAD = math.radians(60.0)
 AIRSPEED_RANGE_MPS = (40.0, 400.0)
 ALTITUDE_LIMIT_M = 20000.0
 
 
-def inside_envelope(u, w, q, theta, z, atan2=np.arctan2):
+def inside_envelope(u, w, q, theta, z):
     """True where an aircraft is inside the physical envelope (module docstring, item 6).
 
-    Written once for numpy arrays and Python floats (``abs``, ``<`` and ``&`` serve both;
-    pass ``math.atan2`` for floats). NaN compares False, so a non-finite state is outside.
+    Written once for numpy arrays and Python floats (``abs``, ``<`` and ``&`` serve both).
+    NaN compares False, so a non-finite state is outside.
     """
-    alpha = atan2(w, u)
     v2 = u * u + w * w
     v_low, v_high = AIRSPEED_RANGE_MPS
-    return ((abs(alpha) < ALPHA_LIMIT_RAD) & (abs(theta) < THETA_LIMIT_RAD)
+    # |atan2(w, u)| < 30 deg  <=>  u > 0 and |w| < u tan(30 deg), without the atan2
+    return ((u > 0.0) & (abs(w) < u * _TAN_ALPHA_LIMIT) & (abs(theta) < THETA_LIMIT_RAD)
             & (abs(q) < Q_LIMIT_RADPS) & (v2 > v_low * v_low) & (v2 < v_high * v_high)
             & (z < 0.0) & (z > -ALTITUDE_LIMIT_M))
 
@@ -312,7 +313,7 @@ class PitchTrackingTask:
             airspeed = math.sqrt(old[U] * old[U] + old[W] * old[W])
             gust = self.gust.step_from_noise(airspeed, white[0], white[1]).item()
         new = rk4_step_scalar(old, delta_e, self._thrust_n, gust, self.model, self.dt_s)
-        diverged = not inside_envelope(new[U], new[W], new[Q], new[THETA], new[Z], math.atan2)
+        diverged = not inside_envelope(new[U], new[W], new[Q], new[THETA], new[Z])
         if diverged:
             new = tuple(old)
         self.state[0] = new

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterable, Sequence
+from itertools import repeat
 from typing import Any
 
 import numpy as np
@@ -84,7 +85,7 @@ class ChakaPitchVecEnv(VecEnv):
         self.last_info = info
         self._episode_returns += reward
         done = terminated | truncated
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        infos: list[dict[str, Any]] = [{} for _ in repeat(None, self.num_envs)]  # fastest
         if done.any():
             obs = self._finish_episodes(obs, done, truncated, infos)
         return obs.astype(np.float32), reward.astype(np.float32), done, infos

@@ -50,15 +50,17 @@ def test_keyword_shortcuts():
 def test_envelope_is_one_function_for_floats_and_arrays():
     rows = np.array([[160.0, 1.0, 0.0, 0.1, -4000.0],    # inside
                      [160.0, 100.0, 0.0, 0.1, -4000.0],  # alpha 32 deg
+                     [160.0, 91.0, 0.0, 0.1, -4000.0],   # alpha 29.6 deg: inside
+                     [-160.0, 1.0, 0.0, 0.1, -4000.0],   # flying backwards
                      [160.0, 1.0, 0.0, 1.1, -4000.0],    # theta 63 deg
                      [160.0, 1.0, 6.0, 0.1, -4000.0],    # q > 5 rad/s
                      [30.0, 1.0, 0.0, 0.1, -4000.0],     # too slow
                      [160.0, 1.0, 0.0, 0.1, 10.0],       # below ground
                      [np.nan, 1.0, 0.0, 0.1, -4000.0]])  # not finite
     batched = inside_envelope(*rows.T)
-    np.testing.assert_array_equal(batched, [True] + [False] * 6)
+    np.testing.assert_array_equal(batched, [True, False, True] + [False] * 6)
     for row, expect in zip(rows.tolist(), batched, strict=True):
-        assert inside_envelope(*row, atan2=math.atan2) == expect
+        assert inside_envelope(*row) == expect
 
 
 def test_positive_elevator_pitches_the_nose_down():
