@@ -42,7 +42,8 @@ RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
 
 #: Task keywords that describe the controller's interface rather than the flight condition:
 #: a controller trained with them must be evaluated with them (every other condition comes
-#: from the evaluation set).
+#: from the evaluation set). ``dt_s`` is not one of them: every controller is flown at the
+#: evaluation sets' 0.01 s, whatever step it was trained at.
 CONTROLLER_TASK_KEYS = (
     "observation",
     "observe_error_integral",
@@ -50,7 +51,6 @@ CONTROLLER_TASK_KEYS = (
     "action_mode",
     "action_limit_rad",
     "error_integral_limit_rads",
-    "dt_s",
 )
 
 

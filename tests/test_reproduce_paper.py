@@ -203,3 +203,16 @@ def test_formulation_registry_and_params(monkeypatch):
     assert rp.FAA_SETTINGS[name] == {"sigma_scale": 2.0}
     assert "params:best" not in FORMULATIONS  # loading does not register
     assert isinstance(g, Formulation)
+
+
+def test_controller_overrides_keep_only_the_interface():
+    kw = {
+        "observation": "pomdp",
+        "action_mode": "trim_offset",
+        "dt_s": 0.05,
+        "reward": "paper",
+        "turbulence": True,
+        "phase": "takeoff",
+    }
+    # Flight conditions (and the training step) come from the evaluation set.
+    assert common.controller_overrides(kw) == {"observation": "pomdp", "action_mode": "trim_offset"}
