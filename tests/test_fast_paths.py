@@ -1,0 +1,107 @@
+"""The throughput fast paths compute what the plain numpy expressions do."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from stable_baselines3.common.env_util import make_vec_env
+
+import envs
+from sb3_tabq import BoxDiscretizer, TabularQ, get_preset, tabular_q
+from sb3_tabq.fast_paths import batched_update, row_greedy, row_max
+from sb3_tabq.presets import PAPER_Q_EDGES_RADPS, PAPER_THETA_EDGES_RAD, TRACKING_THETA_EDGES_RAD
+
+
+def _searchsorted_index(disc: BoxDiscretizer, obs: np.ndarray) -> np.ndarray:
+    flat = np.zeros(len(obs), dtype=np.int64)
+    for d, inner in enumerate(disc._inner):
+        flat = flat * disc.shape[d] + inner.searchsorted(obs[:, d], side="right")
+    return flat
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize(
+    "edges",
+    [
+        [PAPER_THETA_EDGES_RAD, PAPER_Q_EDGES_RADPS],
+        [TRACKING_THETA_EDGES_RAD, np.array([-3.0, -0.5, 0.5, 3.0])],
+        [np.array([0.0, 1.0, 1.0 + 1e-7, 5.0]), np.array([-1.0, 1.0])],  # tiny gap; one cell
+    ],
+)
+def test_lookup_binning_equals_searchsorted_at_and_around_every_edge(edges, dtype):
+    disc = BoxDiscretizer(edges)
+    rng = np.random.default_rng(0)
+    cols = []
+    for e in edges:
+        span = e[-1] - e[0]
+        c = np.concatenate([
+            rng.uniform(e[0] - span, e[-1] + span, 3000),
+            rng.uniform(min(e[1], e[-2]) - 1e-3, max(e[1], e[-2]) + 1e-3, 3000),
+            np.repeat(e, 3), np.nextafter(e, np.inf), np.nextafter(e, -np.inf),
+            np.nextafter(e.astype(dtype), dtype(np.inf)).astype(np.float64),
+            [np.nan, np.inf, -np.inf, 1e30, -1e30],
+        ])
+        cols.append(rng.permutation(c))
+    n = min(map(len, cols))
+    obs = np.stack([c[:n] for c in cols], axis=1).astype(dtype)
+    assert len(obs) >= BoxDiscretizer.LOOKUP_MIN_BATCH and disc._lookups[0] is not None
+    np.testing.assert_array_equal(disc.index(obs), _searchsorted_index(disc, obs))
+    one = [disc.index_one(row) for row in obs[:500]]
+    np.testing.assert_array_equal(one, _searchsorted_index(disc, obs[:500]))
+
+
+def test_row_greedy_is_argmax_and_max_with_lowest_index_ties():
+    q = np.random.default_rng(1).integers(0, 3, size=(50, 7)).astype(float)  # many ties
+    greedy, vmax = row_greedy(q, np.arange(50) * 7)
+    np.testing.assert_array_equal(greedy, q.argmax(axis=1))
+    np.testing.assert_array_equal(vmax, q.max(axis=1))
+    assert row_max(q, 3) == q[3].max()
+
+
+@pytest.mark.parametrize("compound", [True, False])
+def test_dense_bincount_update_equals_add_at_update(compound):
+    rng = np.random.default_rng(2)
+    size, n = 60, 400  # batch larger than the table: the dense path
+    flat = rng.integers(0, size // 2, n)  # half the entries never hit
+    td = rng.normal(size=n)
+    q_dense, q_sparse = np.ones(size), np.ones(size)
+    v_dense, v_sparse = np.zeros(size, bool), np.zeros(size, bool)
+    counts = np.zeros(size, np.int64)
+    batched_update(q_dense, v_dense, flat, td, 0.1, compound, counts)
+    # the reference: per entry, the mean TD error at rate 1-(1-lr)^n (or lr)
+    for e in np.unique(flat):
+        hits = td[flat == e]
+        rate = 1 - 0.9 ** len(hits) if compound else 0.1
+        q_sparse[e] += rate * hits.mean()
+        v_sparse[e] = True
+    np.testing.assert_allclose(q_dense, q_sparse, rtol=1e-13)
+    np.testing.assert_array_equal(v_dense, v_sparse)
+    assert not counts.any()
+
+
+def test_one_env_scalar_loop_equals_the_batched_loop_bit_for_bit(monkeypatch):
+    def train(env, steps):
+        model = TabularQ(env=env, seed=4, **get_preset("paper_mdp"))
+        model.learn(steps)
+        return model
+
+    fast = train(envs.ChakaPitchEnv(), 1200)  # 2 episodes and a bit: truncation bootstraps
+    monkeypatch.setattr(tabular_q, "learn_one_env",
+                        lambda model, *args: model._learn_batched(*args))
+    slow = train(envs.ChakaPitchEnv(), 1200)
+    np.testing.assert_array_equal(fast.q_table, slow.q_table)
+    np.testing.assert_array_equal(fast.policy.visited_np, slow.policy.visited_np)
+    assert fast._episode_num == slow._episode_num == 2
+    assert fast._td_abs_sum == pytest.approx(slow._td_abs_sum, rel=1e-12)
+
+
+def test_one_env_scalar_loop_handles_discrete_observations(monkeypatch):
+    def train():
+        env = make_vec_env("CliffWalking-v1", n_envs=1, seed=0)
+        model = TabularQ(env=env, learning_rate=0.5, epsilon=0.2, gamma=1.0, seed=0)
+        return model.learn(3000).q_table.copy()
+
+    fast = train()
+    monkeypatch.setattr(tabular_q, "learn_one_env",
+                        lambda model, *args: model._learn_batched(*args))
+    np.testing.assert_array_equal(fast, train())
