@@ -7,9 +7,11 @@ gymnasium env with the same seed would be (``gymnasium.utils.seeding.np_random``
 
 Drawing from N generators every step would cost a Python call per env. Instead each env
 fills a block of ``block_steps`` white-noise vectors at once, and the batch reads row
-``cursor[i]`` of every env's block with one fancy index. A block is refilled when an env
+``cursor[i]`` of every env's block in one array operation. A block is refilled when an env
 has used it up, and restarted at every reset, so the numbers an env sees depend only on
-its own seed and its own history (never on the batch size or the other envs).
+its own seed and its own history (never on the batch size or the other envs). When every
+env is at the same cursor (all reset together, the usual case) a step's noise is a plain
+strided slice instead of a fancy index. (The generators' normals dominate the cost.)
 """
 
 from __future__ import annotations
@@ -55,18 +57,22 @@ class NoiseBlocks:
             self._fill(int(i))
 
     def _fill(self, i: int) -> None:
-        self._blocks[i] = self.generators[i].standard_normal((self.block_steps, self.n_channels))
+        self.generators[i].standard_normal(out=self._blocks[i])  # (block_steps, n_channels)
         self._cursor[i] = 0
 
     def draw(self) -> np.ndarray:
         """The next white-noise vector of every env, ``(N, n_channels)``."""
         if self.n_channels == 0:
             return self._blocks[:, 0]  # (N, 0): nothing to draw or refill
-        exhausted = np.flatnonzero(self._cursor == self.block_steps)
-        for i in exhausted:
+        cursor = self._cursor
+        for i in np.flatnonzero(cursor == self.block_steps):
             self._fill(int(i))
-        out = self._blocks[self._rows, self._cursor]
-        self._cursor += 1
+        c = cursor[0]
+        if (cursor == c).all():
+            out = self._blocks[:, c].copy()  # lockstep: a strided slice
+        else:
+            out = self._blocks[self._rows, cursor]
+        cursor += 1
         return out
 
     def draw_env(self, i: int) -> list[float]:

@@ -258,3 +258,23 @@ def test_scalar_path_needs_one_env():
         make_task(2, scalar_path=True)
     with pytest.raises(ValueError, match="num_envs == 1"):
         make_task(2).step_single(np.zeros(1))
+
+
+def test_noise_blocks_give_each_env_its_own_stream():
+    from gymnasium.utils import seeding
+
+    from envs.random_streams import NoiseBlocks, make_generators
+
+    seeds = [1, 2, 3]
+    blocks = NoiseBlocks(make_generators(seeds), 2, block_steps=4)
+    blocks.restart(np.arange(3))
+    streams = [seeding.np_random(s)[0].standard_normal((40, 2)) for s in seeds]
+    for k in range(6):  # lockstep, across a refill
+        np.testing.assert_array_equal(blocks.draw(), [s[k] for s in streams])
+    blocks.restart(np.array([1]))  # env 1 restarts: a new block from its generator
+    restarted = streams[1][8:]
+    for k in range(6):  # cursors differ now
+        row = blocks.draw()
+        np.testing.assert_array_equal(row[[0, 2]], [streams[0][6 + k], streams[2][6 + k]])
+        np.testing.assert_array_equal(row[1], restarted[k])
+    np.testing.assert_array_equal(blocks.draw_env(0), streams[0][12])
