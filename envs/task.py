@@ -40,9 +40,9 @@ draws, in this order, theta0, the reference's episode parameters, the gust's sta
 initial state, then a block of white noise for the gust and the sensors.
 
 One aircraft: for N = 1 the step runs on Python floats (:meth:`PitchTrackingTask.step_single`,
-about 5x faster than numpy on length-1 arrays). It calls the same functions as the batched
-step (:func:`envs.dynamics.rk4_step_scalar`, :func:`inside_envelope`, the reward's scalar
-path) and the tests check both paths against each other; they agree to rounding
+about 4x faster than numpy on length-1 arrays). It calls the same functions as the batched
+step (:func:`envs.dynamics.rk4_step_scalar`, :func:`inside_envelope`, the reward's float
+core) and the tests check both paths against each other; they agree to rounding
 (numpy's vectorised sin/cos/atan2 and libm's may differ in the last bit).
 """
 
