@@ -51,6 +51,8 @@ if __package__ in (None, ""):  # run as a script: make ``envs`` and ``benchmarks
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.sac_report import (  # noqa: E402
+    plot_responses,
+    replot,
     sac_table_markdown,
     update_readme_section,
 )
@@ -327,9 +329,19 @@ def run(
     tensorboard: bool = True,
     plot: bool = True,
     verbose: int = 0,
+    response_sets: tuple[Any, ...] = ("nominal", "tracking"),
 ) -> dict[str, Any]:
-    """Train, save, evaluate and write the result JSON (and the learning-curve PNG)."""
-    from benchmarks.sac_callbacks import plot_learning_curve
+    """Train, save, evaluate and write the result JSON and its PNGs.
+
+    :param cfg: the run configuration.
+    :param out_json: the result JSON.
+    :param model_path: the model ``.zip``.
+    :param sets: evaluation sets (all by default).
+    :param tensorboard: log to ``benchmarks/results/tb``.
+    :param plot: draw the learning curve and the responses on ``response_sets``.
+    :param verbose: SB3 verbosity.
+    :param response_sets: sets of the SAC / PID / no-control response plots.
+    """
 
     model, record = train_sac(cfg, model_path, tensorboard=tensorboard, verbose=verbose)
     controller = SACController(model, PitchScaling())
@@ -354,9 +366,8 @@ def run(
     out_json = Path(out_json)
     out_json.parent.mkdir(parents=True, exist_ok=True)
     if plot:
-        png = out_json.with_name(out_json.stem + "_learning_curve.png")
-        result["learning_curve_png"] = png.name
-        plot_learning_curve(record["learning_curve"], png, title=f"SAC, reward {cfg.reward}")
+        replot(result, out_json)
+        result["response_pngs"] = plot_responses(controller, out_json, response_sets)
     out_json.write_text(json.dumps(result, indent=2))
     return result
 
@@ -381,12 +392,23 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="only re-render the table(s) of docs/sac_readme.md from the JSON",
     )
+    p.add_argument(
+        "--replot", action="store_true", help="only redraw the learning curve from the JSON"
+    )
     a = p.parse_args(argv)
     suffix = "" if a.reward == "paper" else f"_{a.reward}"
     out = Path(a.out) if a.out else RESULTS_DIR / f"sac{suffix}.json"
     model_path = Path(a.model) if a.model else MODELS_DIR / f"sac_chaka{suffix}.zip"
     if a.readme_only:
         print(update_readme_section(README_SECTION, out))
+        return
+    if a.replot:
+        result = json.loads(out.read_text())
+        print(replot(result, out))
+        controller = load_sac_controller(model_path)
+        if controller is not None:
+            result["response_pngs"] = plot_responses(controller, out)
+        out.write_text(json.dumps(result, indent=2))
         return
     cfg = SACConfig(
         reward=a.reward,

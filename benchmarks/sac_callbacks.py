@@ -68,13 +68,33 @@ class WallClockBudget(BaseCallback):
         return time.perf_counter() - self._t0 < self.seconds
 
 
-def plot_learning_curve(curve: dict[str, list[float]], path: str | Path, title: str = "") -> Path:
+def reference_iae_deg_s(set_name: str = "nominal") -> dict[str, float]:
+    """Mean IAE of the no-control (trim) baseline and the tuned PID on one set."""
+    from envs.evaluation import NoControl, batch_metrics, rollout
+    from envs.pid import PIDController
+
+    out = {}
+    for label, controller in (
+        ("no control (trim)", NoControl()),
+        ("tuned PID", PIDController.tuned()),
+    ):
+        out[label] = float(np.mean(batch_metrics(rollout(controller, set_name))["iae_deg_s"]))
+    return out
+
+
+def plot_learning_curve(
+    curve: dict[str, list[float]],
+    path: str | Path,
+    title: str = "",
+    reference_iae: dict[str, float] | None = None,
+) -> Path:
     """Plot the EvalCallback reward and the nominal IAE against env steps.
 
     :param curve: ``timesteps``, ``eval_reward_mean``, ``eval_reward_std``,
         ``nominal_iae_deg_s`` lists (the ``learning_curve`` of the result JSON).
     :param path: PNG to write.
     :param title: figure title.
+    :param reference_iae: label -> IAE, drawn as horizontal lines (e.g. no control, PID).
     """
     import matplotlib
 
@@ -89,7 +109,11 @@ def plot_learning_curve(curve: dict[str, list[float]], path: str | Path, title: 
         ax_r.plot(t, mean, "o-", ms=3)
         ax_r.fill_between(t, mean - std, mean + std, alpha=0.25)
         iae = np.asarray(curve["nominal_iae_deg_s"], dtype=np.float64)
-        ax_e.semilogy(t[: iae.size], iae, "o-", ms=3, color="C1")
+        ax_e.semilogy(t[: iae.size], iae, "o-", ms=3, color="C1", label="SAC")
+    for k, (label, value) in enumerate((reference_iae or {}).items()):
+        ax_e.axhline(value, ls="--", lw=1, color=f"C{k + 2}", label=label)
+    if reference_iae:
+        ax_e.legend(loc="best", fontsize=8)
     ax_r.set_ylabel("eval episode reward\n(mean +- std, 10 episodes)")
     ax_e.set_ylabel("nominal set IAE (deg s)\n(mean over 20 ICs)")
     ax_e.set_xlabel("env steps")

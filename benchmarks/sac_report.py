@@ -3,12 +3,16 @@
 ``sac_table_markdown(json_path)`` renders one row per evaluation set;
 ``update_readme_section(md_path, json_path)`` replaces the table between the markers
 ``<!-- sac-table:start (<json name>) -->`` and ``<!-- sac-table:end (<json name>) -->``.
+``replot`` and ``plot_responses`` draw the PNGs beside the JSON.
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
+
+from benchmarks.sac_scaling import EVAL_TASK_OVERRIDES
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
@@ -77,3 +81,46 @@ def update_readme_section(md_path: str | Path, json_path: str | Path) -> bool:
     _, tail = rest.split(end, 1)
     md_path.write_text(f"{head}{start}\n{sac_table_markdown(json_path)}\n{end}{tail}")
     return True
+
+
+def replot(result: dict[str, Any], out_json: Path) -> Path:
+    """(Re)draw the learning-curve PNG beside ``out_json``; store references in ``result``."""
+    from benchmarks.sac_callbacks import plot_learning_curve, reference_iae_deg_s
+
+    png = Path(out_json).with_name(Path(out_json).stem + "_learning_curve.png")
+    result["learning_curve_png"] = png.name
+    result["reference_nominal_iae_deg_s"] = reference_iae_deg_s("nominal")
+    plot_learning_curve(
+        result["training"]["learning_curve"],
+        png,
+        title=f"SAC, reward {result['reward']}",
+        reference_iae=result["reference_nominal_iae_deg_s"],
+    )
+    return png
+
+
+def plot_responses(
+    controller: Any, out_json: Path, sets: tuple[Any, ...] = ("nominal", "tracking")
+) -> list[str]:
+    """SAC beside the tuned PID and no control on some sets: ``<stem>_response_<set>.png``.
+
+    :param controller: the raw-observation SAC controller.
+    :param out_json: the result JSON the PNGs go beside.
+    :param sets: evaluation set names or sets.
+    :return: the PNG file names.
+    """
+    from envs.evaluation import NoControl, get_evaluation_set, plot_rollouts, rollout
+    from envs.pid import PIDController
+
+    names = []
+    for spec in sets:
+        set_name = get_evaluation_set(spec).name
+        trajs = {
+            "SAC": rollout(controller, spec, EVAL_TASK_OVERRIDES),
+            "tuned PID": rollout(PIDController.tuned(), spec),
+            "no control": rollout(NoControl(), spec),
+        }
+        png = Path(out_json).with_name(f"{Path(out_json).stem}_response_{set_name}.png")
+        plot_rollouts(trajs, str(png), title=f"{set_name}: SAC vs tuned PID", max_ics=3)
+        names.append(png.name)
+    return names

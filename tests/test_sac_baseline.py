@@ -89,7 +89,7 @@ def test_smoke_train_evaluate_save_load(tmp_path):
     )
     model_path = tmp_path / "sac.zip"
     out = tmp_path / "sac.json"
-    run(cfg, out, model_path, sets=(small,), tensorboard=False)
+    run(cfg, out, model_path, sets=(small,), tensorboard=False, response_sets=(small,))
     data = json.loads(out.read_text())
     t = data["training"]
     assert t["env_steps"] == 400
@@ -97,6 +97,8 @@ def test_smoke_train_evaluate_save_load(tmp_path):
     assert t["wall_time_s"] > 0 and t["env_steps_per_s"] > 0 and t["torch_threads"] == 1
     assert data["learning_curve_png"] == "sac_learning_curve.png"
     assert (tmp_path / "sac_learning_curve.png").stat().st_size > 1000
+    assert data["response_pngs"] == ["sac_response_nominal.png"]
+    assert set(data["reference_nominal_iae_deg_s"]) == {"no control (trim)", "tuned PID"}
     curve = t["learning_curve"]
     assert curve["timesteps"] == [200, 400] and len(curve["nominal_iae_deg_s"]) == 2
     nominal = data["evaluation"]["nominal"]
