@@ -222,37 +222,32 @@ def measure(make: Callable[[], tuple[Any, str]], algorithm: str, n_envs: int, ti
 
 
 def env_only(budgets: Budgets) -> dict[str, Any]:
-    """The env stepped alone with random grid actions: microseconds per env step."""
+    """The env stepped alone with random grid actions: microseconds per env step (best of
+    ``repeats``), for the 1-env stacks and the largest batch."""
     rng = np.random.default_rng(0)
     levels = PAPER_ELEVATOR_LEVELS_RAD.astype(np.float32)
-    out: dict[str, Any] = {}
     n = budgets.env_only_single_steps
     model, _ = make_tabq(None)  # the same Monitor + DummyVecEnv stack TabularQ trains on
-    stacks = {"gym_env": model.env.envs[0], "dummy_vec_env_1": model.env,
-              "vec_env_1": envs.ChakaPitchVecEnv(1, seed=0)}
-    for key, env in stacks.items():
-        is_vec = hasattr(env, "num_envs")
-        env.reset() if is_vec else env.reset(seed=0)
-        acts = levels[rng.integers(len(levels), size=n)].reshape(n, 1, 1)
-        t0 = time.perf_counter()
-        for a in acts:
-            if is_vec:
-                env.step(a)
-            elif any(env.step(a[0])[2:4]):
-                env.reset()
-        out[key] = {"us_per_env_step": round((time.perf_counter() - t0) / n * 1e6, 3)}
     big = budgets.batched[-1][0]
-    vec = envs.ChakaPitchVecEnv(big, seed=0)
-    vec.reset()
-    steps = budgets.env_only_vec_steps
-    acts = levels[rng.integers(len(levels), size=(steps, big))].reshape(steps, big, 1)
-    t0 = time.perf_counter()
-    for a in acts:
-        vec.step(a)
-    out[f"vec_env_{big}"] = {"us_per_env_step": round((time.perf_counter() - t0) / (steps * big)
-                                                       * 1e6, 4)}
-    for v in out.values():
-        v["steps_per_s"] = round(1e6 / v["us_per_env_step"], 1)
+    stacks = {"gym_env": (model.env.envs[0], 1), "dummy_vec_env_1": (model.env, 1),
+              "vec_env_1": (envs.ChakaPitchVecEnv(1, seed=0), 1),
+              f"vec_env_{big}": (envs.ChakaPitchVecEnv(big, seed=0), big)}
+    out: dict[str, Any] = {}
+    for key, (env, n_envs) in stacks.items():
+        is_vec = hasattr(env, "num_envs")
+        steps = n if n_envs == 1 else budgets.env_only_vec_steps
+        best = float("inf")
+        for _ in range(budgets.repeats):
+            env.reset() if is_vec else env.reset(seed=0)
+            acts = levels[rng.integers(len(levels), size=(steps, n_envs))].reshape(steps, -1, 1)
+            t0 = time.perf_counter()
+            for a in acts:
+                if is_vec:
+                    env.step(a)
+                elif any(env.step(a[0])[2:4]):
+                    env.reset()
+            best = min(best, (time.perf_counter() - t0) / (steps * n_envs))
+        out[key] = {"us_per_env_step": round(best * 1e6, 4), "steps_per_s": round(1 / best, 1)}
     return out
 
 
@@ -285,6 +280,7 @@ def memory_run(budgets: Budgets) -> dict[str, Any]:
     callback = StepCounter(rss_every=max(n_vec // 100, 1))
     rss_start = rss_mib()
     run = timed_learn(model, budgets.memory_steps, callback)
+    callback.rss_samples.append((int(model.num_timesteps), rss_mib()))  # the end, exactly
     samples = [(0, round(rss_start, 2))] + [(t, round(r, 2)) for t, r in callback.rss_samples]
     mark = min(PAPER_STEPS // 10, budgets.memory_steps // 10)
     after_mark = next((r for t, r in samples if t >= mark), samples[-1][1])

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 PAPER_STEPS = 10_000_000  # 20,000 episodes x 500 steps
+ENV_ID = "ChakaPitch-v0"
 ROW_ORDER = ("tabq_1env", "tabq_vec1", "tabq_64", "tabq_1024", "tabq_4096", "dqn", "sac")
 
 
@@ -140,10 +141,18 @@ def throughput_markdown(json_path: str | Path) -> str:
         out += _profile_table(res["profile"])
         out += [""]
     if one:
-        out += [f"With one env the aircraft itself costs {env['gym_env']['us_per_env_step']:.0f}"
-                f" µs per step, SB3's Monitor + DummyVecEnv bring it to "
+        text = (f"With one env, `gym.make('{ENV_ID}')` under SB3's Monitor costs "
+                f"{env['gym_env']['us_per_env_step']:.0f} µs per step, SB3's DummyVecEnv (which "
+                f"deep-copies every step's info dict) brings it to "
                 f"{env['dummy_vec_env_1']['us_per_env_step']:.0f} µs, and `learn()` takes "
-                f"{1e6 / one['steps_per_s']:.0f} µs per step in all.", ""]
+                f"{1e6 / one['steps_per_s']:.0f} µs per step in all.")
+        vec1 = runs.get("tabq_vec1")
+        if vec1:
+            text += (f" The same aircraft as `ChakaPitchVecEnv(1)` costs "
+                     f"{env['vec_env_1']['us_per_env_step']:.0f} µs per step and `learn()` on it "
+                     f"{1e6 / vec1['steps_per_s']:.0f} µs ({_rate(vec1['steps_per_s'])} "
+                     f"env-steps/s): the faster way to train sequentially.")
+        out += [text, ""]
     out += [f"Measured {res['created']} on {m['cpu_count']} CPUs ({m['platform']}; numpy "
             f"{m['numpy']}, torch {m['torch']}, SB3 {m['stable_baselines3']}), shared with "
             f"other jobs: 1-minute load average {lo:.2f}–{hi:.2f} during the runs (each run's "
@@ -172,11 +181,15 @@ def claims(result: dict[str, Any]) -> list[dict[str, Any]]:
     add("TabularQ 4096 envs / SB3 DQN, same run", ratio, 500.0,
         None if ratio is None else ratio >= 500, "x")
     rate1 = one["steps_per_s"] if one else None
-    add("TabularQ learn() with 1 env (paper's sequential setting)", rate1, 1e4,
+    add("TabularQ learn() with 1 env, gym.make (paper's sequential setting)", rate1, 1e4,
         None if rate1 is None else rate1 >= 1e4, "env-steps/s")
     minutes = PAPER_STEPS / rate1 / 60 if rate1 else None
     add("Paper's 10M steps with 1 env", None if minutes is None else round(minutes, 2), 17.0,
         None if minutes is None else minutes < 17.0, "min")
+    vec1 = runs.get("tabq_vec1")
+    rate_v = vec1["steps_per_s"] if vec1 else None
+    add("TabularQ learn() with 1 env as ChakaPitchVecEnv(1) (no DummyVecEnv)", rate_v, 1e4,
+        None if rate_v is None else rate_v >= 1e4, "env-steps/s")
     limit = max(5.0, 0.02 * mem["rss_mib_after_mark"])
     add(f"RSS growth from {mem['mark_timesteps']:,} to {mem['timesteps']:,} steps "
         f"({mem['n_envs']} envs)", mem["rss_growth_mib"], round(limit, 2),

@@ -62,7 +62,7 @@ def test_ratios_and_claims_follow_the_figures(result):
     assert res["ratios"]["tabq_4096_over_dqn"] == pytest.approx(
         runs["tabq_4096"]["steps_per_s"] / runs["dqn"]["steps_per_s"], rel=1e-2)
     claims = {c["claim"]: c for c in res["claims"]}
-    assert len(claims) == 5
+    assert len(claims) == 6
     rate = claims["TabularQ learn() at 4096 envs (callback + logging)"]
     assert rate["value"] == runs["tabq_4096"]["steps_per_s"]
     assert rate["pass"] == (rate["value"] >= 1e6)
