@@ -72,6 +72,7 @@ __all__ = [
     "REWARD_PRESETS",
     "RewardConfig",
     "compute_reward",
+    "reward_single",
     "get_reward_config",
 ]
 
@@ -244,6 +245,20 @@ def _reward_core(cfg: RewardConfig, err, q, de, prev, integ, where):
     if cfg.alive_bonus:
         reward = reward + cfg.alive_bonus
     return reward, rate_term, bonus, quad
+
+
+def reward_single(cfg: RewardConfig, err_rad: float, q_radps: float, delta_e_rad: float,
+                  prev_delta_e_rad: float, error_integral_rads: float = 0.0,
+                  ) -> tuple[float, float, float, float]:
+    """The reward of one aircraft on plain floats (the single env's fast path).
+
+    Same source as :func:`compute_reward` (``_reward_core``).
+
+    :return: ``(reward, rate_penalty, bonus, quadratic)``; the alive term is
+        ``cfg.alive_bonus``.
+    """
+    return _reward_core(cfg, err_rad, q_radps, delta_e_rad, prev_delta_e_rad,
+                        error_integral_rads, _where_scalar)
 
 
 def compute_reward(cfg: RewardConfig, err_rad, q_radps, delta_e_rad, prev_delta_e_rad,

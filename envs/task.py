@@ -58,13 +58,12 @@ from envs.aircraft import ELEVATOR_LIMIT_RAD
 from envs.dynamics import THETA, Q, U, W, Z, make_flight_model, rk4_step, rk4_step_scalar
 from envs.random_streams import NoiseBlocks, make_generators
 from envs.references import Reference, make_reference
-from envs.reward import (  # the float core of compute_reward: its public path wraps arrays
+from envs.reward import (
     TERM_NAMES,
     RewardConfig,
-    _reward_core,
-    _where_scalar,
     compute_reward,
     get_reward_config,
+    reward_single,
 )
 from envs.task_config import (
     ACTION_MODES,
@@ -331,8 +330,8 @@ class PitchTrackingTask:
         integral = min(max(self.error_integral_rads.item() + m_err * self.dt_s, -limit), limit)
         self.error_integral_rads[0] = integral
         cfg = self.reward_config
-        reward, rate_term, bonus, quadratic = _reward_core(
-            cfg, theta - theta_des, q, delta_e, prev, integral, _where_scalar)
+        reward, rate_term, bonus, quadratic = reward_single(
+            cfg, theta - theta_des, q, delta_e, prev, integral)
         self.delta_e_rad[0] = delta_e
         truncated = k >= self.config.episode_steps and not diverged
         info = {"state": new, "theta_des_rad": theta_des, "error_rad": theta - theta_des,
