@@ -124,6 +124,43 @@ def bar_chart(result: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def _fmt(value: Any, digits: int = 3) -> str:
+    return "–" if value is None else f"{value:.{digits}g}"
+
+
+def formulation_markdown(data: dict[str, Any]) -> str:
+    """The README's ladder table and target checks, rendered from ``formulation.json``."""
+    seeds = [str(s) for s in data["seeds"]]
+    pid = data["pid"]["nominal"]
+    lines = ["| rung | what it adds | ITAE (deg s²) | effort Σ\\|ΔδE\\| (rad) "
+             "| SSE mean / max (deg) | overshoot mean (%) |", "|---|---|---|---|---|---|"]
+    lines.append(f"| tuned PID | | {_fmt(pid['itae_deg_s2'])} | {_fmt(pid['control_effort_rad'])} "
+                 f"| {_fmt(pid['steady_state_error_deg'])} / "
+                 f"{_fmt(pid['steady_state_error_max_deg'])} | {_fmt(pid['overshoot_pct'])} |")
+    for rung in data["ladder"]:
+        form = get_formulation(rung)
+        per = [data["rungs"][rung][s]["faa"]["nominal"] for s in seeds]
+
+        def span(key: str, per: list = per) -> str:
+            vals = [p[key] for p in per if p[key] is not None]
+            return "–" if not vals else " / ".join(_fmt(v) for v in vals)
+
+        lines.append(f"| {form.label or rung} | {form.description} | {span('itae_deg_s2')} "
+                     f"| {span('control_effort_rad')} | {span('steady_state_error_deg')} ; max "
+                     f"{span('steady_state_error_max_deg')} | {span('overshoot_pct')} |")
+    lines.append("")
+    lines.append(f"FAA policy, nominal set (20 initial conditions), one figure per training seed "
+                 f"({', '.join(seeds)}); every table flown at 100 Hz.")
+    lines.append("")
+    names = list(next(iter(data["targets"].values())))
+    lines.append("| target (best rung, FAA) | " + " | ".join(f"seed {s}" for s in seeds) + " |")
+    lines.append("|---|" + "---|" * len(seeds))
+    for name in names:
+        marks = ["yes" if data["targets"][s][name] else "**no**" for s in seeds]
+        lines.append(f"| {name} | " + " | ".join(marks) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> Path:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])

@@ -171,6 +171,42 @@ def timing(model: FlightModel, num_envs: int = 4096) -> dict:
     }
 
 
+def trim_markdown(data: dict) -> str:
+    """The README's trim and mode table, rendered from ``trim.json``."""
+    t2, t4 = data["table2"], data["table4"]
+    cruise, takeoff = data["phases"]["cruise"], data["phases"]["takeoff"]
+
+    def root(r: dict) -> str:
+        return f"{r['real']:.4g} ± {abs(r['imag']):.4g}i (ζ {r['zeta']:.3f})"
+
+    def paper_root(t: dict) -> str:
+        return f"{t['real']['paper']:.4g} ± {t['imag']['paper']:.4g}i"
+
+    rows = [
+        ("altitude (m)", f"{cruise['altitude_m']:.0f}", "not stated",
+         f"{takeoff['altitude_m']:.0f}"),
+        ("trim α (deg)", f"{t2['alpha_deg']['model']:.3f}", f"{t2['alpha_deg']['paper']:.2f}",
+         f"{takeoff['alpha_deg']:.3f}"),
+        ("trim δE (deg)", f"{t2['delta_e_deg']['model']:.3f}", f"{t2['delta_e_deg']['paper']:.2f}",
+         f"{takeoff['delta_e_deg']:.3f}"),
+        ("thrust (N)", f"{t2['thrust_n']['model']:.0f}", f"{t2['thrust_n']['paper']:.0f}",
+         f"{takeoff['thrust_n']:.0f}"),
+        ("short period", root(cruise["short_period"]), paper_root(t4["short_period"]),
+         root(takeoff["short_period"])),
+        ("phugoid", root(cruise["phugoid"]), paper_root(t4["phugoid"]), root(takeoff["phugoid"])),
+        ("max trim residual", f"{cruise['max_abs_residual']:.1e}", "",
+         f"{takeoff['max_abs_residual']:.1e}"),
+    ]
+    lines = ["| quantity | model, cruise | paper (Tables 2, 4) | model, take-off |",
+             "|---|---|---|---|"]
+    lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+    lines.append("")
+    lines.append(f"Table 2's δE leaves Cm = {t2['cm_at_table2_alpha_and_delta_e']:+.4f} at its α "
+                 "(no equilibrium of Table 1); its thrust, read as newtons, balances the drag at "
+                 f"{t2['altitude_where_table2_thrust_in_newtons_balances_body_x_m']:.0f} m.")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> Path:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results"))
