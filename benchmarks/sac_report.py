@@ -36,7 +36,10 @@ def sac_table_markdown(json_path: str | Path = RESULTS_DIR / "sac.json") -> str:
     A settling time that is undefined for some ICs shows as ``mean (k/n)``.
     """
     data = json.loads(Path(json_path).read_text())
-    head = ["set", *[label for _, label, _ in TABLE_METRICS], "terminated"]
+    refs = data.get("reference_iae_deg_s", {})
+    ref_labels = list(next(iter(refs.values()), {}))
+    head = ["set", *[label for _, label, _ in TABLE_METRICS]]
+    head += [f"IAE {label}" for label in ref_labels] + ["terminated"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, res in data["evaluation"].items():
         cells = [name]
@@ -47,6 +50,7 @@ def sac_table_markdown(json_path: str | Path = RESULTS_DIR / "sac.json") -> str:
             if mean is not None and k < res["n_envs"]:
                 cell += f" ({k}/{res['n_envs']})"
             cells.append(cell)
+        cells += [f"{refs.get(name, {}).get(label, float('nan')):.3f}" for label in ref_labels]
         cells.append(f"{res['n_terminated']}/{res['n_envs']}")
         lines.append("| " + " | ".join(cells) + " |")
     t = data["training"]
@@ -84,17 +88,23 @@ def update_readme_section(md_path: str | Path, json_path: str | Path) -> bool:
 
 
 def replot(result: dict[str, Any], out_json: Path) -> Path:
-    """(Re)draw the learning-curve PNG beside ``out_json``; store references in ``result``."""
+    """(Re)draw the learning-curve PNG beside ``out_json``; store references in ``result``.
+
+    ``result["reference_iae_deg_s"][set]`` holds the mean IAE of no control and of the
+    tuned PID on the standard set of that name.
+    """
     from benchmarks.sac_callbacks import plot_learning_curve, reference_iae_deg_s
 
     png = Path(out_json).with_name(Path(out_json).stem + "_learning_curve.png")
     result["learning_curve_png"] = png.name
-    result["reference_nominal_iae_deg_s"] = reference_iae_deg_s("nominal")
+    names = list(dict.fromkeys(["nominal", *result["evaluation"]]))
+    result["reference_iae_deg_s"] = {name: reference_iae_deg_s(name) for name in names}
+    result.pop("reference_nominal_iae_deg_s", None)  # older key
     plot_learning_curve(
         result["training"]["learning_curve"],
         png,
         title=f"SAC, reward {result['reward']}",
-        reference_iae=result["reference_nominal_iae_deg_s"],
+        reference_iae=result["reference_iae_deg_s"]["nominal"],
     )
     return png
 

@@ -98,7 +98,7 @@ def test_smoke_train_evaluate_save_load(tmp_path):
     assert data["learning_curve_png"] == "sac_learning_curve.png"
     assert (tmp_path / "sac_learning_curve.png").stat().st_size > 1000
     assert data["response_pngs"] == ["sac_response_nominal.png"]
-    assert set(data["reference_nominal_iae_deg_s"]) == {"no control (trim)", "tuned PID"}
+    assert set(data["reference_iae_deg_s"]["nominal"]) == {"no control (trim)", "tuned PID"}
     curve = t["learning_curve"]
     assert curve["timesteps"] == [200, 400] and len(curve["nominal_iae_deg_s"]) == 2
     nominal = data["evaluation"]["nominal"]
@@ -116,6 +116,7 @@ def test_smoke_train_evaluate_save_load(tmp_path):
 
     table = sac_table_markdown(out)
     assert table.count("| nominal |") == 1 and "400 env steps" in table
+    assert "IAE tuned PID" in table
     md = tmp_path / "section.md"
     md.write_text(
         "intro\n<!-- sac-table:start (sac.json) -->\nold\n<!-- sac-table:end (sac.json) -->\nend\n"
