@@ -18,7 +18,8 @@ zero / off in the paper preset::
     violated  = rate > rate_limit_rad
     bonus     = bonus_scale * (sum of the err and q bonuses whose condition holds)
     quadratic = -(err_weight err)^2 - (q_weight q)^2 - (delta_e_change_weight dDE)^2
-                - (error_integral_weight int_err)^2,      dDE = dE_t - dE_{t-1}
+                - (error_integral_weight int_err)^2 - (elevator_offset_weight (dE_t - dE_trim))^2,
+                dDE = dE_t - dE_{t-1}
     quadratic_always False (paper):  r = rate_penalty if violated
                                          else bonus if any bonus condition holds
                                          else quadratic
@@ -80,6 +81,7 @@ RATE_MODES = ("magnitude", "absolute")
 TERM_NAMES = ("rate_penalty", "bonus", "quadratic", "alive")
 _TUPLE_FIELDS = ("err_thresholds_deg", "err_bonuses", "q_thresholds_degps", "q_bonuses")
 _NONNEGATIVE = ("rate_limit_rad", "err_weight", "q_weight", "delta_e_change_weight",
+                "elevator_offset_weight",
                 "error_integral_weight", "bonus_scale")
 
 
@@ -98,6 +100,7 @@ class RewardConfig:
     err_weight: float = 100.0  # 1/rad
     q_weight: float = 40.0  # s/rad
     delta_e_change_weight: float = 0.0  # 1/rad
+    elevator_offset_weight: float = 0.0  # 1/rad, on delta_e - trim delta_e
     error_integral_weight: float = 0.0  # 1/(rad s)
     quadratic_always: bool = False
     alive_bonus: float = 0.0
@@ -213,7 +216,7 @@ def _where_scalar(cond, a, b):
     return a if cond else b
 
 
-def _reward_core(cfg: RewardConfig, err, q, de, prev, integ, where):
+def _reward_core(cfg: RewardConfig, err, q, de, prev, integ, where, trim=0.0):
     """The reward, written once for numpy arrays (where=np.where) and Python floats."""
     err_bonus, q_bonus = cfg._compiled
     abs_err = abs(err)
@@ -236,6 +239,8 @@ def _reward_core(cfg: RewardConfig, err, q, de, prev, integ, where):
         quad = quad + (cfg.delta_e_change_weight * du) ** 2
     if cfg.error_integral_weight:
         quad = quad + (cfg.error_integral_weight * integ) ** 2
+    if cfg.elevator_offset_weight:
+        quad = quad + (cfg.elevator_offset_weight * (de - trim)) ** 2
     quad = -quad
     rate_term = where(violated, cfg.rate_penalty, 0.0)
     bonus = where(violated, 0.0, bonus)
@@ -249,25 +254,27 @@ def _reward_core(cfg: RewardConfig, err, q, de, prev, integ, where):
 
 def reward_single(cfg: RewardConfig, err_rad: float, q_radps: float, delta_e_rad: float,
                   prev_delta_e_rad: float, error_integral_rads: float = 0.0,
-                  ) -> tuple[float, float, float, float]:
+                  trim_delta_e_rad: float = 0.0) -> tuple[float, float, float, float]:
     """The reward of one aircraft on plain floats (the single env's fast path).
 
-    Same source as :func:`compute_reward` (``_reward_core``).
+    Same source and arguments as :func:`compute_reward` (``_reward_core``).
 
     :return: ``(reward, rate_penalty, bonus, quadratic)``; the alive term is
         ``cfg.alive_bonus``.
     """
     return _reward_core(cfg, err_rad, q_radps, delta_e_rad, prev_delta_e_rad,
-                        error_integral_rads, _where_scalar)
+                        error_integral_rads, _where_scalar, trim_delta_e_rad)
 
 
 def compute_reward(cfg: RewardConfig, err_rad, q_radps, delta_e_rad, prev_delta_e_rad,
-                   error_integral_rads=None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+                   error_integral_rads=None, trim_delta_e_rad: float = 0.0,
+                   ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Reward (N,) and its paid terms {rate_penalty, bonus, quadratic, alive} (N,).
 
     ``err_rad`` = theta - theta_des [rad], ``q_radps`` [rad/s], elevator now and at the
     previous step [rad], optional ``error_integral_rads`` (needed when
-    ``cfg.error_integral_weight`` is nonzero). Arrays of shape (N,), or scalars
+    ``cfg.error_integral_weight`` is nonzero) and the trim elevator that
+    ``cfg.elevator_offset_weight`` measures the elevator from. Arrays of shape (N,), or scalars
     broadcast. When every input holds one value (N = 1, or plain floats) a Python-float
     path written from the same source (``_reward_core``) returns (1,) arrays.
     """
@@ -278,7 +285,8 @@ def compute_reward(cfg: RewardConfig, err_rad, q_radps, delta_e_rad, prev_delta_
             and (error_integral_rads is None or _is_single(error_integral_rads))):
         integ = 0.0 if error_integral_rads is None else _item(error_integral_rads)
         r, rt, b, qd = _reward_core(cfg, _item(err_rad), _item(q_radps), _item(delta_e_rad),
-                                    _item(prev_delta_e_rad), integ, _where_scalar)
+                                    _item(prev_delta_e_rad), integ, _where_scalar,
+                                    trim_delta_e_rad)
         out = np.array((r, rt, b, qd, cfg.alive_bonus))
         return out[0:1], {TERM_NAMES[0]: out[1:2], TERM_NAMES[1]: out[2:3],
                           TERM_NAMES[2]: out[3:4], TERM_NAMES[3]: out[4:5]}
@@ -287,7 +295,7 @@ def compute_reward(cfg: RewardConfig, err_rad, q_radps, delta_e_rad, prev_delta_
     de = np.asarray(delta_e_rad, dtype=float)
     prev = np.asarray(prev_delta_e_rad, dtype=float)
     integ = 0.0 if error_integral_rads is None else np.asarray(error_integral_rads, dtype=float)
-    r, rt, b, qd = _reward_core(cfg, err, q, de, prev, integ, np.where)
+    r, rt, b, qd = _reward_core(cfg, err, q, de, prev, integ, np.where, trim_delta_e_rad)
     parts = (rt, b, qd, np.full(r.shape, cfg.alive_bonus))
     terms = {name: v if v.shape == r.shape else np.broadcast_to(v, r.shape).copy()
              for name, v in zip(TERM_NAMES, parts, strict=True)}

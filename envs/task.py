@@ -281,7 +281,7 @@ class PitchTrackingTask:
         self.error_integral_rads = np.clip(self.error_integral_rads + m_err * self.dt_s,
                                            -limit, limit)
         reward, terms = compute_reward(self.reward_config, error, q, delta_e, prev,
-                                       self.error_integral_rads)
+                                       self.error_integral_rads, self.trim_point.delta_e_rad)
         self.delta_e_rad = delta_e
         truncated = (self.step_count >= self.config.episode_steps) & ~diverged
         info = {"state": new_state, "theta_des_rad": self.theta_des_rad,
@@ -331,7 +331,7 @@ class PitchTrackingTask:
         self.error_integral_rads[0] = integral
         cfg = self.reward_config
         reward, rate_term, bonus, quadratic = reward_single(
-            cfg, theta - theta_des, q, delta_e, prev, integral)
+            cfg, theta - theta_des, q, delta_e, prev, integral, self.trim_point.delta_e_rad)
         self.delta_e_rad[0] = delta_e
         truncated = k >= self.config.episode_steps and not diverged
         info = {"state": new, "theta_des_rad": theta_des, "error_rad": theta - theta_des,

@@ -12,6 +12,7 @@ from envs.reward import (
     RewardConfig,
     compute_reward,
     get_reward_config,
+    reward_single,
 )
 
 D = math.radians(1.0)
@@ -180,3 +181,19 @@ def test_scalar_inputs_broadcast_against_arrays():
     assert all(v.shape == (3,) for v in terms.values())
     r, terms = compute_reward(PAPER, err, 0.0, np.array([0.0, 0.2, 0.0]), 0.0)
     np.testing.assert_array_equal(terms["rate_penalty"], [0.0, -10000.0, 0.0])
+
+
+def test_elevator_offset_cost_measured_from_trim():
+    cfg = get_reward_config({"preset": "tracking_tight", "elevator_offset_weight": 10.0})
+    trim = -0.0235
+    base, _ = compute_reward(cfg, 0.0, 0.0, trim, trim, trim_delta_e_rad=trim)
+    off, terms = compute_reward(cfg, 0.0, 0.0, trim + 0.05, trim + 0.05, trim_delta_e_rad=trim)
+    assert off[0] == pytest.approx(base[0] - (10.0 * 0.05) ** 2)
+    # the float path agrees with the array path
+    r, _, _, quad = reward_single(cfg, 0.0, 0.0, trim + 0.05, trim + 0.05, 0.0, trim)
+    assert r == pytest.approx(off[0]) and quad == pytest.approx(terms["quadratic"][0])
+    # zero weight (every preset but this override): trim plays no part
+    plain = get_reward_config("tracking_tight")
+    a, _ = compute_reward(plain, 0.0, 0.0, 0.1, 0.1, trim_delta_e_rad=trim)
+    b, _ = compute_reward(plain, 0.0, 0.0, 0.1, 0.1)
+    assert a[0] == b[0]
