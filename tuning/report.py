@@ -61,9 +61,31 @@ def save_study_plots(study: optuna.Study, out_dir: str | pathlib.Path,
 def _fmt(x: Any, digits: int = 3) -> str:
     if x is None:
         return "n/a"
+    if isinstance(x, int) or (isinstance(x, float) and x.is_integer() and abs(x) >= 1e3):
+        return f"{int(x):,}"
     if isinstance(x, float):
         return f"{x:.{digits}g}" if abs(x) < 1e4 else f"{x:.3e}"
     return str(x)
+
+
+def _robustness_notes(results: Mapping[str, Any]) -> list[str]:
+    """One sentence per reported set that the score does not use: the tuned row's ITAE as a
+    multiple of each preset row's (tuning on one set may not carry over to the others)."""
+    cmp = results["comparison"]
+    rows = cmp["rows"]
+    tuned = next((r for k, r in rows.items() if k.startswith("tuned")), None)
+    presets = {k: r for k, r in rows.items() if k.startswith("preset")}
+    notes = []
+    for name in cmp["eval_sets"]:
+        if name in results["study"]["eval_sets"] or tuned is None or not presets:
+            continue
+        itae = tuned["parts_mean"][name]["itae_deg_s2"]
+        ratios = ", ".join(
+            f"{_fmt(itae / r['parts_mean'][name]['itae_deg_s2'], 2)}× that of "
+            f"{k.removeprefix('preset: ')}" for k, r in presets.items())
+        notes.append(f"On `{name}`, which the score does not use, the tuned parameters' ITAE "
+                     f"is {ratios}.")
+    return ["", *notes] if notes else []
 
 
 def render_markdown(results: Mapping[str, Any]) -> str:
@@ -100,6 +122,7 @@ def render_markdown(results: Mapping[str, Any]) -> str:
                   else " (not trained)")
         lines.append(f"| {label} | {_fmt(row['score_mean'])}{spread} | "
                      + " | ".join(cells) + " |")
+    lines += _robustness_notes(results)
     lines += [
         "",
         f"Best trial #{s['best_trial']} scored {_fmt(s['best_value'])} during the study "
