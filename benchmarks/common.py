@@ -324,18 +324,13 @@ def greedy_controller(label: str, run: TrainingRun) -> Controller:
     return Controller(label, run.model, controller_overrides(run.task_kwargs))
 
 
-def faa_controller(label: str, run: TrainingRun, sigma_scale: float = 1.0) -> Controller:
+def faa_controller(label: str, run: TrainingRun, sigma_scale: float | None = None) -> Controller:
     """The fuzzy-action-assignment policy on a trained model's table (Eqs. 15-16).
 
-    :param sigma_scale: widen the memberships (``tuning.faa``); 1 is the paper's sigma.
+    :param sigma_scale: widen the memberships, relative to the paper's sigma (half the cell
+        width), as the tuning's ``faa.sigma_scale``; ``None`` keeps the model's own width.
     """
-    if sigma_scale == 1.0:
-        policy = run.model.faa_policy()
-    else:
-        import importlib
-
-        tuning_faa = importlib.import_module("tuning.faa")
-        policy = tuning_faa.faa_controller(run.model, {"sigma_scale": sigma_scale})
+    policy = run.model.faa_policy(None if sigma_scale is None else 0.5 * sigma_scale)
     return Controller(label, policy, controller_overrides(run.task_kwargs))
 
 

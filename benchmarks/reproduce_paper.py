@@ -182,7 +182,7 @@ def table_controllers(
     for name, run in runs.items():
         label = PAPER_LABELS.get(name) or forms[name].label or name
         out.append(common.greedy_controller(label + suffix, run))
-        sigma_scale = float(FAA_SETTINGS.get(name, {}).get("sigma_scale", 1.0))
+        sigma_scale = FAA_SETTINGS.get(name, {}).get("sigma_scale")  # None: the model's own
         out.append(common.faa_controller(f"{label}+FAA{suffix}", run, sigma_scale))
     return out
 
