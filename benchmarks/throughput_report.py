@@ -128,14 +128,16 @@ def throughput_markdown(json_path: str | Path) -> str:
     ceiling = res["algorithm_ceiling"]
     big_key = next((k for k in env if k.startswith("vec_env_") and k != "vec_env_1"), None)
     if big and big_key:
-        learn_us = 1e6 / big["steps_per_s"]
-        env_us = env[big_key]["us_per_env_step"]
+        spread = [r["steps_per_s"] for r in big["runs"]]
         out += [f"**Where the time goes at {big['n_envs']} envs.** The env alone steps at "
-                f"{_rate(env[big_key]['steps_per_s'])} env-steps/s ({env_us * 1e3:.0f} ns per "
-                f"env step); `learn()` costs {learn_us * 1e3:.0f} ns, so the algorithm adds "
-                f"about {(learn_us - env_us) * 1e3:.0f} ns (on a dummy numpy env, "
-                f"{ceiling['env']}, `learn()` costs {ceiling['us_per_env_step'] * 1e3:.0f} ns "
-                f"per env step). A cProfile of {res['profile']['env_steps']:,} env steps "
+                f"{_rate(env[big_key]['steps_per_s'])} env-steps/s "
+                f"({env[big_key]['us_per_env_step'] * 1e3:.0f} ns per env step); `learn()` ran "
+                f"at {_rate(min(spread))}–{_rate(max(spread))} env-steps/s over its "
+                f"{len(spread)} runs, so on this shared machine the env and the whole loop "
+                f"cannot be told apart by subtraction. The algorithm's own cost is measured "
+                f"on a dummy numpy env ({ceiling['env']}): `learn()` there costs "
+                f"{ceiling['us_per_env_step'] * 1e3:.0f} ns per env step, env included. A "
+                f"cProfile of {res['profile']['env_steps']:,} env steps on the aircraft "
                 f"(C and numpy helpers charged to their callers; profiling inflates "
                 f"Python-level code):", ""]
         out += _profile_table(res["profile"])
@@ -144,8 +146,9 @@ def throughput_markdown(json_path: str | Path) -> str:
         text = (f"With one env, `gym.make('{ENV_ID}')` under SB3's Monitor costs "
                 f"{env['gym_env']['us_per_env_step']:.0f} µs per step, SB3's DummyVecEnv (which "
                 f"deep-copies every step's info dict) brings it to "
-                f"{env['dummy_vec_env_1']['us_per_env_step']:.0f} µs, and `learn()` takes "
-                f"{1e6 / one['steps_per_s']:.0f} µs per step in all.")
+                f"{env['dummy_vec_env_1']['us_per_env_step']:.0f} µs (each best of "
+                f"{res['budgets']['repeats']}, measured after the `learn()` runs), and `learn()` "
+                f"takes {1e6 / one['steps_per_s']:.0f} µs per step in all.")
         vec1 = runs.get("tabq_vec1")
         if vec1:
             text += (f" The same aircraft as `ChakaPitchVecEnv(1)` costs "
