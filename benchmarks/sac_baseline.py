@@ -382,6 +382,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     p.add_argument("--n-envs", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--gamma", type=float, default=0.99)
     p.add_argument("--learning-starts", type=int, default=5_000)
     p.add_argument("--eval-every", type=int, default=20_000, help="env steps")
     p.add_argument("--out", default=None, help="result JSON (default results/sac[_REWARD].json)")
@@ -417,6 +418,7 @@ def main(argv: list[str] | None = None) -> None:
         minutes=a.minutes or None,
         n_envs=a.n_envs,
         seed=a.seed,
+        gamma=a.gamma,
         learning_starts=a.learning_starts,
         eval_every_steps=a.eval_every,
     )
