@@ -8,7 +8,7 @@ sets, beside the tuned PID, and checks the issue's targets for the last rung.
 Writes ``benchmarks/results/formulation.json`` and ``formulation.png`` (bar chart of ITAE,
 control effort and steady-state error per rung) and prints the JSON path::
 
-    python benchmarks/formulation_study.py                 # 3 seeds, full budgets (~10 min)
+    python benchmarks/formulation_study.py                 # 3 seeds, full budgets (~15 min)
     python benchmarks/formulation_study.py --quick         # smoke test (seconds)
 """
 
@@ -37,7 +37,7 @@ from benchmarks.common import (  # noqa: E402
 from benchmarks.formulations import get_formulation  # noqa: E402
 
 LADDER = ("paper_mdp", "ladder_trim_centred", "ladder_fine_levels", "ladder_fine_bins",
-          "ladder_tracking_reward", "tracking")
+          "ladder_tracking_reward", "ladder_20hz", "tracking")
 BEST = "tracking"
 FULL_SETS = ("nominal", "turbulence_noise", "takeoff", "tracking", "tracking_disturbed")
 METRICS = ("steady_state_error_deg", "overshoot_pct", "itae_deg_s2", "control_effort_rad",

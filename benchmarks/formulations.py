@@ -127,8 +127,15 @@ FORMULATIONS.update({
         {**_TRIM, "reward": "tracking_tight"}, _TRACKING_TQ, 20_000, "+tracking reward",
         "+ reward tracking_tight (quadratic error/rate cost, small bonuses) and its schedules",
     ),
+    "ladder_20hz": Formulation(
+        {**_TRIM, "reward": "tracking_tight", "dt_s": 0.05}, _TRACKING_TQ, 160_000, "+20 Hz",
+        "+ decisions at 20 Hz in training (dt 0.05 s; 160,000 episodes = 16 M steps)",
+    ),
     "tracking": Formulation(
-        {**_TRIM, "reward": "tracking_tight", "dt_s": 0.05}, _TRACKING_TQ, 80_000, "tracking",
-        "+ decisions at 20 Hz in training (dt 0.05 s, 80,000 episodes); flown at 100 Hz",
+        {**_TRIM, "reward": "tracking_tight", "dt_s": 0.05, "theta0_range_deg": (-1.0, 3.0),
+         "turbulence_sigma_mps": 5.0},
+        _TRACKING_TQ, 160_000, "tracking",
+        "+ wider start (theta0 in [-1, 3] deg) and Dryden turbulence (sigma_w 5 m/s) in "
+        "training; flown at 100 Hz",
     ),
 })

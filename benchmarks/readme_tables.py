@@ -39,6 +39,46 @@ TABLES: dict[str, tuple[str, Renderer]] = {
     "reproduction-sensitivity": ("reproduction_sensitivity.json", report.render_sensitivity),
 }
 
+
+def _env_throughput(data: Mapping[str, Any]) -> str:
+    lines = ["| configuration | env-steps/s (median of runs) | target |", "|---|---:|---|"]
+    for name, entry in data["results"].items():
+        target = entry.get("target_env_steps_per_s")
+        verdict = "" if target is None else (
+            f"≥ {target:,} ({'pass' if entry['pass'] else '**fail**'})")
+        lines.append(f"| {name} | {entry['env_steps_per_s']:,.0f} | {verdict} |")
+    before, after = (data["load_average_1_5_15_min"][k][0] for k in ("before", "after"))
+    lines += ["", f"Measured {data['date']} on {data['machine']['cpu_count']} CPUs, "
+              f"{data['repeats']} runs each, 1-min load {before:.1f} before, {after:.1f} after "
+              "(other jobs shared the machine)."]
+    return "\n".join(lines)
+
+
+def _lazy(module: str, function: str, path_arg: str | None = None) -> Renderer:
+    """A renderer ``module.function`` imported on use (``path_arg``: it takes a JSON path)."""
+
+    def render(data: Mapping[str, Any]) -> str:
+        import importlib
+
+        fn = getattr(importlib.import_module(module), function)
+        return fn(common.RESULTS_DIR / path_arg) if path_arg else fn(data)
+
+    return render
+
+
+TABLES.update({
+    "trim": ("trim.json", _lazy("benchmarks.trim_report", "trim_markdown")),
+    "env-throughput": ("env_throughput.json", _env_throughput),
+    "formulation": ("formulation.json",
+                    _lazy("benchmarks.formulation_study", "formulation_markdown")),
+    "sac": ("sac.json", _lazy("benchmarks.sac_report", "sac_table_markdown", "sac.json")),
+    "sac-tracking": ("sac_tracking.json", _lazy("benchmarks.sac_report", "sac_table_markdown",
+                                                "sac_tracking.json")),
+    "tuning": ("tuning.json", _lazy("tuning.report", "render_markdown")),
+    "throughput": ("throughput.json", _lazy("benchmarks.throughput", "throughput_markdown",
+                                            "throughput.json")),
+})
+
 _BLOCK = re.compile(
     r"(?P<begin>^[ \t]*<!-- BEGIN (?P<name>[\w.:-]+) -->[ \t]*\n)(?P<body>.*?)"
     r"(?P<end>^[ \t]*<!-- END (?P=name) -->[ \t]*$)",

@@ -69,20 +69,19 @@ def geometric_edges(smallest: float, ratio: float, n: int, outer: float = 10.0) 
     return np.round(np.r_[-pos[::-1], 0.0, pos], 15)
 
 
-#: theta-error edges of the tracking preset (rad): 0, +-0.1 mrad ... +-25.6 mrad (1.5 deg), +-10
-TRACKING_THETA_EDGES_RAD: np.ndarray = geometric_edges(1e-4, 2.0, 9)
-#: pitch-rate edges of the tracking preset (rad/s): 0, +-0.2 mrad/s ... +-25.6 mrad/s, +-10
-TRACKING_Q_EDGES_RADPS: np.ndarray = geometric_edges(2e-4, 2.0, 8)
-#: elevator offsets from trim of the tracking preset (rad): 0, +-1 mrad ... +-64 mrad (15 levels)
-TRACKING_ELEVATOR_OFFSETS_RAD: np.ndarray = np.round(
-    np.r_[-(1e-3 * 2.0 ** np.arange(6, -1, -1)), 0.0, 1e-3 * 2.0 ** np.arange(7)], 15
-)
+#: theta-error edges of the tracking preset (rad): 0, +-0.1 mrad ... +-51.2 mrad (2.9 deg), +-10
+TRACKING_THETA_EDGES_RAD: np.ndarray = geometric_edges(1e-4, 2.0, 10)
+#: pitch-rate edges of the tracking preset (rad/s): 0, +-0.2 mrad/s ... +-102 mrad/s, +-10
+TRACKING_Q_EDGES_RADPS: np.ndarray = geometric_edges(2e-4, 2.0, 10)
+_OFFSETS = np.r_[1e-3 * 2.0 ** np.arange(8), 0.25]  # 1, 2, 4, ..., 128 mrad, then full travel
+#: elevator offsets from trim of the tracking preset (rad): 0, +-1 mrad ... +-128 mrad, +-0.25
+TRACKING_ELEVATOR_OFFSETS_RAD: np.ndarray = np.round(np.r_[-_OFFSETS[::-1], 0.0, _OFFSETS], 15)
 
 
 def _tracking_mdp() -> dict[str, Any]:
     """Fine bins near zero, levels centred on trim (use the env's ``action_mode="trim_offset"``)."""
     return {
-        "learning_rate": linear_schedule(0.2, 0.01, 1.0),
+        "learning_rate": linear_schedule(0.2, 0.002, 1.0),
         "epsilon": linear_schedule(0.3, 0.02, 1.0),
         "gamma": 0.97,
         "action_levels": TRACKING_ELEVATOR_OFFSETS_RAD.copy(),
@@ -100,9 +99,9 @@ def get_preset(name: str) -> dict[str, Any]:
     the 21 elevator levels, gamma 0.99, epsilon 0.1 -> 0.04 and learning rate
     0.02 -> 0.002 linear over the whole training.
     ``"tracking_mdp"`` (issue 8's improved formulation): geometric [theta error, q] edges
-    finest at zero, 15 elevator *offsets from trim* (0, +-1 ... +-64 mrad; train it on an env
-    with ``action_mode="trim_offset"``), gamma 0.97, epsilon 0.3 -> 0.02, learning rate
-    0.2 -> 0.01.
+    finest at zero (21 x 21 cells), 19 elevator *offsets from trim* (0, +-1, +-2, ... +-128
+    mrad, +-0.25 rad; train it on an env with ``action_mode="trim_offset"``), gamma 0.97,
+    epsilon 0.3 -> 0.02, learning rate 0.2 -> 0.002.
 
     :param name: the preset name
     :raises ValueError: for an unknown name (the message lists the valid ones)
