@@ -68,6 +68,7 @@ def _lazy(module: str, function: str, path_arg: str | None = None) -> Renderer:
 
 TABLES.update({
     "trim": ("trim.json", _lazy("benchmarks.trim_report", "trim_markdown")),
+    "pid": ("pid.json", _lazy("benchmarks.tune_pid", "pid_markdown")),
     "env-throughput": ("env_throughput.json", _env_throughput),
     "formulation": ("formulation.json",
                     _lazy("benchmarks.formulation_study", "formulation_markdown")),

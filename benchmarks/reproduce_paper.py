@@ -2,16 +2,16 @@
 
 Usage (the README's main command, ``make main``)::
 
-    python benchmarks/reproduce_paper.py                      # paper budget, 20,000 episodes
+    python benchmarks/reproduce_paper.py                      # tracking + the paper's MDP, POMDP
     python benchmarks/reproduce_paper.py --episodes 2000      # shorter budget
-    python benchmarks/reproduce_paper.py --formulation paper_mdp paper_pomdp improved
+    python benchmarks/reproduce_paper.py --formulation paper_mdp paper_pomdp   # the paper only
     python benchmarks/reproduce_paper.py --params tuning/best.json   # train a tuned one beside
     python benchmarks/reproduce_paper.py --episodes 40 --n-envs 8 --quick --out-dir /tmp/x
 
 Steps, all with fixed seeds:
 
-1. Train ``TabularQ`` for each formulation (default: the paper's MDP and POMDP, section 4
-   and Table 5) on ``ChakaPitchVecEnv`` for an exact number of episodes (the envs used
+1. Train ``TabularQ`` for each formulation (default: the improved ``tracking`` formulation
+   of ``benchmarks/formulations.py`` and the paper's MDP and POMDP, section 4 and Table 5) on ``ChakaPitchVecEnv`` for an exact number of episodes (the envs used
    divide the episode count: 20,000 = 200 envs x 100 rounds by default), with TensorBoard
    logs under ``<out-dir>/tb/``. Every finished episode's return is kept in episode order.
 2. Plot both reward curves (paper Fig. 5) and find the first episode whose trailing
@@ -79,8 +79,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--formulation",
         nargs="+",
-        default=["paper_mdp", "paper_pomdp"],
-        help="registered formulations to train (benchmarks/formulations.py)",
+        default=["tracking", "paper_mdp", "paper_pomdp"],
+        help="registered formulations to train (benchmarks/formulations.py); the default "
+        "trains the improved 'tracking' formulation beside the paper's MDP and POMDP",
     )
     p.add_argument(
         "--params",

@@ -46,6 +46,30 @@ def gentleness(gains: dict[str, float]) -> dict[str, float]:
     }
 
 
+def pid_markdown(data: dict) -> str:
+    """The README's PID block, rendered from ``pid.json``."""
+    g, agg = data["gains"], data["nominal"]["aggregate"]
+
+    def mean(key: str) -> str:
+        v = agg[key]["mean"]
+        return "–" if v is None else f"{v:.4g}"
+
+    lines = [
+        f"Gains **kp = {g['kp']:.4g}, ki = {g['ki']:.4g}, kd = {g['kd']:.4g}** "
+        f"(rad of elevator per rad of error, per rad s, per rad/s of pitch rate), found by "
+        f"{data['method']}; objective: {data['objective_definition']}, effort weight "
+        f"{data['effort_weight']:g} ({data['weight_rule']}).",
+        "",
+        "| nominal set (means over 20 ICs) | rise (s) | overshoot (%) | settling 2 % (s) "
+        "| SSE (deg) | ITAE (deg s²) | effort (rad) | reversals/s |",
+        "|---|---|---|---|---|---|---|---|",
+        f"| tuned PID | {mean('rise_time_s')} | {mean('overshoot_pct')} | "
+        f"{mean('settling_time_s')} | {mean('steady_state_error_deg')} | {mean('itae_deg_s2')} "
+        f"| {mean('control_effort_rad')} | {mean('reversals_per_s')} |",
+    ]
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--maxiter", type=int, default=40)
