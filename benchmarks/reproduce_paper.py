@@ -11,7 +11,8 @@ Usage (the README's main command, ``make main``)::
 Steps, all with fixed seeds:
 
 1. Train ``TabularQ`` for each formulation (default: the improved ``tracking`` formulation
-   of ``benchmarks/formulations.py`` and the paper's MDP and POMDP, section 4 and Table 5) on ``ChakaPitchVecEnv`` for an exact number of episodes (the envs used
+   of ``benchmarks/formulations.py`` and the paper's MDP and POMDP, section 4 and Table 5)
+   on ``ChakaPitchVecEnv`` for an exact number of episodes (the envs used
    divide the episode count: 20,000 = 200 envs x 100 rounds by default), with TensorBoard
    logs under ``<out-dir>/tb/``. Every finished episode's return is kept in episode order.
 2. Plot both reward curves (paper Fig. 5) and find the first episode whose trailing
