@@ -9,7 +9,7 @@ names them); a block whose JSON file is missing is left too, with a warning.
 Usage::
 
     python benchmarks/readme_tables.py                     # rewrite README.md in place
-    python benchmarks/readme_tables.py docs/reproduction_readme.md
+    python benchmarks/readme_tables.py other.md                 # any markdown file with blocks
     python benchmarks/readme_tables.py --check             # exit 1 if a block is stale
     python benchmarks/readme_tables.py --list              # the block names it knows
 
@@ -54,14 +54,13 @@ def _env_throughput(data: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _lazy(module: str, function: str, path_arg: str | None = None) -> Renderer:
-    """A renderer ``module.function`` imported on use (``path_arg``: it takes a JSON path)."""
+def _lazy(module: str, function: str) -> Renderer:
+    """The renderer ``module.function(data)``, imported on first use."""
 
     def render(data: Mapping[str, Any]) -> str:
         import importlib
 
-        fn = getattr(importlib.import_module(module), function)
-        return fn(common.RESULTS_DIR / path_arg) if path_arg else fn(data)
+        return getattr(importlib.import_module(module), function)(data)
 
     return render
 
@@ -72,12 +71,10 @@ TABLES.update({
     "env-throughput": ("env_throughput.json", _env_throughput),
     "formulation": ("formulation.json",
                     _lazy("benchmarks.formulation_study", "formulation_markdown")),
-    "sac": ("sac.json", _lazy("benchmarks.sac_report", "sac_table_markdown", "sac.json")),
-    "sac-tracking": ("sac_tracking.json", _lazy("benchmarks.sac_report", "sac_table_markdown",
-                                                "sac_tracking.json")),
+    "sac": ("sac.json", _lazy("benchmarks.sac_report", "sac_table_markdown")),
+    "sac-tracking": ("sac_tracking.json", _lazy("benchmarks.sac_report", "sac_table_markdown")),
     "tuning": ("tuning.json", _lazy("tuning.report", "render_markdown")),
-    "throughput": ("throughput.json", _lazy("benchmarks.throughput", "throughput_markdown",
-                                            "throughput.json")),
+    "throughput": ("throughput.json", _lazy("benchmarks.throughput", "throughput_markdown")),
 })
 
 _BLOCK = re.compile(
@@ -126,6 +123,13 @@ def render_blocks(
         return f"{m['begin']}{body}\n{m['end']}"
 
     return _BLOCK.sub(substitute, text), rendered
+
+
+def refresh_readme(path: Path = common.REPO_ROOT / "README.md") -> None:
+    """Re-render every known block of the README (benchmarks call it after writing JSON)."""
+    if path.exists():
+        text, _ = render_blocks(path.read_text(), common.RESULTS_DIR, warn=lambda _: None)
+        path.write_text(text)
 
 
 def main(argv: list[str] | None = None) -> int:

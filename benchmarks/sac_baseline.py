@@ -50,11 +50,11 @@ import numpy as np
 if __package__ in (None, ""):  # run as a script: make ``envs`` and ``benchmarks`` importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.readme_tables import refresh_readme  # noqa: E402
 from benchmarks.sac_report import (  # noqa: E402
     plot_responses,
     replot,
     sac_table_markdown,
-    update_readme_section,
 )
 from benchmarks.sac_scaling import (  # noqa: E402
     DEFAULT_REWARD_SCALES,
@@ -68,7 +68,6 @@ RESULTS_DIR = Path(__file__).resolve().parent / "results"
 MODELS_DIR = RESULTS_DIR / "models"
 TB_DIR = RESULTS_DIR / "tb"
 DEFAULT_MODEL_PATH = MODELS_DIR / "sac_chaka.zip"
-README_SECTION = RESULTS_DIR.parent.parent / "docs" / "sac_readme.md"
 DEFAULT_TIMESTEPS = 360_000  # about 15 min at ~400 env steps/s (see the module docstring)
 DEFAULT_MINUTES = 15.0  # wall-clock cap: the machine is shared, its speed varies with load
 
@@ -391,7 +390,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument(
         "--readme-only",
         action="store_true",
-        help="only re-render the table(s) of docs/sac_readme.md from the JSON",
+        help="only re-render the README's tables from the results JSON",
     )
     p.add_argument(
         "--replot", action="store_true", help="only redraw the learning curve from the JSON"
@@ -401,7 +400,7 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(a.out) if a.out else RESULTS_DIR / f"sac{suffix}.json"
     model_path = Path(a.model) if a.model else MODELS_DIR / f"sac_chaka{suffix}.zip"
     if a.readme_only:
-        print(update_readme_section(README_SECTION, out))
+        refresh_readme()
         return
     if a.replot:
         result = json.loads(out.read_text())
@@ -424,7 +423,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     run(cfg, out, model_path, verbose=a.verbose)
     if a.out is None:
-        update_readme_section(README_SECTION, out)
+        refresh_readme()
     print(out)
 
 

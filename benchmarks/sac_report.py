@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -30,12 +31,14 @@ TABLE_METRICS = (
 )
 
 
-def sac_table_markdown(json_path: str | Path = RESULTS_DIR / "sac.json") -> str:
-    """The README table of a SAC result JSON: one row per evaluation set, means over ICs.
+def sac_table_markdown(source: str | Path | Mapping[str, Any] = RESULTS_DIR / "sac.json") -> str:
+    """The README table of a SAC result: one row per evaluation set, means over ICs.
 
     A settling time that is undefined for some ICs shows as ``mean (k/n)``.
+
+    :param source: the result JSON's path, or its loaded content.
     """
-    data = json.loads(Path(json_path).read_text())
+    data = source if isinstance(source, Mapping) else json.loads(Path(source).read_text())
     refs = data.get("reference_iae_deg_s", {})
     ref_labels = list(next(iter(refs.values()), {}))
     head = ["set", *[label for _, label, _ in TABLE_METRICS]]
@@ -61,30 +64,6 @@ def sac_table_markdown(json_path: str | Path = RESULTS_DIR / "sac.json") -> str:
         f"({t['env_steps_per_s']:.0f} env steps/s, torch {t['torch_threads']} CPU thread)."
     )
     return "\n".join(lines)
-
-
-README_START = "<!-- sac-table:start ({name}) -->"
-README_END = "<!-- sac-table:end ({name}) -->"
-
-
-def update_readme_section(md_path: str | Path, json_path: str | Path) -> bool:
-    """Replace the table between the ``sac-table`` markers of ``md_path`` for this JSON.
-
-    The markers carry the JSON's file name, e.g. ``<!-- sac-table:start (sac.json) -->``.
-
-    :return: whether the markers were found (the file is left alone otherwise).
-    """
-    md_path, json_path = Path(md_path), Path(json_path)
-    if not md_path.exists():
-        return False
-    text = md_path.read_text()
-    start, end = (m.format(name=json_path.name) for m in (README_START, README_END))
-    if start not in text or end not in text:
-        return False
-    head, rest = text.split(start, 1)
-    _, tail = rest.split(end, 1)
-    md_path.write_text(f"{head}{start}\n{sac_table_markdown(json_path)}\n{end}{tail}")
-    return True
 
 
 def replot(result: dict[str, Any], out_json: Path) -> Path:

@@ -16,11 +16,12 @@ too), with ``os.getloadavg()`` before and after each. Also recorded: the env alo
 env and algorithm cost), TabularQ on a dummy numpy env (the algorithm's own ceiling), a
 grouped cProfile of the 4096-env loop, and RSS sampled over a 10-million-step 4096-env run.
 
-Writes ``benchmarks/results/throughput.json`` (+ ``throughput.png``) and renders
-``docs/throughput_readme.md`` from it (:func:`throughput_markdown`)::
+Writes ``benchmarks/results/throughput.json`` (+ ``throughput.png``) and re-renders the
+README's performance section from it (:func:`throughput_markdown`, through
+``benchmarks/readme_tables.py``)::
 
     .venv/bin/python benchmarks/throughput.py [--max-load 1.5] [--repeats 3]
-    .venv/bin/python benchmarks/throughput.py --markdown-only
+    .venv/bin/python benchmarks/throughput.py --markdown-only   # README only, from the JSON
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ if str(REPO_ROOT) not in sys.path:
     sys.path.insert(0, str(REPO_ROOT))
 
 import envs  # noqa: E402  (registers ChakaPitch-v0)
+from benchmarks.readme_tables import refresh_readme  # noqa: E402
 from benchmarks.tabq_throughput import FastVecEnv  # noqa: E402
 from benchmarks.throughput_profile import profile_call  # noqa: E402
 from benchmarks.throughput_report import claims, plot_rates, throughput_markdown  # noqa: E402
@@ -64,7 +66,6 @@ __all__ = ["Budgets", "DiscreteElevator", "StepCounter", "run_benchmark", "throu
 
 ENV_ID = "ChakaPitch-v0"
 RESULTS_JSON = REPO_ROOT / "benchmarks" / "results" / "throughput.json"
-README_MD = REPO_ROOT / "docs" / "throughput_readme.md"
 PAPER_STEPS = 10_000_000  # 20,000 episodes x 500 steps
 
 
@@ -301,7 +302,7 @@ def machine_info() -> dict[str, Any]:
 
 
 def run_benchmark(budgets: Budgets = Budgets(), out_json: Path = RESULTS_JSON,
-                  out_md: Path | None = README_MD, max_load: float | None = None,
+                  out_md: Path | None = None, max_load: float | None = None,
                   max_wait_s: float = 600.0, plot: bool = True,
                   command: str = "python benchmarks/throughput.py") -> dict[str, Any]:
     """Run every measurement, write the JSON (and the markdown, the plot); return the result.
@@ -371,20 +372,22 @@ def main() -> None:
                         help="before each measurement wait until the 1-min load is at most this")
     parser.add_argument("--max-wait-s", type=float, default=600.0)
     parser.add_argument("--out", type=Path, default=RESULTS_JSON)
-    parser.add_argument("--markdown", type=Path, default=README_MD)
+    parser.add_argument("--markdown", type=Path, default=None,
+                        help="also write the performance section to this file")
     parser.add_argument("--markdown-only", action="store_true",
-                        help="only re-render the markdown from the JSON")
+                        help="only re-render the README from the JSON")
     parser.add_argument("--tiny", action="store_true", help="seconds-long budgets (plumbing)")
     args = parser.parse_args()
     if args.markdown_only:
-        args.markdown.write_text(throughput_markdown(args.out))
-        print(args.markdown)
+        refresh_readme()
         return
     base = TINY if args.tiny else Budgets()
     budgets = Budgets(**{**asdict(base), "repeats": args.repeats if not args.tiny else 1})
     command = " ".join(["python", "benchmarks/throughput.py", *sys.argv[1:]])
     run_benchmark(budgets, args.out, args.markdown, args.max_load, args.max_wait_s,
                   command=command)
+    if args.out == RESULTS_JSON:
+        refresh_readme()
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ re-render with ``python benchmarks/throughput.py --markdown-only``.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -90,12 +91,13 @@ def _memory_run_name(mem: dict[str, Any]) -> str:
     return f"A {mem['timesteps']:,}-step run"
 
 
-def throughput_markdown(json_path: str | Path) -> str:
+def throughput_markdown(json_path: str | Path | Mapping[str, Any]) -> str:
     """The README performance section (markdown) for a ``throughput.json``.
 
-    :param json_path: path of the JSON written by ``benchmarks/throughput.py``
+    :param json_path: path of the JSON written by ``benchmarks/throughput.py``, or its content
     """
-    res = json.loads(Path(json_path).read_text())
+    res = (json_path if isinstance(json_path, Mapping)
+           else json.loads(Path(json_path).read_text()))
     runs, ratios, mem = res["runs"], res["ratios"], res["memory"]
     m = res["machine"]
     big = runs.get("tabq_4096")

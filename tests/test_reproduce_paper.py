@@ -54,11 +54,14 @@ def test_smoke_json_schema(smoke):
     out, returned = smoke
     data = json.loads((out / "reproduction.json").read_text())
     assert data == returned
-    for name in ("paper_mdp", "paper_pomdp"):
+    # the default trains the improved formulation beside the paper's two
+    assert set(data["training"]) == {"tracking", "paper_mdp", "paper_pomdp"}
+    for name, steps in (("paper_mdp", 500), ("paper_pomdp", 500), ("tracking", 100)):
         t = data["training"][name]
-        # 40 episodes on 8 envs: 5 rounds of 500 steps each, exactly.
+        # 40 episodes on 8 envs: 5 rounds of one episode each, exactly (tracking decides at
+        # 20 Hz in training: 100 steps of 0.05 s per 5 s episode)
         assert (t["episodes"], t["n_envs"], t["rounds"]) == (40, 8, 5)
-        assert t["env_steps"] == 40 * 500
+        assert t["env_steps"] == 40 * steps
         assert t["episodes_finished"] == 40
         assert t["wall_time_s"] > 0 and t["seed"] == 0
         assert data["reward_curves"][name]["episodes"] == 40
@@ -73,7 +76,7 @@ def test_smoke_json_schema(smoke):
     # Trimmed flight never moves the elevator.
     assert data["metrics"]["no control"]["nominal"]["aggregate"]["control_effort_rad"]["max"] == 0
     tt = data["takeoff"]["takeoff_trained"]
-    assert set(tt["training"]) == {"paper_mdp", "paper_pomdp"}
+    assert set(tt["training"]) == {"tracking", "paper_mdp", "paper_pomdp"}
     assert tt["training"]["paper_mdp"]["task_kwargs"]["phase"] == "takeoff"
     assert "takeoff" in tt["metrics"]["MDP+FAA (takeoff-trained)"]
     ids = {c["id"] for c in data["claims"]}

@@ -12,12 +12,12 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks.readme_tables import render_blocks  # noqa: E402
 from benchmarks.sac_baseline import (  # noqa: E402
     SACConfig,
     load_sac_controller,
     run,
     sac_table_markdown,
-    update_readme_section,
 )
 from benchmarks.sac_scaling import PitchScaling, ScaledVecEnv, make_scaled_env  # noqa: E402
 from envs import ChakaPitchEnv, ChakaPitchVecEnv  # noqa: E402
@@ -117,12 +117,8 @@ def test_smoke_train_evaluate_save_load(tmp_path):
     table = sac_table_markdown(out)
     assert table.count("| nominal |") == 1 and "400 env steps" in table
     assert "IAE tuned PID" in table
-    md = tmp_path / "section.md"
-    md.write_text(
-        "intro\n<!-- sac-table:start (sac.json) -->\nold\n<!-- sac-table:end (sac.json) -->\nend\n"
-    )
-    assert update_readme_section(md, out)
-    text = md.read_text()
-    assert (
-        "old" not in text and table in text and text.startswith("intro") and text.endswith("end\n")
-    )
+    # the README block renders from the JSON through the one registry of README tables
+    text, names = render_blocks("intro\n<!-- BEGIN sac -->\nold\n<!-- END sac -->\nend\n",
+                                out.parent, warn=lambda _: None)
+    assert names == ["sac"] and "old" not in text and table in text
+    assert text.startswith("intro") and text.endswith("end\n")

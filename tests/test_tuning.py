@@ -202,8 +202,8 @@ def test_score_of_a_constant_elevator_is_its_itae():
     assert score == pytest.approx(itae)
 
 
-def test_readme_block_is_rendered_from_the_results_and_replaced_in_place(tmp_path):
-    from tuning.report import render_markdown, update_readme_section
+def test_readme_block_is_rendered_from_the_results():
+    from tuning.report import render_markdown
 
     row = {"scores": [4.25, 4.75], "score_mean": 4.5, "score_std": 0.25,
            "parts_mean": {"nominal": {"itae_deg_s2": 3.125, "control_effort_rad": 0.0625}}}
@@ -216,11 +216,6 @@ def test_readme_block_is_rendered_from_the_results_and_replaced_in_place(tmp_pat
         "comparison": {"seeds": [1, 2], "eval_sets": ["nominal"], "rows": {"tuned": row}},
         "best_params_file": "b.json", "plots": {},
     }
-    readme = tmp_path / "r.md"
-    readme.write_text("intro\n<!-- tuning-results:begin (rendered by tuning/report.py, do not "
-                      "edit) -->\nold\n<!-- tuning-results:end -->\noutro\n")
-    update_readme_section(readme, render_markdown(results))
-    text = readme.read_text()
-    assert text.startswith("intro\n") and text.endswith("outro\n") and "old" not in text
+    text = render_markdown(results)
     assert "| tuned | 4.5 ± 0.25 | 3.12 / 0.0625 |" in text
     assert "7 trials (5 complete, 1 pruned, 1 failed) in 1.5 min" in text

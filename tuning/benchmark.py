@@ -7,7 +7,7 @@
    paper's TabularQ preset and FAA sigma) with the same budget, on seeds other than the
    tuning seed, and scores them with the study's metric; the tuned PID is scored too;
 3. writes ``benchmarks/results/tuning.json`` (+ the study's PNGs beside it as
-   ``tuning_*.png``) and renders the results block of ``docs/tuning_readme.md`` from it.
+   ``tuning_*.png``); ``python benchmarks/readme_tables.py`` renders the README's block from it.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ import numpy as np  # noqa: E402
 from tuning import optimize  # noqa: E402
 from tuning.objective import ObjectiveConfig, score_controller, train_and_score  # noqa: E402
 from tuning.params import encode_tabularq_kwargs, load_param_file  # noqa: E402
-from tuning.report import render_markdown, update_readme_section  # noqa: E402
 from tuning.search_space import TrialSpec  # noqa: E402
 
 METRIC = ("mean ITAE (deg s²) + effort_weight · mean Σ|ΔδE| (rad) + 1000 · terminated "
@@ -86,7 +85,6 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--compare-presets", default="paper,tracking",
                    help="envs.reward presets retrained with the paper's TabularQ preset")
     p.add_argument("--out", default="benchmarks/results/tuning.json")
-    p.add_argument("--readme", default="docs/tuning_readme.md")
     p.add_argument("--skip-study", action="store_true", help="only redo the comparison")
     args = p.parse_args(argv)
 
@@ -144,7 +142,6 @@ def main(argv: list[str] | None = None) -> None:
     }
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2) + "\n")
-    update_readme_section(args.readme, render_markdown(results))
     print(out)
 
 

@@ -12,8 +12,6 @@ import optuna
 
 __all__ = ["render_markdown", "save_study_plots"]
 
-_RESULTS_BEGIN = "<!-- tuning-results:begin (rendered by tuning/report.py, do not edit) -->"
-_RESULTS_END = "<!-- tuning-results:end -->"
 
 
 def save_study_plots(study: optuna.Study, out_dir: str | pathlib.Path,
@@ -89,15 +87,14 @@ def _robustness_notes(results: Mapping[str, Any]) -> list[str]:
 
 
 def render_markdown(results: Mapping[str, Any]) -> str:
-    """The results block of ``docs/tuning_readme.md`` from ``tuning.json`` (no hand-typed
-    numbers).
+    """The README's tuning block from ``tuning.json`` (no hand-typed numbers); the README
+    is refreshed with ``python benchmarks/readme_tables.py``.
 
     :param results: the dict written by ``tuning/benchmark.py``
     """
     s = results["study"]
     cmp = results["comparison"]
     lines = [
-        _RESULTS_BEGIN,
         f"Study `{s['name']}`: {s['n_trials']} trials ({s['n_complete']} complete, "
         f"{s['n_pruned']} pruned, {s['n_failed']} failed) in {_fmt(s['wall_s'] / 60, 3)} min "
         f"wall time, sampler {s['sampler']}, pruner {s['pruner']}, groups "
@@ -129,33 +126,5 @@ def render_markdown(results: Mapping[str, Any]) -> str:
         f"(tuning seed; the table's retrained figure is the fair one). Its parameters are in "
         f"`{results['best_params_file']}`; plots: "
         + ", ".join(f"`{p}`" for p in results.get("plots", {}).values()) + ".",
-        _RESULTS_END,
     ]
     return "\n".join(lines) + "\n"
-
-
-def update_readme_section(path: str | pathlib.Path, block: str) -> None:
-    """Replace the results block between the markers of ``path`` (appended if absent)."""
-    path = pathlib.Path(path)
-    text = path.read_text() if path.exists() else ""
-    if _RESULTS_BEGIN in text and _RESULTS_END in text:
-        head, rest = text.split(_RESULTS_BEGIN, 1)
-        _, tail = rest.split(_RESULTS_END, 1)
-        text = head + block.rstrip("\n") + tail
-    else:
-        text = text + ("\n" if text and not text.endswith("\n") else "") + block
-    path.write_text(text)
-
-
-def main(argv: list[str] | None = None) -> None:
-    """``python tuning/report.py RESULTS.json README.md``: re-render the results block."""
-    import json
-    import sys
-
-    results_path, readme = (sys.argv[1:] if argv is None else argv)
-    update_readme_section(readme, render_markdown(json.loads(pathlib.Path(results_path)
-                                                             .read_text())))
-
-
-if __name__ == "__main__":
-    main()
