@@ -26,10 +26,10 @@ observation and returns the raw elevator, like every other controller of SPEC.md
 section 3. :func:`load_sac_controller` loads the saved one (``None`` if absent), so that
 the reproduction can include SAC without retraining.
 
-Cost. With torch on one CPU thread and [64, 64] networks SAC does roughly 100-170
+Cost. With torch on one CPU thread and [64, 64] networks SAC does roughly 70-190
 gradient steps per second on this machine (measured at the time of writing, under load
 from other jobs); with 4 envs per vectorised step and one gradient step each, that is
-roughly 250-600 env steps per second, depending on the load. The default budget is
+roughly 290-760 env steps per second, depending on the load. The default budget is
 360,000 env steps or 15 minutes of wall-clock time, whichever comes first (the result
 JSON records what was done).
 """
