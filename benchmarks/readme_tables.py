@@ -73,6 +73,10 @@ TABLES.update({
                     _lazy("benchmarks.formulation_study", "formulation_markdown")),
     "sac": ("sac.json", _lazy("benchmarks.sac_report", "sac_table_markdown")),
     "sac-tracking": ("sac_tracking.json", _lazy("benchmarks.sac_report", "sac_table_markdown")),
+    "sac-tracking-gamma0995": ("sac_tracking_gamma0995.json",
+                               _lazy("benchmarks.sac_report", "sac_table_markdown")),
+    "quality-vs-cost": ("quality_vs_cost.json",
+                        _lazy("benchmarks.quality_vs_cost", "quality_markdown")),
     "tuning": ("tuning.json", _lazy("tuning.report", "render_markdown")),
     "throughput": ("throughput.json", _lazy("benchmarks.throughput", "throughput_markdown")),
 })
