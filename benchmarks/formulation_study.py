@@ -133,10 +133,11 @@ def formulation_markdown(data: dict[str, Any]) -> str:
     seeds = [str(s) for s in data["seeds"]]
     pid = data["pid"]["nominal"]
     lines = ["| rung | what it adds | ITAE (deg s²) | effort Σ\\|ΔδE\\| (rad) "
-             "| SSE mean / max (deg) | overshoot mean (%) |", "|---|---|---|---|---|---|"]
+             "| SSE mean ; max (deg) | overshoot mean ; max (%) |", "|---|---|---|---|---|---|"]
     lines.append(f"| tuned PID | | {_fmt(pid['itae_deg_s2'])} | {_fmt(pid['control_effort_rad'])} "
-                 f"| {_fmt(pid['steady_state_error_deg'])} / "
-                 f"{_fmt(pid['steady_state_error_max_deg'])} | {_fmt(pid['overshoot_pct'])} |")
+                 f"| {_fmt(pid['steady_state_error_deg'])} ; max "
+                 f"{_fmt(pid['steady_state_error_max_deg'])} | {_fmt(pid['overshoot_pct'])} ; max "
+                 f"{_fmt(pid['overshoot_max_pct'])} |")
     for rung in data["ladder"]:
         form = get_formulation(rung)
         per = [data["rungs"][rung][s]["faa"]["nominal"] for s in seeds]
@@ -147,10 +148,28 @@ def formulation_markdown(data: dict[str, Any]) -> str:
 
         lines.append(f"| {form.label or rung} | {form.description} | {span('itae_deg_s2')} "
                      f"| {span('control_effort_rad')} | {span('steady_state_error_deg')} ; max "
-                     f"{span('steady_state_error_max_deg')} | {span('overshoot_pct')} |")
+                     f"{span('steady_state_error_max_deg')} | {span('overshoot_pct')} ; max "
+                     f"{span('overshoot_max_pct')} |")
     lines.append("")
     lines.append(f"FAA policy, nominal set (20 initial conditions), one figure per training seed "
                  f"({', '.join(seeds)}); every table flown at 100 Hz.")
+    lines.append("")
+    best = data["rungs"][data["best"]]
+    sets = list(best[seeds[0]]["faa"])
+    lines.append(f"Best rung (`{data['best']}`, FAA) on every set, RMS pitch error (deg) and "
+                 "control effort (rad) per seed, beside the tuned PID:")
+    lines.append("")
+    lines.append("| set | RMS error, seeds | RMS error, PID | effort, seeds | effort, PID "
+                 "| left the envelope |")
+    lines.append("|---|---|---|---|---|---|")
+    for name in sets:
+        per = [best[s]["faa"][name] for s in seeds]
+        lines.append(
+            f"| {name} | {' / '.join(_fmt(p['rms_error_deg']) for p in per)} "
+            f"| {_fmt(data['pid'][name]['rms_error_deg'])} "
+            f"| {' / '.join(_fmt(p['control_effort_rad']) for p in per)} "
+            f"| {_fmt(data['pid'][name]['control_effort_rad'])} "
+            f"| {' / '.join(str(p['n_terminated']) for p in per)} |")
     lines.append("")
     names = list(next(iter(data["targets"].values())))
     lines.append("| target (best rung, FAA) | " + " | ".join(f"seed {s}" for s in seeds) + " |")

@@ -115,7 +115,7 @@ FORMULATIONS.update({
         _TRIM,
         {"preset": "paper_mdp", "action_levels": _FINE_LEVELS},
         20_000, "+fine levels",
-        "+ 15 offsets from trim, finest near trim (0, +-1 ... +-64 mrad)",
+        "+ 19 offsets from trim, finest near trim (0, +-1, +-2 ... +-128 mrad, +-0.25 rad)",
     ),
     "ladder_fine_bins": Formulation(
         _TRIM,
