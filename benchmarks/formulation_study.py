@@ -39,6 +39,8 @@ from benchmarks.formulations import get_formulation  # noqa: E402
 LADDER = ("paper_mdp", "ladder_trim_centred", "ladder_fine_levels", "ladder_fine_bins",
           "ladder_tracking_reward", "ladder_20hz", "tracking")
 BEST = "tracking"
+#: rungs flown on every set (the others on the nominal set only): the best and the one before
+FULLY_EVALUATED = ("ladder_20hz", BEST)
 FULL_SETS = ("nominal", "turbulence_noise", "takeoff", "tracking", "tracking_disturbed")
 METRICS = ("steady_state_error_deg", "overshoot_pct", "itae_deg_s2", "control_effort_rad",
            "reversals_per_s", "rms_error_deg", "settling_time_s")
@@ -154,22 +156,25 @@ def formulation_markdown(data: dict[str, Any]) -> str:
     lines.append(f"FAA policy, nominal set (20 initial conditions), one figure per training seed "
                  f"({', '.join(seeds)}); every table flown at 100 Hz.")
     lines.append("")
-    best = data["rungs"][data["best"]]
-    sets = list(best[seeds[0]]["faa"])
-    lines.append(f"Best rung (`{data['best']}`, FAA) on every set, RMS pitch error (deg) and "
-                 "control effort (rad) per seed, beside the tuned PID:")
+    full = [r for r in data["ladder"]
+             if set(data["rungs"][r][seeds[0]]["faa"]) == set(data["pid"])]
+    sets = list(data["pid"])
+    lines.append("Rungs flown on every set (FAA): RMS pitch error (deg) and control effort "
+                 "(rad) per seed, beside the tuned PID:")
     lines.append("")
-    lines.append("| set | RMS error, seeds | RMS error, PID | effort, seeds | effort, PID "
+    lines.append("| set | rung | RMS error, seeds | RMS error, PID | effort, seeds | effort, PID "
                  "| left the envelope |")
-    lines.append("|---|---|---|---|---|---|")
+    lines.append("|---|---|---|---|---|---|---|")
     for name in sets:
-        per = [best[s]["faa"][name] for s in seeds]
-        lines.append(
-            f"| {name} | {' / '.join(_fmt(p['rms_error_deg']) for p in per)} "
-            f"| {_fmt(data['pid'][name]['rms_error_deg'])} "
-            f"| {' / '.join(_fmt(p['control_effort_rad']) for p in per)} "
-            f"| {_fmt(data['pid'][name]['control_effort_rad'])} "
-            f"| {' / '.join(str(p['n_terminated']) for p in per)} |")
+        for rung in full:
+            per = [data["rungs"][rung][s]["faa"][name] for s in seeds]
+            lines.append(
+                f"| {name} | {get_formulation(rung).label or rung} "
+                f"| {' / '.join(_fmt(p['rms_error_deg']) for p in per)} "
+                f"| {_fmt(data['pid'][name]['rms_error_deg'])} "
+                f"| {' / '.join(_fmt(p['control_effort_rad']) for p in per)} "
+                f"| {_fmt(data['pid'][name]['control_effort_rad'])} "
+                f"| {' / '.join(str(p['n_terminated']) for p in per)} |")
     lines.append("")
     names = list(next(iter(data["targets"].values())))
     lines.append("| target (best rung, FAA) | " + " | ".join(f"seed {s}" for s in seeds) + " |")
@@ -204,7 +209,7 @@ def main(argv: list[str] | None = None) -> Path:
     }
     for name in LADDER:
         episodes = max(1, int(round(get_formulation(name).episodes * scale)))
-        sets = best_sets if name == BEST else nominal_sets
+        sets = best_sets if name in FULLY_EVALUATED else nominal_sets
         result["rungs"][name] = {
             str(seed): run_rung(name, seed, episodes, args.n_envs, sets, args.tensorboard)
             for seed in args.seeds
