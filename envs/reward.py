@@ -165,21 +165,15 @@ REWARD_PRESETS: dict[str, RewardConfig] = {
         quadratic_always=True,
         alive_bonus=1.0,
     ),
-    "tracking_tight": RewardConfig(
-        rate_limit_rad=0.1,
-        rate_penalty=-5.0,
-        rate_mode="absolute",
-        err_thresholds_deg=(0.05, 0.02),
-        err_bonuses=(0.25, 0.25),
-        q_thresholds_degps=(),
-        q_bonuses=(),
-        err_weight=1.0 / (0.2 * _DEG),  # cost 1 at 0.2 deg error
-        q_weight=1.0 / _DEG,  # cost 1 at 1 deg/s
-        delta_e_change_weight=0.0,
-        quadratic_always=True,
-        alive_bonus=1.0,
-    ),
 }
+
+# The scales that made the tabular controller track (issue 8), on top of "tracking".
+REWARD_PRESETS["tracking_tight"] = dataclasses.replace(
+    REWARD_PRESETS["tracking"],
+    err_weight=1.0 / (0.2 * _DEG),  # cost 1 at 0.2 deg error
+    q_weight=1.0 / _DEG,  # cost 1 at 1 deg/s
+    delta_e_change_weight=0.0,
+)
 
 
 def get_reward_config(spec: str | RewardConfig | dict[str, Any]) -> RewardConfig:
