@@ -1,16 +1,19 @@
 """Trim, the default altitude rule, linear modes, and the paper's 1500 s trim flight (Fig. 2)."""
 
+import importlib
 import math
 
 import numpy as np
 import pytest
 from scipy.linalg import expm
 
-import envs.trim as trim_module
 from envs.aircraft import CHAKA50, CRUISE, PAPER_MODES, PAPER_TRIM, TAKEOFF
 from envs.atmosphere import isa_density_kgpm3
 from envs.dynamics import THETA, U, W, Z, make_flight_model, rk4_step_scalar
 from envs.trim import default_altitude_m, linearize, longitudinal_modes, mode_properties, trim
+
+# the module, not the function: ``import envs`` exports ``envs.trim`` = trim()
+trim_module = importlib.import_module("envs.trim")
 
 G = 9.80665
 
