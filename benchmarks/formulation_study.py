@@ -37,10 +37,10 @@ from benchmarks.common import (  # noqa: E402
 from benchmarks.formulations import get_formulation  # noqa: E402
 
 LADDER = ("paper_mdp", "ladder_trim_centred", "ladder_fine_levels", "ladder_fine_bins",
-          "ladder_tracking_reward", "ladder_20hz", "tracking")
+          "ladder_tracking_reward", "ladder_10hz", "tracking")
 BEST = "tracking"
 #: rungs flown on every set (the others on the nominal set only): the best and the one before
-FULLY_EVALUATED = ("ladder_20hz", BEST)
+FULLY_EVALUATED = ("ladder_10hz", BEST)
 FULL_SETS = ("nominal", "turbulence_noise", "takeoff", "tracking", "tracking_disturbed")
 METRICS = ("steady_state_error_deg", "overshoot_pct", "itae_deg_s2", "control_effort_rad",
            "reversals_per_s", "rms_error_deg", "settling_time_s")

@@ -124,17 +124,20 @@ FORMULATIONS.update({
         "+ geometric theta/q edges finest at zero (0.1 mrad, 0.2 mrad/s)",
     ),
     "ladder_tracking_reward": Formulation(
-        {**_TRIM, "reward": "tracking_tight"}, _TRACKING_TQ, 20_000, "+tracking reward",
-        "+ reward tracking_tight (quadratic error/rate cost, small bonuses) and its schedules",
+        {**_TRIM, "reward": "tracking_tight"}, {**_TRACKING_TQ, "gamma": 0.994}, 20_000,
+        "+tracking reward",
+        "+ reward tracking_tight (quadratic error/rate cost, small bonuses) and its schedules "
+        "(gamma 0.994: a 1.7 s horizon at 100 Hz)",
     ),
-    "ladder_20hz": Formulation(
-        {**_TRIM, "reward": "tracking_tight", "dt_s": 0.05}, _TRACKING_TQ, 160_000, "+20 Hz",
-        "+ decisions at 20 Hz in training (dt 0.05 s; 160,000 episodes = 16 M steps)",
+    "ladder_10hz": Formulation(
+        {**_TRIM, "reward": "tracking_tight", "dt_s": 0.1}, _TRACKING_TQ, 320_000, "+10 Hz",
+        "+ decisions at 10 Hz in training (dt 0.1 s, gamma 0.94: the same 1.7 s horizon; "
+        "320,000 episodes = 16 M steps)",
     ),
     "tracking": Formulation(
-        {**_TRIM, "reward": "tracking_tight", "dt_s": 0.05, "theta0_range_deg": (-1.0, 3.0),
+        {**_TRIM, "reward": "tracking_tight", "dt_s": 0.1, "theta0_range_deg": (-1.0, 3.0),
          "turbulence_sigma_mps": 5.0},
-        _TRACKING_TQ, 160_000, "tracking",
+        _TRACKING_TQ, 320_000, "tracking",
         "+ wider start (theta0 in [-1, 3] deg) and Dryden turbulence (sigma_w 5 m/s) in "
         "training; flown at 100 Hz",
     ),

@@ -83,7 +83,7 @@ def _tracking_mdp() -> dict[str, Any]:
     return {
         "learning_rate": linear_schedule(0.2, 0.002, 1.0),
         "epsilon": linear_schedule(0.3, 0.02, 1.0),
-        "gamma": 0.97,
+        "gamma": 0.94,  # per 0.1 s decision: a 1.7 s horizon
         "action_levels": TRACKING_ELEVATOR_OFFSETS_RAD.copy(),
         "obs_edges": [TRACKING_THETA_EDGES_RAD.copy(), TRACKING_Q_EDGES_RADPS.copy()],
     }
@@ -100,8 +100,9 @@ def get_preset(name: str) -> dict[str, Any]:
     0.02 -> 0.002 linear over the whole training.
     ``"tracking_mdp"`` (issue 8's improved formulation): geometric [theta error, q] edges
     finest at zero (21 x 21 cells), 19 elevator *offsets from trim* (0, +-1, +-2, ... +-128
-    mrad, +-0.25 rad; train it on an env with ``action_mode="trim_offset"``), gamma 0.97,
-    epsilon 0.3 -> 0.02, learning rate 0.2 -> 0.002.
+    mrad, +-0.25 rad; train it on an env with ``action_mode="trim_offset"``), gamma 0.94
+    (a 1.7 s horizon at the 10 Hz training decisions of ``dt_s=0.1``), epsilon 0.3 -> 0.02,
+    learning rate 0.2 -> 0.002.
 
     :param name: the preset name
     :raises ValueError: for an unknown name (the message lists the valid ones)

@@ -35,6 +35,6 @@ def test_quick_study_writes_every_rung_target_and_figure(tmp_path):
 
 
 def test_every_rung_is_flown_at_100_hz():
-    # a rung trained at 20 Hz is still evaluated with the sets' dt of 0.01 s
+    # a rung trained at 10 Hz is still evaluated with the sets' dt of 0.01 s
     over = study.flight_overrides(dict(get_formulation("tracking").task_kwargs))
     assert "dt_s" not in over and over["action_mode"] == "trim_offset"

@@ -56,10 +56,10 @@ def test_smoke_json_schema(smoke):
     assert data == returned
     # the default trains the improved formulation beside the paper's two
     assert set(data["training"]) == {"tracking", "paper_mdp", "paper_pomdp"}
-    for name, steps in (("paper_mdp", 500), ("paper_pomdp", 500), ("tracking", 100)):
+    for name, steps in (("paper_mdp", 500), ("paper_pomdp", 500), ("tracking", 50)):
         t = data["training"][name]
         # 40 episodes on 8 envs: 5 rounds of one episode each, exactly (tracking decides at
-        # 20 Hz in training: 100 steps of 0.05 s per 5 s episode)
+        # 10 Hz in training: 50 steps of 0.1 s per 5 s episode)
         assert (t["episodes"], t["n_envs"], t["rounds"]) == (40, 8, 5)
         assert t["env_steps"] == 40 * steps
         assert t["episodes_finished"] == 40
