@@ -8,7 +8,7 @@ sets, beside the tuned PID, and checks the issue's targets for the last rung.
 Writes ``benchmarks/results/formulation.json`` and ``formulation.png`` (bar chart of ITAE,
 control effort and steady-state error per rung) and prints the JSON path::
 
-    python benchmarks/formulation_study.py                 # 3 seeds, full budgets (~15 min)
+    python benchmarks/formulation_study.py                 # 3 seeds, full budgets (~7 min)
     python benchmarks/formulation_study.py --quick         # smoke test (seconds)
 """
 
