@@ -239,7 +239,7 @@ def plot_rewards(returns: dict[str, np.ndarray], window: int, path: Path) -> Non
 def plot_sets(
     trajs: dict[str, dict[str, Any]], labels: list[str], set_name: str, path: Path, title: str
 ) -> None:
-    from envs.evaluation import plot_rollouts
+    from envs.plots import plot_rollouts
 
     chosen = {lab: trajs[lab][set_name] for lab in labels if set_name in trajs.get(lab, {})}
     plot_rollouts(chosen, str(path), title=title, max_ics=1)

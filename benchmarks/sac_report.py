@@ -98,8 +98,9 @@ def plot_responses(
     :param sets: evaluation set names or sets.
     :return: the PNG file names.
     """
-    from envs.evaluation import NoControl, get_evaluation_set, plot_rollouts, rollout
+    from envs.evaluation import NoControl, get_evaluation_set, rollout
     from envs.pid import PIDController
+    from envs.plots import plot_rollouts
 
     names = []
     for spec in sets:

@@ -27,8 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
-from envs.evaluation import NoControl, evaluate, plot_rollouts, rollout
+from envs.evaluation import NoControl, evaluate, rollout
 from envs.pid import PIDController, tune_pid
+from envs.plots import plot_rollouts
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 WEIGHT_GRID = (0.5, 1.0, 2.0, 3.0, 5.0)

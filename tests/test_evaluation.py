@@ -11,11 +11,11 @@ from envs.evaluation import (
     batch_metrics,
     evaluate,
     get_evaluation_set,
-    plot_rollouts,
     rollout,
     trajectory_metrics,
 )
 from envs.pid import PIDController
+from envs.plots import plot_rollouts
 
 
 @pytest.fixture(scope="module")
