@@ -40,20 +40,6 @@ from benchmarks.formulations import Formulation  # noqa: E402
 
 RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
 
-#: Task keywords that describe the controller's interface rather than the flight condition:
-#: a controller trained with them must be evaluated with them (every other condition comes
-#: from the evaluation set). ``dt_s`` is not one of them: every controller is flown at the
-#: evaluation sets' 0.01 s, whatever step it was trained at.
-CONTROLLER_TASK_KEYS = (
-    "observation",
-    "observe_error_integral",
-    "observe_previous_action",
-    "action_mode",
-    "action_limit_rad",
-    "error_integral_limit_rads",
-)
-
-
 # --------------------------------------------------------------------------- JSON output
 def jsonable(obj: Any) -> Any:
     """Convert numpy scalars/arrays, tuples, paths and schedule objects to JSON types.
@@ -299,7 +285,8 @@ class Controller:
 
     :param label: name in tables and plots.
     :param predictor: the object with ``predict``; or ``None`` with ``factory``.
-    :param task_overrides: controller-interface task keywords (:data:`CONTROLLER_TASK_KEYS`).
+    :param task_overrides: controller-interface task keywords
+        (``envs.evaluation.CONTROLLER_KEYS``).
     :param factory: ``phase -> predictor`` for controllers that depend on the flight phase
         (the trim elevator of PID and no-control); used instead of ``predictor``.
     """
@@ -316,7 +303,9 @@ class Controller:
 
 def controller_overrides(task_kwargs: Mapping[str, Any]) -> dict[str, Any]:
     """The controller-interface part of a formulation's task keywords."""
-    return {k: v for k, v in task_kwargs.items() if k in CONTROLLER_TASK_KEYS}
+    from envs.evaluation import controller_interface
+
+    return controller_interface(task_kwargs)
 
 
 def greedy_controller(label: str, run: TrainingRun) -> Controller:

@@ -47,10 +47,8 @@ METRICS = ("steady_state_error_deg", "overshoot_pct", "itae_deg_s2", "control_ef
 
 
 def flight_overrides(task_kwargs: dict[str, Any]) -> dict[str, Any]:
-    """Controller interface for evaluation: as trained, but always flown at dt = 0.01 s."""
-    over = controller_overrides(task_kwargs)
-    over.pop("dt_s", None)
-    return over
+    """Controller interface for evaluation: as trained, flown at the sets' dt = 0.01 s."""
+    return controller_overrides(task_kwargs)
 
 
 def summary(metrics: dict[str, Any], set_name: str) -> dict[str, Any]:

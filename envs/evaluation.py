@@ -24,6 +24,8 @@ import numpy as np
 from envs.metrics import step_metrics
 
 __all__ = [
+    "CONTROLLER_KEYS",
+    "controller_interface",
     "EVALUATION_SETS",
     "EvaluationSet",
     "NoControl",
@@ -37,6 +39,23 @@ __all__ = [
 
 _NOMINAL_THETA0_DEG = tuple(float(v) for v in np.linspace(0.0, 2.0, 20))
 _TRACKING_THETA0_DEG = tuple(float(v) for v in np.linspace(0.0, 2.0, 5))
+
+#: Task keywords that describe a controller's interface rather than the flight condition:
+#: a controller trained with them is flown with them (every other condition, ``dt_s``
+#: included, comes from the evaluation set, so every controller is flown at 100 Hz).
+CONTROLLER_KEYS = (
+    "observation",
+    "observe_error_integral",
+    "observe_previous_action",
+    "action_mode",
+    "action_limit_rad",
+    "error_integral_limit_rads",
+)
+
+
+def controller_interface(task_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The :data:`CONTROLLER_KEYS` part of a training env's task keywords (``task_overrides``)."""
+    return {k: v for k, v in task_kwargs.items() if k in CONTROLLER_KEYS}
 
 
 @dataclass(frozen=True)

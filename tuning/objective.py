@@ -31,8 +31,6 @@ from tuning.faa import faa_controller
 from tuning.search_space import DEFAULT_GROUPS, TrialSpec
 
 # Task keys that define the controller's interface; the evaluation sets fix the conditions.
-INTERFACE_KEYS = ("observation", "observe_error_integral", "observe_previous_action",
-                  "action_mode", "action_limit_rad", "error_integral_limit_rads")
 TERMINATED_PENALTY = 1.0e3
 
 __all__ = ["ObjectiveConfig", "ScoreCallback", "score_controller", "train_and_score"]
@@ -91,9 +89,9 @@ def score_controller(
     :return: ``(score, {set: {"itae_deg_s2", "control_effort_rad", "terminated_fraction",
         "score"}})``
     """
-    from envs.evaluation import batch_metrics, rollout
+    from envs.evaluation import batch_metrics, controller_interface, rollout
 
-    overrides = {k: v for k, v in (task_kwargs or {}).items() if k in INTERFACE_KEYS}
+    overrides = controller_interface(task_kwargs or {})
     parts: dict[str, dict[str, float]] = {}
     for name in eval_sets:
         trajs = rollout(controller, name, overrides)
