@@ -129,6 +129,7 @@ def test_geometric_edges_hand_derived():
 
 def test_every_sampled_spec_is_valid():
     from envs.reward import get_reward_config
+    from envs.task import make_task_config
     from sb3_tabq.presets import get_preset
 
     base = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"))
@@ -141,6 +142,12 @@ def test_every_sampled_spec_is_valid():
         levels = spec.tabularq_kwargs["action_levels"]
         assert np.all(np.diff(levels) > 0) and levels[0] == -0.25 and levels[-1] == 0.25
         get_reward_config(spec.task_kwargs["reward"])
+        # the training group: a valid task, a decision step of the family, a wider start
+        cfg = make_task_config(**spec.task_kwargs)
+        assert cfg.dt_s in (0.01, 0.05, 0.1) and 0.0 <= cfg.turbulence_sigma_mps <= 10.0
+        low, high = cfg.theta0_range_deg
+        assert low <= 0.0 and high >= 2.0 and high - low <= 6.0
+        assert get_reward_config(spec.task_kwargs["reward"]).elevator_offset_weight >= 0.1
         study.tell(trial, 0.0)
     assert base.task_kwargs == {"reward": "paper"}  # the base is never modified
 

@@ -28,6 +28,14 @@ Groups (``--groups``; the four first are the default):
 ``actions`` (optional)
     the number of elevator levels and whether the grid is shifted so that one level sits
     at the cruise trim elevator (Table 5's 21 levels miss it, SPEC section 5).
+``training`` (optional)
+    the training conditions that made the improved formulation track (issue 8): the
+    decision step in training ``dt_s`` (0.01, 0.05 or 0.1 s; the table is always flown at
+    0.01 s), Dryden turbulence in training ``turbulence_sigma_mps`` (0 ... 10 m/s) and a
+    margin widening the initial pitch range ``theta0_range_deg`` on both sides (0 ... 2 deg).
+``elevator_cost`` (optional)
+    the reward's ``elevator_offset_weight`` (log-uniform 0.1 ... 100 1/rad): a cost on the
+    elevator's distance from trim.
 
 Every ``suggest_*`` function takes an Optuna trial and a :class:`TrialSpec` to modify,
 so a group that is not tuned keeps the base values.
@@ -45,7 +53,8 @@ import optuna
 
 from sb3_tabq.schedules import linear_schedule
 
-GROUPS = ("reward", "bins", "schedules", "faa", "gamma", "actions")
+GROUPS = ("reward", "bins", "schedules", "faa", "gamma", "actions", "training",
+          "elevator_cost")
 DEFAULT_GROUPS = ("reward", "bins", "schedules", "faa")
 OUTER_LIMIT = 10.0  # catch-all edge, as Table 5 (beyond the observation bounds)
 ELEVATOR_LIMIT_RAD = 0.25
@@ -251,6 +260,27 @@ def suggest_actions(trial: optuna.Trial, spec: TrialSpec) -> None:
     spec.tabularq_kwargs["action_levels"] = levels
 
 
+def suggest_training(trial: optuna.Trial, spec: TrialSpec) -> None:
+    """Training decision step, training turbulence and a wider initial pitch range."""
+    spec.task_kwargs["dt_s"] = trial.suggest_categorical("training.dt_s", [0.01, 0.05, 0.1])
+    spec.task_kwargs["turbulence_sigma_mps"] = trial.suggest_float(
+        "training.turbulence_sigma_mps", 0.0, 10.0)
+    margin = trial.suggest_float("training.theta0_margin_deg", 0.0, 2.0)
+    low, high = spec.task_kwargs.get("theta0_range_deg", (0.0, 2.0))
+    spec.task_kwargs["theta0_range_deg"] = (float(low) - margin, float(high) + margin)
+
+
+def suggest_elevator_cost(trial: optuna.Trial, spec: TrialSpec) -> None:
+    """The reward's cost on the elevator's distance from trim."""
+    from envs.reward import get_reward_config
+
+    reward = _base_reward(spec)
+    reward["elevator_offset_weight"] = trial.suggest_float(
+        "reward.elevator_offset_weight", 0.1, 100.0, log=True)
+    get_reward_config(reward)
+    spec.task_kwargs["reward"] = reward
+
+
 SUGGESTERS: dict[str, Callable[[optuna.Trial, TrialSpec], None]] = {
     "reward": suggest_reward,
     "bins": suggest_bins,
@@ -258,6 +288,8 @@ SUGGESTERS: dict[str, Callable[[optuna.Trial, TrialSpec], None]] = {
     "faa": suggest_faa,
     "gamma": suggest_gamma,
     "actions": suggest_actions,
+    "training": suggest_training,
+    "elevator_cost": suggest_elevator_cost,
 }
 
 
