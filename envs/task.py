@@ -140,6 +140,7 @@ class PitchTrackingTask:
         self.reward_config: RewardConfig = get_reward_config(cfg.reward)
         self.reward_term_names = TERM_NAMES
         self.reference: Reference = make_reference(cfg.reference)
+        self._obs_fields = self._observed_fields()
         self.observation_space, self.action_space = self._make_spaces()
         self._obs_low = self.observation_space.low.astype(np.float64)
         self._obs_high = self.observation_space.high.astype(np.float64)
@@ -172,16 +173,24 @@ class PitchTrackingTask:
             return [None] * self.num_envs
         return [int(seed) + i for i in range(self.num_envs)]
 
+    def _observed_fields(self) -> tuple[str, ...]:
+        """The observation's columns, in order (the one place that decides them)."""
+        cfg = self.config
+        fields = ["error"]
+        if cfg.observation == "mdp":
+            fields.append("q")
+        if cfg.observe_error_integral:
+            fields.append("error_integral")
+        if cfg.observe_previous_action:
+            fields.append("previous_action")
+        return tuple(fields)
+
     def _make_spaces(self) -> tuple[spaces.Box, spaces.Box]:
         cfg = self.config
-        high = [ERROR_LIMIT_RAD]
-        if cfg.observation == "mdp":
-            high.append(Q_LIMIT_RADPS)
-        if cfg.observe_error_integral:
-            high.append(cfg.error_integral_limit_rads)
-        if cfg.observe_previous_action:
-            high.append(ELEVATOR_LIMIT_RAD)
-        high_arr = np.array(high, dtype=np.float32)
+        limits = {"error": ERROR_LIMIT_RAD, "q": Q_LIMIT_RADPS,
+                  "error_integral": cfg.error_integral_limit_rads,
+                  "previous_action": ELEVATOR_LIMIT_RAD}
+        high_arr = np.array([limits[f] for f in self._obs_fields], dtype=np.float32)
         limit = np.float32(cfg.resolved_action_limit_rad)
         obs_space = spaces.Box(-high_arr, high_arr, dtype=np.float32)
         act_space = spaces.Box(-limit, limit, shape=(1,), dtype=np.float32)
@@ -380,25 +389,15 @@ class PitchTrackingTask:
         return self.gust.step_from_noise(np.sqrt(u * u + w * w), white[:, 0], white[:, 1])
 
     def _observe(self, m_err: np.ndarray, m_q: np.ndarray) -> np.ndarray:
-        cfg = self.config
-        cols = [m_err]
-        if cfg.observation == "mdp":
-            cols.append(m_q)
-        if cfg.observe_error_integral:
-            cols.append(self.error_integral_rads)
-        if cfg.observe_previous_action:
-            cols.append(self.delta_e_rad)
+        values = {"error": m_err, "q": m_q, "error_integral": self.error_integral_rads,
+                  "previous_action": self.delta_e_rad}
+        cols = [values[f] for f in self._obs_fields]
         return np.clip(np.stack(cols, axis=1), self._obs_low, self._obs_high)
 
     def _observe_single(self, m_err: float, m_q: float, integral: float,
                         delta_e: float) -> list[float]:
-        cfg = self.config
-        values = [m_err]
-        if cfg.observation == "mdp":
-            values.append(m_q)
-        if cfg.observe_error_integral:
-            values.append(integral)
-        if cfg.observe_previous_action:
-            values.append(delta_e)
+        by_field = {"error": m_err, "q": m_q, "error_integral": integral,
+                    "previous_action": delta_e}
+        values = [by_field[f] for f in self._obs_fields]
         return [min(max(v, lo), hi) for v, (lo, hi) in zip(values, self._obs_bounds,
-                                                             strict=False)]
+                                                             strict=True)]
