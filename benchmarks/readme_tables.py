@@ -49,8 +49,8 @@ def _env_throughput(data: Mapping[str, Any]) -> str:
         lines.append(f"| {name} | {entry['env_steps_per_s']:,.0f} | {verdict} |")
     before, after = (data["load_average_1_5_15_min"][k][0] for k in ("before", "after"))
     lines += ["", f"Measured {data['date']} on {data['machine']['cpu_count']} CPUs, "
-              f"{data['repeats']} runs each, 1-min load {before:.1f} before, {after:.1f} after "
-              "(other jobs shared the machine)."]
+              f"{data['repeats']} runs each, 1-min load average {before:.1f} before and "
+              f"{after:.1f} after (`python benchmarks/env_throughput.py`)."]
     return "\n".join(lines)
 
 
