@@ -110,7 +110,9 @@ def test_bad_options_are_rejected(tmp_path):
     with pytest.raises(ValueError, match="unknown evaluation set"):
         optimize.main(_argv(tmp_path, "b", "--eval-sets", "nominal,moon"))
     assert optimize.split_trials(5, 2) == [3, 2]
-    assert parse_groups("all")[-1] == "actions"
+    assert parse_groups("all") == ("reward", "bins", "schedules", "faa", "gamma", "actions",
+                                   "training", "elevator_cost")
+    assert parse_groups("training, faa,training") == ("training", "faa")
 
 
 # --------------------------------------------------------------------------- families
