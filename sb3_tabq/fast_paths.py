@@ -150,8 +150,5 @@ def learn_one_env(
         model._last_obs, model._last_episode_starts = new_obs, dones
         model.num_timesteps += 1
         callback.update_locals(locals())
-        if not callback.on_step():
+        if not model._end_step(callback, log_interval):
             break
-        if log_interval and model._episode_num >= model._next_log_episode:
-            model.dump_logs()
-            model._next_log_episode = (model._episode_num // log_interval + 1) * log_interval

@@ -392,11 +392,20 @@ class TabularQ(BaseAlgorithm):
             self._last_obs, self._last_episode_starts = new_obs, dones
             self.num_timesteps += n_envs
             callback.update_locals(locals())
-            if not callback.on_step():
+            if not self._end_step(callback, log_interval):
                 break
-            if log_interval and self._episode_num >= self._next_log_episode:
-                self.dump_logs()
-                self._next_log_episode = (self._episode_num // log_interval + 1) * log_interval
+
+    def _end_step(self, callback: MaybeCallback, log_interval: int | None) -> bool:
+        """After one vectorised step: the callback, then the logs when an interval is due.
+
+        :return: False when the callback asks to stop training
+        """
+        if not callback.on_step():
+            return False
+        if log_interval and self._episode_num >= self._next_log_episode:
+            self.dump_logs()
+            self._next_log_episode = (self._episode_num // log_interval + 1) * log_interval
+        return True
 
     def dump_logs(self) -> None:
         """Record and write the rollout, train and time statistics (SB3 logger keys)."""
