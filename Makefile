@@ -17,7 +17,7 @@ $(VENV)/.installed: pyproject.toml
 setup: $(VENV)/.installed
 
 main: setup
-	$(PY) benchmarks/reproduce_paper.py $(ARGS)
+	$(PY) benchmarks/reproduction/reproduce_paper.py $(ARGS)
 
 test: setup
 	$(PY) -m pytest tests $(ARGS)

@@ -1,7 +1,7 @@
 """Shared benchmark helpers: train a formulation, wrap controllers, evaluate, write results.
 
 * :func:`train_formulation` trains ``TabularQ`` on ``ChakaPitchVecEnv`` from a named
-  formulation (:mod:`benchmarks.formulations`) with an exact episode count, recording every
+  formulation (:mod:`experiments.formulations`) with an exact episode count, recording every
   finished episode's return in episode order (:class:`EpisodeReturnCallback`).
 * :class:`Controller` pairs anything with SB3's ``predict`` with the task keywords it needs
   at evaluation (observation layout, action mode); :func:`greedy_controller`,
@@ -9,10 +9,12 @@
 * :func:`evaluate_controller` rolls a controller out on the fixed evaluation sets of
   :mod:`envs.evaluation` and returns the JSON-able metrics and the trajectories (for plots).
 * :func:`write_json` writes a result atomically and prints its path; :func:`markdown_table`
-  renders rows of numbers for the README.
+  renders rows of numbers for the documentation.
 
-Scripts in ``benchmarks/`` run as files (``python benchmarks/x.py``); importing this module
-puts the repository root on ``sys.path`` so ``benchmarks.*`` and ``tuning.*`` import too.
+Each study lives in its own folder (``benchmarks/<study>/``) and runs as a file
+(``python benchmarks/<study>/<script>.py``); ``benchmarks``, ``experiments`` and ``tuning``
+import as packages of the editable install (``pip install -e .``, which ``make main`` and
+``make test`` do).
 """
 
 from __future__ import annotations
@@ -20,7 +22,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
 import tempfile
 import time
 from collections.abc import Iterable, Mapping, Sequence
@@ -29,15 +30,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from experiments.formulations import Formulation, resolve_tabularq_kwargs
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))
-
-from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
-
-from benchmarks.formulations import Formulation  # noqa: E402
-
 RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
 
 # --------------------------------------------------------------------------- JSON output
@@ -104,18 +101,6 @@ def machine_load() -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- training
-def resolve_tabularq_kwargs(kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """``TabularQ`` keywords: the preset named by ``kwargs["preset"]`` updated by the rest.
-
-    :param kwargs: keywords, optionally with ``"preset"``.
-    """
-    from sb3_tabq.presets import get_preset
-
-    kwargs = dict(kwargs)
-    name = kwargs.pop("preset", None)
-    return {**(get_preset(name) if name else {}), **kwargs}
-
-
 def episode_plan(episodes: int, n_envs: int, episode_steps: int) -> dict[str, int]:
     """Envs and rounds that train for exactly ``episodes`` episodes.
 
@@ -313,14 +298,10 @@ def greedy_controller(label: str, run: TrainingRun) -> Controller:
     return Controller(label, run.model, controller_overrides(run.task_kwargs))
 
 
-def faa_controller(label: str, run: TrainingRun, sigma_scale: float | None = None) -> Controller:
-    """The fuzzy-action-assignment policy on a trained model's table (Eqs. 15-16).
-
-    :param sigma_scale: widen the memberships, relative to the paper's sigma (half the cell
-        width), as the tuning's ``faa.sigma_scale``; ``None`` keeps the model's own width.
-    """
-    policy = run.model.faa_policy(None if sigma_scale is None else 0.5 * sigma_scale)
-    return Controller(label, policy, controller_overrides(run.task_kwargs))
+def faa_controller(label: str, run: TrainingRun) -> Controller:
+    """The fuzzy-action-assignment policy on a trained model's table (Eqs. 15-16), with the
+    model's own membership width (the formulation's ``faa_sigma_scale``)."""
+    return Controller(label, run.model.faa_policy(), controller_overrides(run.task_kwargs))
 
 
 def trim_delta_e_rad(phase: str) -> float:

@@ -22,9 +22,11 @@ from typing import Any
 import numpy as np
 
 from envs.metrics import step_metrics
+from envs.trim import cruise_trim_delta_e_rad
 
 __all__ = [
     "CONTROLLER_KEYS",
+    "TERMINATED_PENALTY",
     "controller_interface",
     "EVALUATION_SETS",
     "EvaluationSet",
@@ -32,6 +34,7 @@ __all__ = [
     "Trajectories",
     "batch_metrics",
     "evaluate",
+    "evaluation_score",
     "get_evaluation_set",
     "rollout",
     "step_metrics",
@@ -328,6 +331,46 @@ def batch_metrics(trajs: Trajectories) -> dict[str, np.ndarray]:
     }
 
 
+#: score added per unit fraction of episodes that left the envelope
+TERMINATED_PENALTY = 1.0e3
+
+
+def evaluation_score(
+    trajs: Trajectories,
+    effort_weight: float,
+    terminated_penalty: float = TERMINATED_PENALTY,
+    group_size: int | None = None,
+) -> dict[str, np.ndarray]:
+    """The reward-independent score of a rollout: what the PID tuning and the TabularQ tuning
+    minimise, lower is better::
+
+        score = mean ITAE (deg s^2) + effort_weight * mean sum|d dE| (rad)
+                + terminated_penalty * fraction of episodes that left the envelope
+
+    Means run over consecutive groups of ``group_size`` envs (one controller's initial
+    conditions when many controllers share one batched rollout). A non-finite score (a
+    diverged rollout) becomes ``10 * terminated_penalty``.
+
+    :param trajs: a rollout (:func:`rollout`).
+    :param effort_weight: weight of the control effort against ITAE (deg s^2 per rad).
+    :param terminated_penalty: score per unit fraction of terminated episodes.
+    :param group_size: envs per group (``None``: all envs are one group).
+    :return: ``itae_deg_s2``, ``control_effort_rad``, ``terminated_fraction`` and ``score``,
+        ``(num_envs // group_size,)`` each.
+    """
+    n = trajs.num_envs if group_size is None else int(group_size)
+    if n < 1 or trajs.num_envs % n:
+        raise ValueError(f"group_size {group_size} must divide the {trajs.num_envs} envs")
+    m = batch_metrics(trajs)
+    itae = m["itae_deg_s2"].reshape(-1, n).mean(axis=1)
+    effort = m["control_effort_rad"].reshape(-1, n).mean(axis=1)
+    terminated = np.asarray(trajs.terminated, dtype=np.float64).reshape(-1, n).mean(axis=1)
+    score = itae + effort_weight * effort + terminated_penalty * terminated
+    score = np.where(np.isfinite(score), score, 10.0 * terminated_penalty)
+    return {"itae_deg_s2": itae, "control_effort_rad": effort,
+            "terminated_fraction": terminated, "score": score}
+
+
 def _aggregate(values: Sequence[Any]) -> dict[str, float | int | None]:
     finite = [float(x) for x in values if x is not None and np.isfinite(float(x))]
     if not finite:
@@ -396,8 +439,6 @@ class NoControl:
         if action_mode not in ("absolute", "trim_offset", "incremental"):
             raise ValueError(f"unknown action_mode {action_mode!r}")
         if trim_delta_e_rad is None:
-            from envs.pid import cruise_trim_delta_e_rad
-
             trim_delta_e_rad = cruise_trim_delta_e_rad()
         self.action_value = float(trim_delta_e_rad) if action_mode == "absolute" else 0.0
 

@@ -31,7 +31,10 @@ from typing import Any
 
 import numpy as np
 
-#: Gains found by ``benchmarks/tune_pid.py`` (written to ``benchmarks/results/pid.json``).
+from envs.evaluation import TERMINATED_PENALTY, evaluation_score, get_evaluation_set, rollout
+from envs.trim import cruise_trim_delta_e_rad
+
+#: Gains found by ``benchmarks/pid/tune_pid.py`` (written to ``benchmarks/results/pid.json``).
 TUNED_GAINS: dict[str, float] = {
     "kp": 4.290313996588853,
     "ki": 0.001001419789739749,
@@ -39,7 +42,7 @@ TUNED_GAINS: dict[str, float] = {
 }
 
 #: Weight of the control-effort term of the tuning objective, deg s^2 per rad of total
-#: elevator travel sum|d dE|: the weight benchmarks/tune_pid.py's rule picked (the smallest
+#: elevator travel sum|d dE|: the weight benchmarks/pid/tune_pid.py's rule picked (the smallest
 #: whose optimum keeps every elevator step under the paper's 0.1 rad rate limit / 1.3).
 DEFAULT_EFFORT_WEIGHT = 3.0
 
@@ -49,13 +52,6 @@ DEFAULT_GAIN_BOUNDS: dict[str, tuple[float, float]] = {
     "ki": (0.001, 20.0),
     "kd": (0.01, 20.0),
 }
-
-
-def cruise_trim_delta_e_rad() -> float:
-    """Elevator deflection that trims the cruise flight condition (rad)."""
-    from envs.trim import trim  # lazy: trim solves with scipy and is only needed here
-
-    return float(trim(phase="cruise").delta_e_rad)
 
 
 class PIDController:
@@ -215,12 +211,12 @@ def pid_objective(
     gains: np.ndarray,
     sets: str | Sequence[str] = "nominal",
     effort_weight: float = DEFAULT_EFFORT_WEIGHT,
-    terminated_penalty: float = 1.0e3,
+    terminated_penalty: float = TERMINATED_PENALTY,
 ) -> np.ndarray:
     """Tuning cost of each gain triple, all of them rolled out in one batched task per set.
 
-    ``cost = mean_IC ITAE (deg s^2) + effort_weight * mean_IC sum|d dE| (rad)
-    + terminated_penalty * fraction of ICs that left the envelope``, averaged over ``sets``.
+    The cost is :func:`envs.evaluation.evaluation_score` of each candidate's initial
+    conditions, averaged over ``sets``.
 
     :param gains: ``(S, 3)`` rows ``(kp, ki, kd)``.
     :param sets: evaluation set name(s) whose conditions and initial angles are used.
@@ -228,8 +224,6 @@ def pid_objective(
     :param terminated_penalty: cost added per unit fraction of terminated episodes.
     :return: ``(S,)`` costs.
     """
-    from envs.evaluation import batch_metrics, get_evaluation_set, rollout
-
     gains = np.atleast_2d(np.asarray(gains, dtype=np.float64))
     if gains.ndim != 2 or gains.shape[1] != 3:
         raise ValueError(f"gains must have shape (S, 3) of (kp, ki, kd), got {gains.shape}")
@@ -240,12 +234,9 @@ def pid_objective(
         per_env = np.repeat(gains, n_ic, axis=0)  # candidate-major: env = s * n_ic + ic
         controller = PIDController(per_env[:, 0], per_env[:, 1], per_env[:, 2])
         trajs = rollout(controller, name, repeats=gains.shape[0])
-        metrics = batch_metrics(trajs)
-        itae = metrics["itae_deg_s2"].reshape(-1, n_ic).mean(axis=1)
-        effort = metrics["control_effort_rad"].reshape(-1, n_ic).mean(axis=1)
-        terminated = trajs.terminated.reshape(-1, n_ic).mean(axis=1)
-        cost += (itae + effort_weight * effort + terminated_penalty * terminated) / len(names)
-    return np.where(np.isfinite(cost), cost, terminated_penalty * 10.0)
+        parts = evaluation_score(trajs, effort_weight, terminated_penalty, group_size=n_ic)
+        cost += parts["score"] / len(names)
+    return cost
 
 
 def tune_pid(

@@ -174,6 +174,11 @@ def trim(
     return _solve(phase, float(airspeed), float(altitude))
 
 
+def cruise_trim_delta_e_rad() -> float:
+    """Elevator deflection that trims the cruise flight condition (rad)."""
+    return float(trim(phase="cruise").delta_e_rad)
+
+
 def linearize(
     point: TrimPoint, states: Sequence[int] = (U, W, Q, THETA)
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -2,7 +2,6 @@
 
 from sb3_tabq.discretize import ActionGrid, BoxDiscretizer
 from sb3_tabq.policies import FAAPolicy, TabularQPolicy
-from sb3_tabq.presets import get_preset
 from sb3_tabq.tabular_q import TabularQ
 from sb3_tabq.wrappers import DiscretizeObservation
 
@@ -13,5 +12,4 @@ __all__ = [
     "FAAPolicy",
     "TabularQ",
     "TabularQPolicy",
-    "get_preset",
 ]

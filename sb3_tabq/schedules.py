@@ -35,16 +35,6 @@ def constant_schedule(value: float) -> ConstantSchedule:
     return ConstantSchedule(float(value))
 
 
-def paper_epsilon_schedule() -> LinearSchedule:
-    """Table 5: epsilon 0.1 -> 0.04, linear over the whole training."""
-    return linear_schedule(0.1, 0.04, 1.0)
-
-
-def paper_learning_rate_schedule() -> LinearSchedule:
-    """Table 5: learning rate 0.02 -> 0.002, linear over the whole training."""
-    return linear_schedule(0.02, 0.002, 1.0)
-
-
 def check_schedule(
     value: float | Schedule, name: str, low: float, high: float = np.inf
 ) -> FloatSchedule:

@@ -5,13 +5,14 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from sb3_tabq import ActionGrid, BoxDiscretizer, DiscretizeObservation, get_preset
-from sb3_tabq.discretize import MultiDiscreteIndexer, make_indexer
-from sb3_tabq.presets import (
+from experiments.presets import (
     PAPER_ELEVATOR_LEVELS_RAD,
     PAPER_Q_EDGES_RADPS,
     PAPER_THETA_EDGES_RAD,
+    get_preset,
 )
+from sb3_tabq import ActionGrid, BoxDiscretizer, DiscretizeObservation
+from sb3_tabq.discretize import MultiDiscreteIndexer, make_indexer
 
 
 def test_index_half_open_cells_and_outer_catch_all():

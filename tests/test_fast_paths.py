@@ -7,9 +7,14 @@ import pytest
 from stable_baselines3.common.env_util import make_vec_env
 
 import envs
-from sb3_tabq import BoxDiscretizer, TabularQ, get_preset, tabular_q
+from experiments.presets import (
+    PAPER_Q_EDGES_RADPS,
+    PAPER_THETA_EDGES_RAD,
+    TRACKING_THETA_EDGES_RAD,
+    get_preset,
+)
+from sb3_tabq import BoxDiscretizer, TabularQ, tabular_q
 from sb3_tabq.fast_paths import batched_update, row_greedy, row_max
-from sb3_tabq.presets import PAPER_Q_EDGES_RADPS, PAPER_THETA_EDGES_RAD, TRACKING_THETA_EDGES_RAD
 
 
 def _searchsorted_index(disc: BoxDiscretizer, obs: np.ndarray) -> np.ndarray:

@@ -1,13 +1,9 @@
 """The formulation study (issue 8) end to end on a tiny budget, and its README rendering."""
 
 import json
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks import formulation_study as study  # noqa: E402
-from benchmarks.formulations import get_formulation  # noqa: E402
+from benchmarks.formulation import formulation_study as study
+from experiments.formulations import get_formulation
 
 
 def test_quick_study_writes_every_rung_target_and_figure(tmp_path):

@@ -111,7 +111,7 @@ def test_default_trim_is_the_cruise_trim():
 
 
 def test_tuned_gains_match_results_file():
-    """TUNED_GAINS must be what benchmarks/tune_pid.py found (benchmarks/results/pid.json)."""
+    """TUNED_GAINS must be what benchmarks/pid/tune_pid.py found (benchmarks/results/pid.json)."""
     recorded = json.loads(RESULTS.read_text())["gains"]
     assert recorded.keys() == TUNED_GAINS.keys()
     for name, value in TUNED_GAINS.items():

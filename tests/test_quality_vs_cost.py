@@ -1,12 +1,8 @@
 """The quality-vs-cost chart reads the other benchmarks' JSON and plots every run."""
 
 import json
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks import quality_vs_cost as qvc  # noqa: E402
+from benchmarks.quality_vs_cost import quality_vs_cost as qvc
 
 
 def _agg(itae):

@@ -1,4 +1,4 @@
-"""benchmarks/reproduce_paper.py end to end on a tiny budget, and its helpers.
+"""benchmarks/reproduction/reproduce_paper.py end to end on a tiny budget, and its helpers.
 
 The smoke run trains both paper formulations for 40 episodes on 8 envs (cruise and
 take-off), evaluates every controller on the reduced evaluation sets and checks the JSON
@@ -9,23 +9,22 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-import types
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks import common, faa_diagnostics, paper_claims, readme_tables  # noqa: E402
-from benchmarks import reproduce_paper as rp  # noqa: E402
-from benchmarks.formulations import (  # noqa: E402
+from benchmarks import common
+from benchmarks import tables as readme_tables
+from benchmarks.reproduction import faa_diagnostics, paper_claims
+from benchmarks.reproduction import reproduce_paper as rp
+from experiments.formulations import (
     FORMULATIONS,
     Formulation,
     get_formulation,
     register_formulation,
+    resolve_tabularq_kwargs,
 )
+from experiments.params import formulation_from_params, save_params
 
 #: SPEC section 3: every metric each controller gets on each set.
 SPEC_METRICS = (
@@ -180,30 +179,27 @@ def test_faa_rest_error_of_a_linear_law():
     assert len(roots) == 1 and math.isclose(roots[0], 0.003, abs_tol=1e-6)
 
 
-def test_formulation_registry_and_params(monkeypatch):
+def test_formulation_registry_and_params(tmp_path):
     f = get_formulation("paper_mdp")
     assert f.task_kwargs["observation"] == "mdp" and f.episodes == 20_000
-    kw = common.resolve_tabularq_kwargs({**f.tabularq_kwargs, "gamma": 0.9})
+    kw = resolve_tabularq_kwargs({**f.tabularq_kwargs, "gamma": 0.9})
     assert kw["gamma"] == 0.9 and len(kw["obs_edges"]) == 2
     with pytest.raises(ValueError, match="registered"):
         get_formulation("nope")
     with pytest.raises(ValueError, match="already"):
         register_formulation("paper_mdp", f)
-    fake = types.ModuleType("tuning.params")
-    doc = {
-        "task_kwargs": {"observation": "mdp"},
-        "tabularq_kwargs": {"gamma": 0.95},
-        "training": {"total_timesteps": 150_000, "n_envs": 100},
-        "faa": {"sigma_scale": 2.0},
-    }
-    fake.load_params = lambda path: (doc["task_kwargs"], doc["tabularq_kwargs"])
-    fake.load_param_file = lambda path: doc
-    monkeypatch.setitem(sys.modules, "tuning.params", fake)
-    name, g = rp.load_params_formulation("tuning/best.json")
+    path = save_params(tmp_path / "best.json", {"observation": "mdp"},
+                       {"gamma": 0.95, "faa_sigma_scale": 1.0},
+                       training={"total_timesteps": 150_000, "n_envs": 100})
+    name, g = formulation_from_params(path)
     # 150,000 steps of 500-step (5 s at 0.01 s) episodes: 300 episodes
     assert name == "params:best" and g.episodes == 300 and g.label == "best"
-    assert g.tabularq_kwargs == {"gamma": 0.95}
-    assert rp.FAA_SETTINGS[name] == {"sigma_scale": 2.0}
+    # the FAA width travels as a TabularQ keyword
+    assert g.tabularq_kwargs == {"gamma": 0.95, "faa_sigma_scale": 1.0}
+    # at 10 Hz decisions the same steps are ten times the episodes
+    path = save_params(tmp_path / "fast.json", {"observation": "mdp", "dt_s": 0.1}, {},
+                       training={"total_timesteps": 150_000})
+    assert formulation_from_params(path)[1].episodes == 3000
     assert "params:best" not in FORMULATIONS  # loading does not register
     assert isinstance(g, Formulation)
 

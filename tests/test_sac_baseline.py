@@ -4,24 +4,20 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks.readme_tables import render_blocks  # noqa: E402
-from benchmarks.sac_baseline import (  # noqa: E402
+from benchmarks.sac.sac_baseline import (
     SACConfig,
     load_sac_controller,
     run,
     sac_table_markdown,
 )
-from benchmarks.sac_scaling import PitchScaling, ScaledVecEnv, make_scaled_env  # noqa: E402
-from envs import ChakaPitchEnv, ChakaPitchVecEnv  # noqa: E402
-from envs.evaluation import EVALUATION_SETS  # noqa: E402
+from benchmarks.sac.sac_scaling import PitchScaling, ScaledVecEnv, make_scaled_env
+from benchmarks.tables import render_blocks
+from envs import ChakaPitchEnv, ChakaPitchVecEnv
+from envs.evaluation import EVALUATION_SETS
 
 
 def test_action_map_endpoints_and_round_trip():

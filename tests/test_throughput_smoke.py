@@ -1,25 +1,20 @@
-"""Plumbing of benchmarks/throughput.py with tiny budgets (no timing is asserted)."""
+"""Plumbing of benchmarks/throughput/throughput.py with tiny budgets (no timing is asserted)."""
 
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import envs
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks import throughput  # noqa: E402
-from benchmarks.throughput_profile import categorize, charge_to_owners  # noqa: E402
-from benchmarks.throughput_report import _rate  # noqa: E402
-from sb3_tabq import TabularQ, get_preset  # noqa: E402
-from sb3_tabq.presets import PAPER_ELEVATOR_LEVELS_RAD  # noqa: E402
+from benchmarks.throughput import throughput
+from benchmarks.throughput.throughput_profile import categorize, charge_to_owners
+from benchmarks.throughput.throughput_report import _rate
+from experiments.presets import PAPER_ELEVATOR_LEVELS_RAD, get_preset
+from sb3_tabq import TabularQ
 
 BUDGETS = replace(throughput.TINY, tabq_1env=300, batched=((8, 8 * 10), (4096, 4096 * 3)),
                   dqn=140, sac=104, memory_envs=16, memory_steps=16 * 30, profile_envs=16,

@@ -9,17 +9,11 @@ import numpy as np
 import optuna
 import pytest
 
+from experiments.params import TrialSpec, load_param_file, load_params, save_params
+from experiments.presets import geometric_edges, get_preset
 from tuning import objective as objective_module
 from tuning import optimize
-from tuning.faa import faa_controller
-from tuning.params import load_param_file, load_params, save_params
-from tuning.search_space import (
-    TrialSpec,
-    geometric_edges,
-    parse_groups,
-    suggest,
-    trim_centred_levels,
-)
+from tuning.search_space import parse_groups, suggest, trim_centred_levels
 
 TINY = ["--timesteps", "2048", "--n-envs", "64", "--n-evals", "2"]
 
@@ -132,8 +126,6 @@ def test_geometric_edges_hand_derived():
 def test_every_sampled_spec_is_valid():
     from envs.reward import get_reward_config
     from envs.task import make_task_config
-    from sb3_tabq.presets import get_preset
-
     base = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"))
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=3))
     for _ in range(40):
@@ -163,11 +155,8 @@ def test_trim_centred_levels_hold_the_trim():
 
 # --------------------------------------------------------------------------- files, FAA
 def test_params_file_round_trip(tmp_path):
-    from sb3_tabq.presets import get_preset
-
-    preset = get_preset("paper_mdp")
-    path = save_params(tmp_path / "p.json", {"reward": "paper"}, preset, {"sigma_scale": 2.0},
-                       score=float("nan"))
+    preset = {**get_preset("paper_mdp"), "faa_sigma_scale": 1.0}
+    path = save_params(tmp_path / "p.json", {"reward": "paper"}, preset, score=float("nan"))
     doc = json.loads(path.read_text())
     assert doc["tabularq_kwargs"]["epsilon"] == {"schedule": "linear", "start": 0.1,
                                                  "end": 0.04, "end_fraction": 1.0}
@@ -175,31 +164,41 @@ def test_params_file_round_trip(tmp_path):
     task_kwargs, kw = load_params(path)
     assert task_kwargs == {"reward": "paper"}
     assert kw["learning_rate"](0.5) == pytest.approx(0.011)
+    assert kw["faa_sigma_scale"] == 1.0  # the FAA width is a TabularQ keyword like any other
     for a, b in zip(kw["obs_edges"], preset["obs_edges"], strict=True):
         np.testing.assert_array_equal(a, b)
     (tmp_path / "bad.json").write_text('{"task_kwargs": {}}')
     with pytest.raises(ValueError, match="schema"):
         load_params(tmp_path / "bad.json")
+    # a file with the FAA width outside tabularq_kwargs is refused, naming where it belongs
+    legacy = {**doc, "faa": {"sigma_scale": 2.0}}
+    (tmp_path / "legacy.json").write_text(json.dumps(legacy))
+    with pytest.raises(ValueError, match="faa_sigma_scale"):
+        load_params(tmp_path / "legacy.json")
 
 
-def test_faa_sigma_scale_narrow_memberships_give_the_greedy_action():
+def test_faa_group_width_reaches_the_faa_policy():
     import envs
     from sb3_tabq import TabularQ
-    from sb3_tabq.presets import get_preset
 
-    model = TabularQ(env=envs.ChakaPitchVecEnv(2, seed=0), seed=0, **get_preset("paper_mdp"))
-    rng = np.random.default_rng(0)
-    model.q_table[:] = rng.normal(size=model.q_table.shape)
-    centres, _ = model.policy.indexer.membership_params()
+    spec = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"))
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    drawn = suggest(study.ask(), spec, ("faa",)).tabularq_kwargs["faa_sigma_scale"]
+    assert 0.125 <= drawn <= 2.0
+
+    def model_with(width: float | None) -> TabularQ:
+        kw = get_preset("paper_mdp") if width is None else {
+            **get_preset("paper_mdp"), "faa_sigma_scale": width}
+        m = TabularQ(env=envs.ChakaPitchVecEnv(2, seed=0), seed=0, **kw)
+        m.q_table[:] = np.random.default_rng(0).normal(size=m.q_table.shape)
+        return m
+
+    paper, narrow = model_with(None), model_with(5e-4)
+    centres, _ = paper.policy.indexer.membership_params()
     obs = np.array([[centres[0][i], centres[1][j]] for i in (3, 14, 20) for j in (1, 4)])
-    greedy, _ = model.policy.predict(obs)
-    narrow, _ = faa_controller(model, {"sigma_scale": 1e-3}).predict(obs)
-    np.testing.assert_allclose(narrow, greedy, atol=1e-6)
-    paper, _ = faa_controller(model, {}).predict(obs)
-    np.testing.assert_array_equal(paper, model.faa_policy().predict(obs)[0])
-    assert not np.allclose(paper, greedy)  # the paper's sigma does blend neighbours
-    with pytest.raises(ValueError, match="sigma_scale"):
-        faa_controller(model, {"sigma_scale": 0.0})
+    greedy, _ = paper.policy.predict(obs)
+    np.testing.assert_allclose(narrow.faa_policy().predict(obs)[0], greedy, atol=1e-6)
+    assert not np.allclose(paper.faa_policy().predict(obs)[0], greedy)  # the paper blends
 
 
 def test_score_of_a_constant_elevator_is_its_itae():

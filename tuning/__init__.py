@@ -2,14 +2,17 @@
 
 Modules, one idea each:
 
-- :mod:`tuning.params`: the JSON schema of a parameter file (``best.json``) and
-  :func:`tuning.params.load_params`, which turns one into ``(task_kwargs, tabularq_kwargs)``.
-- :mod:`tuning.search_space`: the parametrised families (geometric bin edges) and the
-  ``suggest_*`` functions of each tunable group.
+- :mod:`tuning.search_space`: what a trial may change, group by group (the ``suggest_*``
+  functions), drawing edges from :func:`experiments.presets.geometric_edges`.
 - :mod:`tuning.objective`: training on ``envs.ChakaPitchVecEnv``, the reward-independent
-  score on the fixed evaluation sets, intermediate reports and pruning.
+  score (:func:`envs.evaluation.evaluation_score`) on the fixed evaluation sets,
+  intermediate reports and pruning.
 - :mod:`tuning.study`: storages (SQLite, journal file, any URL), samplers, pruners, workers.
-- :mod:`tuning.report`: plots and the README section rendered from the results JSON.
-- ``tuning/optimize.py``: the command line; ``tuning/benchmark.py``: a study plus the
-  comparison with the paper's preset, written to ``benchmarks/results/tuning.json``.
+- :mod:`tuning.report`: plots and the documentation section rendered from the results JSON.
+- ``tuning/optimize.py``: the command line.
+
+A trial's parameters are an :class:`experiments.params.TrialSpec`, written as the parameter
+file of :mod:`experiments.params` (``best.json``), the one schema tuning writes and the
+benchmarks read. The tuning *study* (a study plus the comparison with the presets,
+``benchmarks/results/tuning.json``) is ``benchmarks/tuning_study/tuning_benchmark.py``.
 """

@@ -1,15 +1,16 @@
 """Train one parameter set on the batched env and score it without the training reward.
 
-The score is the PID tuning objective of ``envs.pid.pid_objective`` applied to the FAA
-policy of the learned table, averaged over the chosen fixed evaluation sets
-(``envs.evaluation.EVALUATION_SETS``, SPEC section 3; ``nominal`` by default)::
+The score is the one the PID is tuned with, :func:`envs.evaluation.evaluation_score`,
+applied to the FAA policy of the learned table and averaged over the chosen fixed
+evaluation sets (``envs.evaluation.EVALUATION_SETS``; ``nominal`` by default)::
 
     score = mean over sets of [ mean_IC ITAE (deg s^2)
                                 + effort_weight * mean_IC sum|d dE| (rad)
                                 + terminated_penalty * fraction of ICs that left the envelope ]
 
 Lower is better. It never looks at the reward, so trials with different rewards compare
-fairly, and a reward that pays for sitting still (SPEC section 5) scores badly.
+fairly, and a reward that pays for sitting still (the paper's pays its bonuses to a
+constant elevator) scores badly.
 
 Training runs once for the whole budget (schedules see the true progress); a callback
 scores the policy ``n_evals`` times, at equal fractions of the budget, logs ``eval/score``
@@ -27,11 +28,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from tuning.faa import faa_controller
-from tuning.search_space import DEFAULT_GROUPS, TrialSpec
-
-# Task keys that define the controller's interface; the evaluation sets fix the conditions.
-TERMINATED_PENALTY = 1.0e3
+from experiments.params import TrialSpec
+from tuning.search_space import DEFAULT_GROUPS
 
 __all__ = ["ObjectiveConfig", "ScoreCallback", "score_controller", "train_and_score"]
 
@@ -41,7 +39,7 @@ class ObjectiveConfig:
     """How each trial is trained and scored.
 
     :param total_timesteps: training budget per trial, env steps summed over envs
-        (episodes * 500 for 5 s episodes)
+        (episodes times the task's episode_steps)
     :param n_envs: envs of the batched training env
     :param n_evals: scored evaluations during training (the last one at the end)
     :param eval_sets: evaluation set names averaged in the score
@@ -89,21 +87,13 @@ def score_controller(
     :return: ``(score, {set: {"itae_deg_s2", "control_effort_rad", "terminated_fraction",
         "score"}})``
     """
-    from envs.evaluation import batch_metrics, controller_interface, rollout
+    from envs.evaluation import controller_interface, evaluation_score, rollout
 
     overrides = controller_interface(task_kwargs or {})
     parts: dict[str, dict[str, float]] = {}
     for name in eval_sets:
-        trajs = rollout(controller, name, overrides)
-        m = batch_metrics(trajs)
-        itae = float(np.mean(m["itae_deg_s2"]))
-        effort = float(np.mean(m["control_effort_rad"]))
-        term = float(np.mean(trajs.terminated))
-        value = itae + effort_weight * effort + TERMINATED_PENALTY * term
-        if not math.isfinite(value):
-            value = 10.0 * TERMINATED_PENALTY
-        parts[name] = {"itae_deg_s2": itae, "control_effort_rad": effort,
-                       "terminated_fraction": term, "score": value}
+        got = evaluation_score(rollout(controller, name, overrides), effort_weight)
+        parts[name] = {k: float(v[0]) for k, v in got.items()}
     score = float(np.mean([p["score"] for p in parts.values()]))
     return score, parts
 
@@ -178,8 +168,8 @@ def train_and_score(
     model = TabularQ(env=env, seed=seed, tensorboard_log=tensorboard_log, **kwargs)
 
     def score_fn(m: Any) -> tuple[float, dict]:
-        return score_controller(faa_controller(m, spec.faa), config.eval_sets,
-                                spec.task_kwargs, config.effort_weight)
+        return score_controller(m.faa_policy(), config.eval_sets, spec.task_kwargs,
+                                config.effort_weight)
 
     cb = ScoreCallback(eval_points(config.total_timesteps, config.n_envs, config.n_evals),
                        score_fn, report)

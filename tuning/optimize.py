@@ -1,6 +1,6 @@
 """Tune TabularQ + FAA on the Chaka-50 pitch task with Optuna.
 
-Usage (from the repository root)::
+Usage (from the repository root, after ``pip install -e .``; ``make test`` does it)::
 
     python tuning/optimize.py --n-trials 50 --timesteps 5000000 --study-name s1
     python tuning/optimize.py --n-trials 20 --study-name s1          # continues s1
@@ -9,7 +9,7 @@ Usage (from the repository root)::
 Each trial trains on ``envs.ChakaPitchVecEnv`` and is scored on the fixed evaluation sets
 (:mod:`tuning.objective`; never the training reward), with intermediate reports that the
 pruner uses. Outputs: the study in the storage (SQLite by default), the best parameters as
-a JSON file (:mod:`tuning.params` schema, ``--best-out``), PNG plots and each trial's
+a JSON file (:mod:`experiments.params` schema, ``--best-out``), PNG plots and each trial's
 TensorBoard logs under ``<run-dir>/<study>/``.
 """
 
@@ -25,17 +25,13 @@ import sys
 import time
 from typing import Any
 
-if __package__ in (None, ""):  # run as a script: make the repository root importable
-    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+import optuna
 
-import optuna  # noqa: E402
-
-from tuning import study as study_lib  # noqa: E402
-from tuning.objective import ObjectiveConfig  # noqa: E402
-from tuning.report import save_study_plots  # noqa: E402
-from tuning.search_space import DEFAULT_GROUPS, TrialSpec, parse_groups  # noqa: E402
-
-EPISODE_STEPS = 500  # 5 s at dt 0.01 s
+from experiments.params import TrialSpec
+from tuning import study as study_lib
+from tuning.objective import ObjectiveConfig
+from tuning.report import save_study_plots
+from tuning.search_space import DEFAULT_GROUPS, parse_groups
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,7 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     budget.add_argument("--timesteps", type=int, default=None,
                         help="training env steps per trial (default 2,000,000)")
     budget.add_argument("--episodes", type=int, default=None,
-                        help="training episodes per trial (x 500 env steps)")
+                        help="training episodes per trial (times the task's steps per "
+                             "episode, episode_seconds / dt_s)")
     p.add_argument("--n-envs", type=int, default=4096, help="envs of the training VecEnv")
     p.add_argument("--n-evals", type=int, default=8, help="scored evaluations per trial")
     p.add_argument("--eval-sets", default="nominal",
@@ -72,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--groups", default=",".join(DEFAULT_GROUPS),
                    help="tuned groups: reward,bins,schedules,faa[,gamma,actions] or all")
     p.add_argument("--reward-base", default="paper", help="envs.reward preset to start from")
-    p.add_argument("--tabq-base", default="paper_mdp", help="sb3_tabq.presets preset")
+    p.add_argument("--tabq-base", default="paper_mdp", help="experiments.presets preset")
     p.add_argument("--task", default="{}", help="JSON task keywords fixed for every trial")
     p.add_argument("--best-out", default=None,
                    help="best parameters JSON (default <run-dir>/<study>/best.json)")
@@ -89,30 +86,34 @@ def build_parser() -> argparse.ArgumentParser:
 def base_spec(reward_base: str, tabq_base: str, task: dict[str, Any]) -> TrialSpec:
     """The values of untuned groups: a reward preset, a TabularQ preset, fixed task keys."""
     from envs.reward import get_reward_config
-    from sb3_tabq.presets import get_preset
+    from experiments.presets import get_preset
 
     get_reward_config(reward_base)  # ValueError lists the presets
-    return TrialSpec({**task, "reward": reward_base}, get_preset(tabq_base),
-                     {"sigma_scale": 1.0})
+    return TrialSpec({**task, "reward": reward_base}, get_preset(tabq_base))
 
 
 def objective_config(args: argparse.Namespace) -> ObjectiveConfig:
     from envs.pid import DEFAULT_EFFORT_WEIGHT
+    from envs.task import make_task_config
 
-    if args.episodes is not None:
-        timesteps = args.episodes * EPISODE_STEPS
-    else:
-        timesteps = args.timesteps if args.timesteps is not None else 2_000_000
     task = json.loads(args.task)
     if not isinstance(task, dict):
         raise ValueError(f"--task must be a JSON object, got {args.task!r}")
+    base = base_spec(args.reward_base, args.tabq_base, task)
+    if args.episodes is not None:
+        if args.episodes < 1:
+            raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+        # the base task's steps per episode (episode_seconds / dt_s); the training group
+        # may change dt_s per trial, so --timesteps is the exact budget there
+        timesteps = args.episodes * make_task_config(**base.task_kwargs).episode_steps
+    else:
+        timesteps = args.timesteps if args.timesteps is not None else 2_000_000
     return ObjectiveConfig(
         total_timesteps=int(timesteps), n_envs=args.n_envs, n_evals=args.n_evals,
         eval_sets=tuple(s.strip() for s in args.eval_sets.split(",") if s.strip()),
         effort_weight=(DEFAULT_EFFORT_WEIGHT if args.effort_weight is None
                        else args.effort_weight),
-        seed=args.seed, base=base_spec(args.reward_base, args.tabq_base, task),
-        groups=parse_groups(args.groups),
+        seed=args.seed, base=base, groups=parse_groups(args.groups),
     )
 
 

@@ -88,9 +88,9 @@ def _robustness_notes(results: Mapping[str, Any]) -> list[str]:
 
 def render_markdown(results: Mapping[str, Any]) -> str:
     """The README's tuning block from ``tuning.json`` (no hand-typed numbers); the README
-    is refreshed with ``python benchmarks/readme_tables.py``.
+    is refreshed with ``python benchmarks/tables.py``.
 
-    :param results: the dict written by ``tuning/benchmark.py``
+    :param results: the dict written by ``benchmarks/tuning_study/tuning_benchmark.py``
     """
     s = results["study"]
     cmp = results["comparison"]

@@ -20,16 +20,16 @@ Groups (``--groups``; the four first are the default):
     Linear epsilon and learning-rate schedules: start value (log-uniform) and end value as a
     fraction of the start (log-uniform 0.01/0.02 ... 1).
 ``faa``
-    ``sigma_scale`` of the FAA memberships (sigma = sigma_scale * half the cell width;
-    1 is the paper) and TabularQ's ``faa_window`` (None = all cells). Both only change how
-    the learned table is read, not the training (``train_with_faa`` stays False).
+    TabularQ's FAA membership width ``faa_sigma_scale`` (sigma as a fraction of the cell
+    width; 0.5 is the paper's half a cell) and ``faa_window`` (None = all cells). Both only
+    change how the learned table is read, not the training (``train_with_faa`` stays False).
 ``gamma`` (optional)
     the discount factor, ``1 - gamma`` log-uniform in [0.001, 0.1].
 ``actions`` (optional)
     the number of elevator levels and whether the grid is shifted so that one level sits
-    at the cruise trim elevator (Table 5's 21 levels miss it, SPEC section 5).
+    at the cruise trim elevator (Table 5's 21 levels miss it by 0.0015 rad).
 ``training`` (optional)
-    the training conditions that made the improved formulation track (issue 8): the
+    the training conditions that made the improved formulation track: the
     decision step in training ``dt_s`` (0.01, 0.05 or 0.1 s; the table is always flown at
     0.01 s), Dryden turbulence in training ``turbulence_sigma_mps`` (0 ... 10 m/s) and a
     margin widening the initial pitch range ``theta0_range_deg`` on both sides (0 ... 2 deg).
@@ -37,54 +37,35 @@ Groups (``--groups``; the four first are the default):
     the reward's ``elevator_offset_weight`` (log-uniform 0.1 ... 100 1/rad): a cost on the
     elevator's distance from trim.
 
-Every ``suggest_*`` function takes an Optuna trial and a :class:`TrialSpec` to modify,
-so a group that is not tuned keeps the base values.
+Every ``suggest_*`` function takes an Optuna trial and a
+:class:`experiments.params.TrialSpec` to modify, so a group that is not tuned keeps the base
+values. The edge family is :func:`experiments.presets.geometric_edges`.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import optuna
 
+from experiments.params import TrialSpec
+from experiments.presets import geometric_edges
 from sb3_tabq.schedules import linear_schedule
 
 GROUPS = ("reward", "bins", "schedules", "faa", "gamma", "actions", "training",
           "elevator_cost")
 DEFAULT_GROUPS = ("reward", "bins", "schedules", "faa")
-OUTER_LIMIT = 10.0  # catch-all edge, as Table 5 (beyond the observation bounds)
 ELEVATOR_LIMIT_RAD = 0.25
 
 __all__ = [
     "DEFAULT_GROUPS",
     "GROUPS",
-    "TrialSpec",
-    "geometric_edges",
     "parse_groups",
     "suggest",
     "trim_centred_levels",
 ]
-
-
-@dataclass
-class TrialSpec:
-    """The parameters of one trial: task keywords, TabularQ keywords and FAA settings.
-
-    :param task_kwargs: keywords of ``envs.ChakaPitchVecEnv`` (``reward`` a preset or dict)
-    :param tabularq_kwargs: keywords of ``sb3_tabq.TabularQ``
-    :param faa: ``{"sigma_scale": float}``
-    """
-
-    task_kwargs: dict[str, Any]
-    tabularq_kwargs: dict[str, Any]
-    faa: dict[str, Any] = field(default_factory=lambda: {"sigma_scale": 1.0})
-
-    def copy(self) -> TrialSpec:
-        return TrialSpec(dict(self.task_kwargs), dict(self.tabularq_kwargs), dict(self.faa))
 
 
 def parse_groups(spec: str | Sequence[str]) -> tuple[str, ...]:
@@ -100,52 +81,6 @@ def parse_groups(spec: str | Sequence[str]) -> tuple[str, ...]:
     if unknown:
         raise ValueError(f"unknown tuning group(s) {unknown}; valid: {list(GROUPS)} or 'all'")
     return tuple(dict.fromkeys(names))
-
-
-def geometric_edges(
-    n_per_side: int,
-    growth: float,
-    span: float | None = None,
-    smallest_width: float | None = None,
-    outer_limit: float = OUTER_LIMIT,
-    zero_edge: bool = True,
-) -> np.ndarray:
-    """Symmetric bin edges whose cell widths grow geometrically away from 0.
-
-    Per side, ``n_per_side`` cells of widths ``w0, w0 g, ..., w0 g^(n-1)`` end at
-    ``span = w0 (g^n - 1) / (g - 1)`` (``n w0`` for ``g = 1``); give either ``span`` or
-    ``smallest_width`` (= ``w0``). Beyond it one catch-all cell reaches ``outer_limit``.
-    ``zero_edge=True`` puts an edge at 0 (Table 5's theta edges); ``False`` makes the first
-    cell on each side one central cell ``[-w0, w0]`` (Table 5's q edges).
-
-    Example: ``geometric_edges(2, 2.0, smallest_width=1.0, outer_limit=10)`` is
-    ``[-10, -3, -1, 0, 1, 3, 10]``.
-
-    :return: strictly increasing edges, ``2 n + 3`` of them with ``zero_edge``, else ``2 n + 2``
-    :raises ValueError: for ``n < 1``, ``growth < 1``, a non-positive width, both or neither
-        of ``span``/``smallest_width``, or an outer limit inside the span
-    """
-    n = int(n_per_side)
-    if n != n_per_side or n < 1:
-        raise ValueError(f"n_per_side must be an integer >= 1, got {n_per_side!r}")
-    if not (math.isfinite(growth) and growth >= 1.0):
-        raise ValueError(f"growth must be finite and >= 1, got {growth}")
-    if (span is None) == (smallest_width is None):
-        raise ValueError("give exactly one of span and smallest_width")
-    ratio_sum = float(n) if growth == 1.0 else (growth**n - 1.0) / (growth - 1.0)
-    w0 = span / ratio_sum if span is not None else float(smallest_width)
-    if not (math.isfinite(w0) and w0 > 0.0):
-        raise ValueError(f"the cell widths must be finite and > 0 (span={span}, "
-                         f"smallest_width={smallest_width})")
-    positive = np.cumsum(w0 * growth ** np.arange(n))
-    if not outer_limit > positive[-1]:
-        raise ValueError(f"outer_limit {outer_limit} must exceed the span {positive[-1]}")
-    positive = np.r_[positive, outer_limit]
-    middle = [0.0] if zero_edge else []
-    edges = np.r_[-positive[::-1], middle, positive]
-    if not np.all(np.diff(edges) > 0):  # float underflow with extreme inputs
-        raise ValueError(f"edges are not strictly increasing: {edges}")
-    return edges
 
 
 def trim_centred_levels(n_levels: int, trim_rad: float,
@@ -235,8 +170,9 @@ def suggest_schedules(trial: optuna.Trial, spec: TrialSpec) -> None:
 
 
 def suggest_faa(trial: optuna.Trial, spec: TrialSpec) -> None:
-    """FAA membership width scale and neighbourhood window."""
-    spec.faa["sigma_scale"] = trial.suggest_float("faa.sigma_scale", 0.25, 4.0, log=True)
+    """FAA membership width (fraction of the cell width) and neighbourhood window."""
+    spec.tabularq_kwargs["faa_sigma_scale"] = trial.suggest_float(
+        "faa.faa_sigma_scale", 0.125, 2.0, log=True)
     spec.tabularq_kwargs["faa_window"] = trial.suggest_categorical(
         "faa.window", [None, 1, 2, 4])
 

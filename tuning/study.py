@@ -25,9 +25,9 @@ from typing import Any
 
 import optuna
 
+from experiments.params import save_params
 from tuning import objective as objective_module
-from tuning.params import encode_tabularq_kwargs, save_params
-from tuning.search_space import TrialSpec, suggest
+from tuning.search_space import suggest
 
 SAMPLERS = ("tpe", "random", "cmaes")
 PRUNERS = ("median", "none")
@@ -110,20 +110,13 @@ def make_pruner(name: str, n_startup_trials: int = 5,
     raise ValueError(f"unknown pruner {name!r}; valid: {list(PRUNERS)}")
 
 
-def spec_to_json(spec: TrialSpec) -> dict[str, Any]:
-    """A :class:`TrialSpec` as the JSON entries of a parameter file."""
-    return {"task_kwargs": spec.task_kwargs,
-            "tabularq_kwargs": encode_tabularq_kwargs(spec.tabularq_kwargs),
-            "faa": dict(spec.faa)}
-
-
 def config_fingerprint(config: objective_module.ObjectiveConfig) -> dict[str, Any]:
     """What must stay the same for the trials of one study to be comparable (JSON)."""
     data = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
             if f.name not in ("base", "extra")}
     data["eval_sets"] = list(data["eval_sets"])
     data["groups"] = list(data["groups"])
-    data["base"] = spec_to_json(config.base) if config.base is not None else None
+    data["base"] = config.base.to_json() if config.base is not None else None
     return json.loads(json.dumps(data))
 
 
@@ -159,7 +152,7 @@ def make_objective(config: objective_module.ObjectiveConfig,
 
     def objective(trial: optuna.Trial) -> float:
         spec = suggest(trial, base, config.groups)
-        trial.set_user_attr("params", spec_to_json(spec))
+        trial.set_user_attr("params", spec.to_json())
 
         def report(score: float, step: int) -> bool:
             trial.report(score, step)
@@ -179,7 +172,7 @@ def make_objective(config: objective_module.ObjectiveConfig,
 def export_best(study: optuna.Study, path: str | pathlib.Path,
                 config: objective_module.ObjectiveConfig,
                 storage_name: str) -> pathlib.Path | None:
-    """Write the best trial's parameter file (``tuning.params`` schema), or None if no trial
+    """Write the best trial's parameter file (``experiments.params`` schema), or None if no trial
     completed."""
     completed = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     if not completed:
@@ -189,7 +182,7 @@ def export_best(study: optuna.Study, path: str | pathlib.Path,
     p = best.user_attrs["params"]
     states = [t.state.name for t in study.get_trials(deepcopy=False)]
     return save_params(
-        path, p["task_kwargs"], p["tabularq_kwargs"], p["faa"],
+        path, p["task_kwargs"], p["tabularq_kwargs"],
         training={"total_timesteps": config.total_timesteps, "n_envs": config.n_envs,
                   "seed": config.seed},
         score=best.value,

@@ -1,6 +1,6 @@
 """Throughput of ``TabularQ.learn`` on a dummy fast VecEnv (algorithm overhead per env step).
 
-Run: ``.venv/bin/python benchmarks/tabq_throughput.py [--faa]``. Writes
+Run: ``.venv/bin/python benchmarks/throughput/tabq_throughput.py [--faa]``. Writes
 ``benchmarks/results/tabq_throughput.json`` and prints its path.
 """
 
@@ -8,14 +8,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import pathlib
 import time
 
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_tabq import TabularQ, get_preset
+from benchmarks.common import RESULTS_DIR
+from experiments.presets import get_preset
+from sb3_tabq import TabularQ
 
 
 class FastVecEnv(VecEnv):
@@ -120,7 +121,7 @@ def main() -> None:
                 }
             )
             print(rows[-1])
-    out = pathlib.Path(__file__).parent / "results" / "tabq_throughput.json"
+    out = RESULTS_DIR / "tabq_throughput.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"dummy_env": "FastVecEnv (2-D, numpy)", "runs": rows}, indent=2))
     print(out)

@@ -8,10 +8,10 @@ names them); a block whose JSON file is missing is left too, with a warning.
 
 Usage::
 
-    python benchmarks/readme_tables.py                     # rewrite README.md in place
-    python benchmarks/readme_tables.py other.md                 # any markdown file with blocks
-    python benchmarks/readme_tables.py --check             # exit 1 if a block is stale
-    python benchmarks/readme_tables.py --list              # the block names it knows
+    python benchmarks/tables.py                     # rewrite README.md in place
+    python benchmarks/tables.py other.md            # any markdown file with blocks
+    python benchmarks/tables.py --check             # exit 1 if a block is stale
+    python benchmarks/tables.py --list              # the block names it knows
 
 Add a table with :func:`register_table` (or an entry in :data:`TABLES`): a JSON file name
 under the results folder and a function ``data -> markdown``.
@@ -26,10 +26,15 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks import common  # noqa: E402
-from benchmarks import reproduction_report as report  # noqa: E402
+from benchmarks import common
+from benchmarks.formulation.formulation_study import formulation_markdown
+from benchmarks.pid.tune_pid import pid_markdown
+from benchmarks.quality_vs_cost.quality_vs_cost import quality_markdown
+from benchmarks.reproduction import reproduction_report as report
+from benchmarks.sac.sac_report import sac_table_markdown
+from benchmarks.throughput.throughput_report import throughput_markdown
+from benchmarks.trim.trim_report import trim_markdown
+from tuning.report import render_markdown as render_tuning_markdown
 
 Renderer = Callable[[Mapping[str, Any]], str]
 
@@ -50,35 +55,21 @@ def _env_throughput(data: Mapping[str, Any]) -> str:
     before, after = (data["load_average_1_5_15_min"][k][0] for k in ("before", "after"))
     lines += ["", f"Measured {data['date']} on {data['machine']['cpu_count']} CPUs, "
               f"{data['repeats']} runs each, 1-min load average {before:.1f} before and "
-              f"{after:.1f} after (`python benchmarks/env_throughput.py`)."]
+              f"{after:.1f} after (`python benchmarks/throughput/env_throughput.py`)."]
     return "\n".join(lines)
 
 
-def _lazy(module: str, function: str) -> Renderer:
-    """The renderer ``module.function(data)``, imported on first use."""
-
-    def render(data: Mapping[str, Any]) -> str:
-        import importlib
-
-        return getattr(importlib.import_module(module), function)(data)
-
-    return render
-
-
 TABLES.update({
-    "trim": ("trim.json", _lazy("benchmarks.trim_report", "trim_markdown")),
-    "pid": ("pid.json", _lazy("benchmarks.tune_pid", "pid_markdown")),
+    "trim": ("trim.json", trim_markdown),
+    "pid": ("pid.json", pid_markdown),
     "env-throughput": ("env_throughput.json", _env_throughput),
-    "formulation": ("formulation.json",
-                    _lazy("benchmarks.formulation_study", "formulation_markdown")),
-    "sac": ("sac.json", _lazy("benchmarks.sac_report", "sac_table_markdown")),
-    "sac-tracking": ("sac_tracking.json", _lazy("benchmarks.sac_report", "sac_table_markdown")),
-    "sac-tracking-gamma0995": ("sac_tracking_gamma0995.json",
-                               _lazy("benchmarks.sac_report", "sac_table_markdown")),
-    "quality-vs-cost": ("quality_vs_cost.json",
-                        _lazy("benchmarks.quality_vs_cost", "quality_markdown")),
-    "tuning": ("tuning.json", _lazy("tuning.report", "render_markdown")),
-    "throughput": ("throughput.json", _lazy("benchmarks.throughput", "throughput_markdown")),
+    "formulation": ("formulation.json", formulation_markdown),
+    "sac": ("sac.json", sac_table_markdown),
+    "sac-tracking": ("sac_tracking.json", sac_table_markdown),
+    "sac-tracking-gamma0995": ("sac_tracking_gamma0995.json", sac_table_markdown),
+    "quality-vs-cost": ("quality_vs_cost.json", quality_markdown),
+    "tuning": ("tuning.json", render_tuning_markdown),
+    "throughput": ("throughput.json", throughput_markdown),
 })
 
 _BLOCK = re.compile(

@@ -1,6 +1,6 @@
 """Which change buys what: the paper's formulation, then each improvement added (issue 8).
 
-Trains every rung of the ladder in :mod:`benchmarks.formulations` (``paper_mdp`` ->
+Trains every rung of the ladder in :mod:`experiments.formulations` (``paper_mdp`` ->
 ``ladder_*`` -> ``tracking``) for several seeds, flies the FAA and greedy policies of each
 table at 100 Hz (dt 0.01 s, whatever rate a rung was trained at) on the fixed evaluation
 sets, beside the tuned PID, and checks the issue's targets for the last rung.
@@ -8,21 +8,18 @@ sets, beside the tuned PID, and checks the issue's targets for the last rung.
 Writes ``benchmarks/results/formulation.json`` and ``formulation.png`` (bar chart of ITAE,
 control effort and steady-state error per rung) and prints the JSON path::
 
-    python benchmarks/formulation_study.py                 # 3 seeds, full budgets (~7 min)
-    python benchmarks/formulation_study.py --quick         # smoke test (seconds)
+    python benchmarks/formulation/formulation_study.py          # 3 seeds, full budgets (~7 min)
+    python benchmarks/formulation/formulation_study.py --quick  # smoke test (seconds)
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.common import (  # noqa: E402
     RESULTS_DIR,
@@ -34,7 +31,7 @@ from benchmarks.common import (  # noqa: E402
     train_formulation,
     write_json,
 )
-from benchmarks.formulations import get_formulation  # noqa: E402
+from experiments.formulations import get_formulation
 
 LADDER = ("paper_mdp", "ladder_trim_centred", "ladder_fine_levels", "ladder_fine_bins",
           "ladder_tracking_reward", "ladder_10hz", "tracking")

@@ -1,9 +1,11 @@
-"""The parameter file (``best.json``) that tuning writes and training scripts read.
+"""The parameter schema tuning reads and writes: :class:`TrialSpec` and its JSON file.
 
-Schema (``"schema": "sb3_tabq-tuning-params/1"``), every value plain JSON::
+A :class:`TrialSpec` is one point of the tuning's search space: task keywords and resolved
+``TabularQ`` keywords (a formulation without a budget). A parameter file (``best.json``)
+is a spec written as plain JSON, schema ``"sb3_tabq-tuning-params/2"``::
 
     {
-      "schema": "sb3_tabq-tuning-params/1",
+      "schema": "sb3_tabq-tuning-params/2",
       "task_kwargs": {...},        # keywords of envs.ChakaPitchVecEnv / make_task_config;
                                    # "reward" is a preset name or a dict of RewardConfig
                                    # fields with "preset" naming the base preset
@@ -14,18 +16,22 @@ Schema (``"schema": "sb3_tabq-tuning-params/1"``), every value plain JSON::
         "epsilon": {"schedule": "linear", ...},     # or a number
         "obs_edges": [[...theta error edges, rad], [...q edges, rad/s]],
         "action_levels": [...],                     # rad
+        "faa_sigma_scale": 0.5,                     # FAA width, fraction of the cell width
         "faa_window": null, "q_init": 0.0, ...      # any other TabularQ keyword
       },
-      "faa": {"sigma_scale": 1.0},  # FAA membership sigma = sigma_scale * half cell width
       "training": {"total_timesteps": 10000000, "n_envs": 4096},
       "score": 3.21,               # the tuning objective of this trial (lower is better)
       "study": {"name": ..., "storage": ..., "trial": ..., "metric": ..., ...}
     }
 
+The FAA membership width is the ``TabularQ`` keyword ``faa_sigma_scale`` (sigma as a
+fraction of the cell width, 0.5 is the paper's half a cell), like every other keyword.
+
 :func:`load_params` returns ``(task_kwargs, tabularq_kwargs)`` ready for
 ``TabularQ(env=ChakaPitchVecEnv(n, **task_kwargs), **tabularq_kwargs)``; schedules come back
 as SB3 ``LinearSchedule`` objects and edges as numpy arrays. :func:`load_param_file` returns
-the whole decoded file (``faa`` and ``training`` included).
+the whole decoded file (``training`` included); :func:`formulation_from_params` makes a
+:class:`experiments.formulations.Formulation` of it, to train beside the registered ones.
 """
 
 from __future__ import annotations
@@ -36,13 +42,17 @@ import os
 import pathlib
 import tempfile
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from experiments.formulations import Formulation
 from sb3_tabq.schedules import constant_schedule, linear_schedule
 
-SCHEMA = "sb3_tabq-tuning-params/1"
+SCHEMA = "sb3_tabq-tuning-params/2"
+#: episodes of a parameter file that records no training budget (the paper's)
+DEFAULT_EPISODES = 20_000
 _SCHEDULE_KEYS = ("learning_rate", "epsilon")
 _ARRAY_LIST_KEYS = ("obs_edges",)
 _ARRAY_KEYS = ("action_levels",)
@@ -50,13 +60,44 @@ _REQUIRED = ("task_kwargs", "tabularq_kwargs")
 
 __all__ = [
     "SCHEMA",
+    "TrialSpec",
     "decode_tabularq_kwargs",
     "encode_schedule",
     "encode_tabularq_kwargs",
+    "formulation_from_params",
     "load_param_file",
     "load_params",
     "save_params",
 ]
+
+
+@dataclass
+class TrialSpec:
+    """The parameters of one trial: task keywords and ``TabularQ`` keywords.
+
+    :param task_kwargs: keywords of ``envs.ChakaPitchVecEnv`` (``reward`` a preset or dict)
+    :param tabularq_kwargs: keywords of ``sb3_tabq.TabularQ`` (presets resolved; the FAA
+        width is ``faa_sigma_scale``)
+    """
+
+    task_kwargs: dict[str, Any]
+    tabularq_kwargs: dict[str, Any]
+
+    def copy(self) -> TrialSpec:
+        return TrialSpec(dict(self.task_kwargs), dict(self.tabularq_kwargs))
+
+    def to_json(self) -> dict[str, Any]:
+        """The spec as the ``task_kwargs`` / ``tabularq_kwargs`` entries of a parameter file."""
+        return {"task_kwargs": dict(self.task_kwargs),
+                "tabularq_kwargs": encode_tabularq_kwargs(self.tabularq_kwargs)}
+
+    @classmethod
+    def from_formulation(cls, formulation: Formulation) -> TrialSpec:
+        """The spec of a formulation (its preset resolved)."""
+        from experiments.formulations import resolve_tabularq_kwargs
+
+        return cls(dict(formulation.task_kwargs),
+                   resolve_tabularq_kwargs(formulation.tabularq_kwargs))
 
 
 def encode_schedule(value: Any) -> float | dict[str, Any]:
@@ -99,7 +140,7 @@ def _to_list(x: Any) -> Any:
 def encode_tabularq_kwargs(kwargs: Mapping[str, Any]) -> dict[str, Any]:
     """JSON-able TabularQ keywords (schedules as dicts, arrays as lists).
 
-    :param kwargs: TabularQ keywords, e.g. from ``sb3_tabq.presets.get_preset``
+    :param kwargs: TabularQ keywords, e.g. from ``experiments.presets.get_preset``
     """
     out: dict[str, Any] = {}
     for key, value in kwargs.items():
@@ -142,7 +183,6 @@ def save_params(
     path: str | os.PathLike[str],
     task_kwargs: Mapping[str, Any],
     tabularq_kwargs: Mapping[str, Any],
-    faa: Mapping[str, Any] | None = None,
     training: Mapping[str, Any] | None = None,
     score: float | None = None,
     study: Mapping[str, Any] | None = None,
@@ -152,7 +192,6 @@ def save_params(
     :param path: target JSON file (parent folders are created)
     :param task_kwargs: JSON-able task keywords
     :param tabularq_kwargs: TabularQ keywords (encoded with :func:`encode_tabularq_kwargs`)
-    :param faa: FAA settings, ``{"sigma_scale": ...}``
     :param training: ``{"total_timesteps", "n_envs"}``
     :param score: the objective value of these parameters
     :param study: where they came from (study name, storage, trial number, metric)
@@ -163,7 +202,6 @@ def save_params(
         "schema": SCHEMA,
         "task_kwargs": dict(task_kwargs),
         "tabularq_kwargs": encode_tabularq_kwargs(tabularq_kwargs),
-        "faa": {"sigma_scale": 1.0, **(faa or {})},
         "training": dict(training or {}),
         "score": _clean_score(score),
         "study": dict(study or {}),
@@ -186,12 +224,16 @@ def load_param_file(path: str | os.PathLike[str]) -> dict[str, Any]:
     with open(path) as fh:
         doc = json.load(fh)
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
-        raise ValueError(f"{path}: not a tuning parameter file (expected schema {SCHEMA!r})")
+        found = doc.get("schema") if isinstance(doc, dict) else None
+        raise ValueError(f"{path}: not a tuning parameter file (expected schema {SCHEMA!r}, "
+                         f"found {found!r})")
+    if "faa" in doc:
+        raise ValueError(f"{path}: a top-level 'faa' entry is not part of schema {SCHEMA!r}; "
+                         "the FAA width is the TabularQ keyword tabularq_kwargs.faa_sigma_scale")
     missing = [k for k in _REQUIRED if not isinstance(doc.get(k), dict)]
     if missing:
         raise ValueError(f"{path}: missing or non-object entries {missing}")
     doc["tabularq_kwargs"] = decode_tabularq_kwargs(doc["tabularq_kwargs"])
-    doc.setdefault("faa", {"sigma_scale": 1.0})
     doc.setdefault("training", {})
     return doc
 
@@ -206,3 +248,24 @@ def load_params(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str,
     """
     doc = load_param_file(path)
     return dict(doc["task_kwargs"]), dict(doc["tabularq_kwargs"])
+
+
+def formulation_from_params(path: str | os.PathLike[str]) -> tuple[str, Formulation]:
+    """A formulation from a parameter file, named ``params:<file stem>``.
+
+    The episode budget is the file's ``training.total_timesteps`` over the episode length
+    (:data:`DEFAULT_EPISODES` when absent).
+
+    :param path: a file written by :func:`save_params`
+    :return: ``(name, formulation)``; nothing is registered
+    """
+    import envs
+
+    doc = load_param_file(path)
+    task_kwargs, tabq_kwargs = dict(doc["task_kwargs"]), dict(doc["tabularq_kwargs"])
+    steps = envs.make_task_config(**task_kwargs).episode_steps
+    total = (doc.get("training") or {}).get("total_timesteps")
+    episodes = max(1, int(total) // steps) if total else DEFAULT_EPISODES
+    stem = pathlib.Path(path).stem
+    return f"params:{stem}", Formulation(task_kwargs, tabq_kwargs, episodes, stem,
+                                         f"tuned parameters from {path}")

@@ -1,15 +1,20 @@
-"""The one registry of training formulations the benchmarks can train by name.
+"""The one registry of training formulations: what ``make main``, the studies and tuning train.
 
 A formulation is what it takes to train a tabular controller: the env's task keywords
 (``envs.task.make_task_config`` fields, e.g. ``observation``, ``reward``, ``action_mode``),
 the ``TabularQ`` keywords and the number of training episodes. ``tabularq_kwargs`` may
-name a ``sb3_tabq.presets`` preset under the key ``"preset"``; the other entries override
-the preset's (see :func:`benchmarks.common.resolve_tabularq_kwargs`). Keeping the entries
+name a :mod:`experiments.presets` preset under the key ``"preset"``; the other entries
+override the preset's (:func:`resolve_tabularq_kwargs`). The FAA membership width is the
+``TabularQ`` keyword ``faa_sigma_scale`` (a fraction of the cell width; the paper's is 0.5),
+so it travels with the formulation and is saved with the model. Keeping the entries
 JSON-able (preset names, not schedule objects) lets every result file record exactly what
 was trained.
 
-Add an improved formulation with :func:`register_formulation` (or a literal entry below);
-``benchmarks/reproduce_paper.py --formulation NAME`` then trains it beside the paper's.
+:data:`DEFAULT_FORMULATION` is the one ``make main`` trains first (beside the paper's MDP
+and POMDP, :data:`MAIN_FORMULATIONS`). Add a formulation with :func:`register_formulation`
+(or a literal entry below); ``benchmarks/reproduction/reproduce_paper.py --formulation NAME``
+then trains it beside the paper's. A tuning result file becomes a formulation with
+:func:`experiments.params.formulation_from_params`.
 """
 
 from __future__ import annotations
@@ -17,13 +22,26 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, NamedTuple
 
-from sb3_tabq.presets import (
+from experiments.presets import (
     TRACKING_ELEVATOR_OFFSETS_RAD,
     TRACKING_Q_EDGES_RADPS,
     TRACKING_THETA_EDGES_RAD,
+    get_preset,
 )
 
-__all__ = ["FORMULATIONS", "Formulation", "get_formulation", "register_formulation"]
+__all__ = [
+    "DEFAULT_FORMULATION",
+    "FORMULATIONS",
+    "MAIN_FORMULATIONS",
+    "Formulation",
+    "get_formulation",
+    "register_formulation",
+    "resolve_tabularq_kwargs",
+]
+
+#: The formulation ``make main`` trains and flies first, ``benchmarks/fly.py`` and the
+#: docs' quick start use: change this one line to make another registered one the default.
+DEFAULT_FORMULATION = "tracking"
 
 #: Training conditions of the paper (section 4, Table 5): 5 s episodes, theta_des 1 deg,
 #: theta0 uniform in [0, 2] deg, cruise derivatives, the paper's reward.
@@ -71,6 +89,16 @@ FORMULATIONS: dict[str, Formulation] = {
 }
 
 
+def resolve_tabularq_kwargs(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``TabularQ`` keywords: the preset named by ``kwargs["preset"]`` updated by the rest.
+
+    :param kwargs: keywords, optionally with ``"preset"``.
+    """
+    kwargs = dict(kwargs)
+    name = kwargs.pop("preset", None)
+    return {**(get_preset(name) if name else {}), **kwargs}
+
+
 def get_formulation(name: str) -> Formulation:
     """The registered formulation ``name``.
 
@@ -98,9 +126,9 @@ def register_formulation(name: str, formulation: Formulation, overwrite: bool = 
     FORMULATIONS[name] = formulation
 
 
-# ------------------------------------------------------------------ issue 8: the ladder
-# Each rung adds one change to the one before; benchmarks/formulation_study.py trains and
-# evaluates them all. The last rung is the improved formulation ("tracking").
+# ------------------------------------------------------------------ the formulation ladder
+# Each rung adds one change to the one before; benchmarks/formulation/formulation_study.py
+# trains and evaluates them all. The last rung is the improved formulation ("tracking").
 _TRIM = {**PAPER_TASK, "observation": "mdp", "action_mode": "trim_offset"}
 _FINE_LEVELS = [float(v) for v in TRACKING_ELEVATOR_OFFSETS_RAD]
 _FINE_EDGES = [[float(v) for v in TRACKING_THETA_EDGES_RAD],
@@ -142,3 +170,7 @@ FORMULATIONS.update({
         "training; flown at 100 Hz",
     ),
 })
+
+#: What ``make main`` trains by default: the default formulation beside the paper's two.
+MAIN_FORMULATIONS: tuple[str, ...] = tuple(
+    dict.fromkeys((DEFAULT_FORMULATION, "paper_mdp", "paper_pomdp")))

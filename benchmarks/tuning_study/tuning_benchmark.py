@@ -1,13 +1,14 @@
-"""A tuning study of a useful budget, then its best parameters against the paper's preset.
+"""The tuning study: a study of a useful budget, then its best parameters against the presets.
 
-    nice -n 10 python tuning/benchmark.py --minutes 25 --timesteps 10000000
+    nice -n 10 python benchmarks/tuning_study/tuning_benchmark.py --minutes 25 --timesteps 10000000
 
 1. runs (or continues) a study with ``tuning/optimize.py`` for ``--minutes``;
 2. retrains the best parameters and each ``--compare-presets`` reward preset (with the
    paper's TabularQ preset and FAA sigma) with the same budget, on seeds other than the
    tuning seed, and scores them with the study's metric; the tuned PID is scored too;
-3. writes ``benchmarks/results/tuning.json`` (+ the study's PNGs beside it as
-   ``tuning_*.png``); ``python benchmarks/readme_tables.py`` renders the README's block from it.
+3. writes ``benchmarks/results/tuning.json`` (+ the best parameters as
+   ``tuning_best_params.json`` and the study's PNGs as ``tuning_*.png`` beside it);
+   ``python benchmarks/tables.py`` renders the documentation's block from it.
 """
 
 from __future__ import annotations
@@ -16,19 +17,15 @@ import argparse
 import json
 import pathlib
 import shutil
-import sys
 import time
 from typing import Any
 
-if __package__ in (None, ""):  # run as a script: make the repository root importable
-    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+import numpy as np
 
-import numpy as np  # noqa: E402
-
-from tuning import optimize  # noqa: E402
-from tuning.objective import ObjectiveConfig, score_controller, train_and_score  # noqa: E402
-from tuning.params import encode_tabularq_kwargs, load_param_file  # noqa: E402
-from tuning.search_space import TrialSpec  # noqa: E402
+from benchmarks.common import RESULTS_DIR
+from experiments.params import TrialSpec, encode_tabularq_kwargs, load_param_file
+from tuning import optimize
+from tuning.objective import ObjectiveConfig, score_controller, train_and_score
 
 METRIC = ("mean ITAE (deg s²) + effort_weight · mean Σ|ΔδE| (rad) + 1000 · terminated "
           "fraction of the FAA policy")
@@ -46,9 +43,7 @@ def evaluate_spec(spec: TrialSpec, config: ObjectiveConfig, seeds: list[int],
     for seed in seeds:
         t0 = time.time()
         score, _, model = train_and_score(spec, config, seed=seed)
-        from tuning.faa import faa_controller
-
-        _, p = score_controller(faa_controller(model, spec.faa), sets, spec.task_kwargs,
+        _, p = score_controller(model.faa_policy(), sets, spec.task_kwargs,
                                 config.effort_weight)
         scores.append(score)
         parts.append(p)
@@ -84,7 +79,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seeds", default="1,2,3", help="retraining seeds of the comparison")
     p.add_argument("--compare-presets", default="paper,tracking",
                    help="envs.reward presets retrained with the paper's TabularQ preset")
-    p.add_argument("--out", default="benchmarks/results/tuning.json")
+    p.add_argument("--out", default=str(RESULTS_DIR / "tuning.json"))
     p.add_argument("--skip-study", action="store_true", help="only redo the comparison")
     args = p.parse_args(argv)
 
@@ -109,7 +104,7 @@ def main(argv: list[str] | None = None) -> None:
 
     rows: dict[str, Any] = {}
     print("best parameters:", flush=True)
-    best_spec = TrialSpec(best_doc["task_kwargs"], best_doc["tabularq_kwargs"], best_doc["faa"])
+    best_spec = TrialSpec(best_doc["task_kwargs"], best_doc["tabularq_kwargs"])
     rows["tuned (best trial)"] = evaluate_spec(best_spec, config, seeds, sets)
     for preset in args.compare_presets.split(","):
         print(f"reward preset {preset!r} + paper_mdp:", flush=True)
@@ -135,7 +130,7 @@ def main(argv: list[str] | None = None) -> None:
                   "seed": config.seed},
         "best_params": {"task_kwargs": best_doc["task_kwargs"],
                         "tabularq_kwargs": encode_tabularq_kwargs(best_doc["tabularq_kwargs"]),
-                        "faa": best_doc["faa"], "optuna_params": st["optuna_params"]},
+                        "optuna_params": st["optuna_params"]},
         "best_params_file": str(best_out),
         "comparison": {"seeds": seeds, "eval_sets": list(sets), "rows": rows},
         "plots": plots,

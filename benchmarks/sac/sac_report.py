@@ -13,10 +13,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from benchmarks.sac_scaling import EVAL_TASK_OVERRIDES
-
-RESULTS_DIR = Path(__file__).resolve().parent / "results"
-
+from benchmarks.common import RESULTS_DIR
+from benchmarks.sac.sac_scaling import EVAL_TASK_OVERRIDES
 
 TABLE_METRICS = (
     ("rise_time_s", "rise (s)", "{:.2f}"),
@@ -72,7 +70,7 @@ def replot(result: dict[str, Any], out_json: Path) -> Path:
     ``result["reference_iae_deg_s"][set]`` holds the mean IAE of no control and of the
     tuned PID on the standard set of that name.
     """
-    from benchmarks.sac_callbacks import plot_learning_curve, reference_iae_deg_s
+    from benchmarks.sac.sac_callbacks import plot_learning_curve, reference_iae_deg_s
 
     png = Path(out_json).with_name(Path(out_json).stem + "_learning_curve.png")
     result["learning_curve_png"] = png.name

@@ -1,6 +1,6 @@
 """The paper's claims checked against a reproduction's numbers.
 
-Everything here reads the JSON-able result of ``benchmarks/reproduce_paper.py`` (or the
+Everything here reads the JSON-able result of ``benchmarks/reproduction/reproduce_paper.py`` (or the
 training runs and trajectories while it is being built); no number is typed by hand. Each
 claim is ``{"id", "claim", "definition", "holds": True/False/None, "evidence"}``; ``None``
 means the controllers or runs it needs were not part of this reproduction.

@@ -15,7 +15,7 @@ and the metrics of the chosen PID on the nominal set go to the JSON file, a plot
 nominal rollouts beside it (``pid_nominal.png``). Paste the gains into
 ``envs.pid.TUNED_GAINS`` (a test checks they agree).
 
-Usage: ``python benchmarks/tune_pid.py [--maxiter 40] [--popsize 12] [--seed 0]``
+Usage: ``python benchmarks/pid/tune_pid.py [--maxiter 40] [--popsize 12] [--seed 0]``
 """
 
 from __future__ import annotations
@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.common import RESULTS_DIR
 from envs.evaluation import NoControl, evaluate, rollout
 from envs.pid import PIDController, tune_pid
 from envs.plots import plot_rollouts
 
-RESULTS_DIR = Path(__file__).resolve().parent / "results"
 WEIGHT_GRID = (0.5, 1.0, 2.0, 3.0, 5.0)
 PAPER_RATE_LIMIT_RAD = 0.1
 NOISE_MARGIN = 1.3  # 10 % multiplicative noise at 3 sigma

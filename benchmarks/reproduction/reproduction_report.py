@@ -1,7 +1,7 @@
 """Markdown tables of a reproduction (``benchmarks/results/reproduction.json``).
 
-Used by ``benchmarks/reproduce_paper.py`` (``reproduction.md``) and by
-``benchmarks/readme_tables.py`` (the README's generated blocks), so that every number in
+Used by ``benchmarks/reproduction/reproduce_paper.py`` (``reproduction.md``) and by
+``benchmarks/tables.py`` (the README's generated blocks), so that every number in
 the README comes from the JSON.
 """
 
@@ -12,7 +12,7 @@ from typing import Any
 
 from benchmarks import common
 from benchmarks.common import fmt, markdown_table
-from benchmarks.paper_claims import metric_mean, n_terminated
+from benchmarks.reproduction.paper_claims import metric_mean, n_terminated
 
 NOMINAL_COLUMNS = (
     ("rise_time_s", "rise (s)"),

@@ -7,19 +7,16 @@ same evaluation set), plus the tuned PID's ITAE as a reference line. Writes
 ``benchmarks/results/quality_vs_cost.json`` and ``quality_vs_cost.png`` (ITAE against
 training wall time, log-log) and prints the JSON path::
 
-    python benchmarks/quality_vs_cost.py
+    python benchmarks/quality_vs_cost/quality_vs_cost.py
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks.common import RESULTS_DIR, load_json, mean_metric, write_json  # noqa: E402
+from benchmarks.common import RESULTS_DIR, load_json, mean_metric, write_json
 
 SET = "nominal"
 METRIC = "itae_deg_s2"

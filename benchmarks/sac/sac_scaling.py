@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-# Factor on the training reward by preset (see benchmarks/sac_baseline.py).
+# Factor on the training reward by preset (see benchmarks/sac/sac_baseline.py).
 DEFAULT_REWARD_SCALES = {"paper": 1e-3, "paper_absolute_rate": 1e-3, "tracking": 1.0}
 # What SACController expects of the evaluation task.
 EVAL_TASK_OVERRIDES = {"observation": "mdp", "action_mode": "absolute"}

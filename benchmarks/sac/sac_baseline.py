@@ -8,7 +8,7 @@ evaluation code (:func:`envs.evaluation.evaluate`, the fixed sets of SPEC.md sec
 and writes ``benchmarks/results/sac.json`` (``sac_<reward>.json`` for other rewards)
 and the learning curve ``sac_learning_curve.png``::
 
-    .venv/bin/python benchmarks/sac_baseline.py [--reward paper] [--timesteps N]
+    .venv/bin/python benchmarks/sac/sac_baseline.py [--reward paper] [--timesteps N]
         [--minutes 15] [--n-envs 4] [--seed 0]
 
 Scaling. SB3 expects actions in [-1, 1]; SAC squashes its Gaussian with tanh. The model
@@ -39,7 +39,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -47,24 +46,21 @@ from typing import Any
 
 import numpy as np
 
-if __package__ in (None, ""):  # run as a script: make ``envs`` and ``benchmarks`` importable
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks.readme_tables import refresh_readme  # noqa: E402
-from benchmarks.sac_report import (  # noqa: E402
+from benchmarks.common import RESULTS_DIR
+from benchmarks.sac.sac_report import (
     plot_responses,
     replot,
     sac_table_markdown,
 )
-from benchmarks.sac_scaling import (  # noqa: E402
+from benchmarks.sac.sac_scaling import (
     DEFAULT_REWARD_SCALES,
     EVAL_TASK_OVERRIDES,
     PitchScaling,
     SACController,
     ScaledVecEnv,
 )
+from benchmarks.tables import refresh_readme
 
-RESULTS_DIR = Path(__file__).resolve().parent / "results"
 MODELS_DIR = RESULTS_DIR / "models"
 TB_DIR = RESULTS_DIR / "tb"
 DEFAULT_MODEL_PATH = MODELS_DIR / "sac_chaka.zip"
@@ -186,7 +182,7 @@ def train_sac(
         EvalCallback,
     )
 
-    from benchmarks.sac_callbacks import NominalMetricsCallback, WallClockBudget
+    from benchmarks.sac.sac_callbacks import NominalMetricsCallback, WallClockBudget
 
     torch.set_num_threads(1)  # the machine is shared; one thread is also the fastest here
     scaling = PitchScaling()

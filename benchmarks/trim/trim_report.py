@@ -3,7 +3,7 @@
 Writes ``<out>/trim.json`` and ``<out>/trim_flight.png`` (the paper's Fig. 2: alpha and theta
 in a trim flight) and prints the JSON path::
 
-    .venv/bin/python benchmarks/trim_report.py [--out benchmarks/results]
+    .venv/bin/python benchmarks/trim/trim_report.py [--out benchmarks/results]
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
+from benchmarks.common import RESULTS_DIR
 from envs.aircraft import CRUISE, PAPER_MODES, PAPER_TRIM, REFERENCE_AIRSPEED_MPS
 from envs.dynamics import (
     THETA,
@@ -209,7 +210,7 @@ def trim_markdown(data: dict) -> str:
 
 def main(argv: list[str] | None = None) -> Path:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("benchmarks/results"))
+    parser.add_argument("--out", type=Path, default=RESULTS_DIR)
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     model = make_flight_model("cruise")
@@ -221,7 +222,7 @@ def main(argv: list[str] | None = None) -> Path:
         f"theta0 = trim + {PITCH_KICK_DEG:g} deg": trim_flight(model, PITCH_KICK_DEG),
     }
     report = {
-        "command": "python benchmarks/trim_report.py",
+        "command": "python benchmarks/trim/trim_report.py",
         "phases": phases,
         "table2": {
             "alpha_deg": _compare(cruise["alpha_deg"], PAPER_TRIM["alpha_deg"]),

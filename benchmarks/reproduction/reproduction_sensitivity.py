@@ -7,8 +7,8 @@ for each run the first positive trailing-mean episode and the nominal-set ITAE,
 steady-state error and reversals of the greedy and FAA controllers, beside the tuned
 PID's. Writes ``benchmarks/results/reproduction_sensitivity.json``.
 
-Usage: ``python benchmarks/reproduction_sensitivity.py [--n-envs 50 200 1000] [--seeds 0 1 2]
-[--episodes 20000]``
+Usage: ``python benchmarks/reproduction/reproduction_sensitivity.py [--n-envs 50 200 1000]
+[--seeds 0 1 2] [--episodes 20000]``
 """
 
 from __future__ import annotations
@@ -17,10 +17,8 @@ import argparse
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks import common  # noqa: E402
-from benchmarks.formulations import get_formulation  # noqa: E402
+from benchmarks import common
+from experiments.formulations import get_formulation
 
 METRICS = ("itae_deg_s2", "steady_state_error_deg", "reversals_per_s")
 
@@ -56,7 +54,8 @@ def main(argv: list[str] | None = None) -> dict:
     data = {
         "benchmark": "reproduction_sensitivity",
         "command": " ".join(
-            ["python", "benchmarks/reproduction_sensitivity.py", *(argv or sys.argv[1:])]
+            ["python", "benchmarks/reproduction/reproduction_sensitivity.py",
+             *(argv or sys.argv[1:])]
         ),
         "window": args.window,
         "pid_nominal": {k: common.mean_metric(pid, "nominal", k) for k in METRICS},

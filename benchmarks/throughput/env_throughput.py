@@ -9,7 +9,7 @@ the load average before and after are recorded too, so a busy machine shows.
 
 Writes ``<out>/env_throughput.json`` and prints its path::
 
-    .venv/bin/python benchmarks/env_throughput.py [--out benchmarks/results] [--repeats 5]
+    .venv/bin/python benchmarks/throughput/env_throughput.py [--out DIR] [--repeats 5]
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import numpy as np
 import stable_baselines3
 
 import envs
+from benchmarks.common import RESULTS_DIR
 from envs.pitch_env import ChakaPitchEnv
 from envs.vec_env import ChakaPitchVecEnv
 
@@ -119,7 +120,7 @@ def run(repeats: int = 5, single_steps: int = 20_000) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
+    parser.add_argument("--out", type=Path, default=RESULTS_DIR)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--single-steps", type=int, default=20_000)
     args = parser.parse_args()

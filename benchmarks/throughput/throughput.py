@@ -18,10 +18,10 @@ grouped cProfile of the 4096-env loop, and RSS sampled over a 10-million-step 40
 
 Writes ``benchmarks/results/throughput.json`` (+ ``throughput.png``) and re-renders the
 README's performance section from it (:func:`throughput_markdown`, through
-``benchmarks/readme_tables.py``)::
+``benchmarks/tables.py``)::
 
-    .venv/bin/python benchmarks/throughput.py [--max-load 1.5] [--repeats 3]
-    .venv/bin/python benchmarks/throughput.py --markdown-only   # README only, from the JSON
+    .venv/bin/python benchmarks/throughput/throughput.py [--max-load 1.5] [--repeats 3]
+    .venv/bin/python benchmarks/throughput/throughput.py --markdown-only  # tables only
 """
 
 from __future__ import annotations
@@ -50,22 +50,19 @@ from stable_baselines3 import DQN, SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))
-
-import envs  # noqa: E402  (registers ChakaPitch-v0)
-from benchmarks.readme_tables import refresh_readme  # noqa: E402
-from benchmarks.tabq_throughput import FastVecEnv  # noqa: E402
-from benchmarks.throughput_profile import profile_call  # noqa: E402
-from benchmarks.throughput_report import claims, plot_rates, throughput_markdown  # noqa: E402
-from sb3_tabq import TabularQ, get_preset  # noqa: E402
-from sb3_tabq.presets import PAPER_ELEVATOR_LEVELS_RAD  # noqa: E402
+import envs  # registers ChakaPitch-v0
+from benchmarks.common import RESULTS_DIR
+from benchmarks.tables import refresh_readme
+from benchmarks.throughput.tabq_throughput import FastVecEnv
+from benchmarks.throughput.throughput_profile import profile_call
+from benchmarks.throughput.throughput_report import claims, plot_rates, throughput_markdown
+from experiments.presets import PAPER_ELEVATOR_LEVELS_RAD, get_preset
+from sb3_tabq import TabularQ
 
 __all__ = ["Budgets", "DiscreteElevator", "StepCounter", "run_benchmark", "throughput_markdown"]
 
 ENV_ID = "ChakaPitch-v0"
-RESULTS_JSON = REPO_ROOT / "benchmarks" / "results" / "throughput.json"
+RESULTS_JSON = RESULTS_DIR / "throughput.json"
 PAPER_STEPS = 10_000_000  # 20,000 episodes x 500 steps
 
 
@@ -304,7 +301,7 @@ def machine_info() -> dict[str, Any]:
 def run_benchmark(budgets: Budgets = Budgets(), out_json: Path = RESULTS_JSON,
                   out_md: Path | None = None, max_load: float | None = None,
                   max_wait_s: float = 600.0, plot: bool = True,
-                  command: str = "python benchmarks/throughput.py") -> dict[str, Any]:
+                  command: str = "python benchmarks/throughput/throughput.py") -> dict[str, Any]:
     """Run every measurement, write the JSON (and the markdown, the plot); return the result.
 
     :param budgets: env steps per measurement and repeats
@@ -383,7 +380,7 @@ def main() -> None:
         return
     base = TINY if args.tiny else Budgets()
     budgets = Budgets(**{**asdict(base), "repeats": args.repeats if not args.tiny else 1})
-    command = " ".join(["python", "benchmarks/throughput.py", *sys.argv[1:]])
+    command = " ".join(["python", "benchmarks/throughput/throughput.py", *sys.argv[1:]])
     run_benchmark(budgets, args.out, args.markdown, args.max_load, args.max_wait_s,
                   command=command)
     if args.out == RESULTS_JSON:

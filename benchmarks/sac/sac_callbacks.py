@@ -33,7 +33,7 @@ class NominalMetricsCallback(BaseCallback):
         self.control_effort_rad: list[float] = []
 
     def _on_step(self) -> bool:
-        from benchmarks.sac_scaling import EVAL_TASK_OVERRIDES
+        from benchmarks.sac.sac_scaling import EVAL_TASK_OVERRIDES
         from envs.evaluation import batch_metrics, rollout
 
         m = batch_metrics(rollout(self.controller, self.set_name, EVAL_TASK_OVERRIDES))

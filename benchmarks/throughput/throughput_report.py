@@ -1,8 +1,8 @@
-"""Report side of ``benchmarks/throughput.py``: the issue's claims, the plot, the README section.
+"""Report side of ``benchmarks/throughput/throughput.py``: the claims, the plot, the README section.
 
 :func:`throughput_markdown` renders the README performance section from
 ``benchmarks/results/throughput.json``: every number in the text comes from the JSON;
-re-render with ``python benchmarks/throughput.py --markdown-only``.
+re-render with ``python benchmarks/throughput/throughput.py --markdown-only``.
 """
 
 from __future__ import annotations
@@ -94,7 +94,8 @@ def _memory_run_name(mem: dict[str, Any]) -> str:
 def throughput_markdown(json_path: str | Path | Mapping[str, Any]) -> str:
     """The README performance section (markdown) for a ``throughput.json``.
 
-    :param json_path: path of the JSON written by ``benchmarks/throughput.py``, or its content
+    :param json_path: path of the JSON written by ``benchmarks/throughput/throughput.py``,
+        or its content
     """
     res = (json_path if isinstance(json_path, Mapping)
            else json.loads(Path(json_path).read_text()))

@@ -17,7 +17,7 @@ import numpy as np
 
 from benchmarks import common
 from benchmarks.common import fmt
-from benchmarks.paper_claims import SETTLE_TOL_DEG, metric_mean
+from benchmarks.reproduction.paper_claims import SETTLE_TOL_DEG, metric_mean
 
 
 def faa_equilibrium_errors_rad(faa: Any, trim_rad: float, span_rad: float = 0.025) -> list[float]:

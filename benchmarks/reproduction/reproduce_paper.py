@@ -1,24 +1,26 @@
 """Reproduce the paper: MDP vs POMDP Q-learning, FAA, tuned PID, trimmed flight (and SAC).
 
-Usage (the README's main command, ``make main``)::
+Usage (the main command, ``make main``)::
 
-    python benchmarks/reproduce_paper.py                      # tracking + the paper's MDP, POMDP
-    python benchmarks/reproduce_paper.py --episodes 2000      # shorter budget
-    python benchmarks/reproduce_paper.py --formulation paper_mdp paper_pomdp   # the paper only
-    python benchmarks/reproduce_paper.py --params tuning/best.json   # train a tuned one beside
-    python benchmarks/reproduce_paper.py --episodes 40 --n-envs 8 --quick --out-dir /tmp/x
+    python benchmarks/reproduction/reproduce_paper.py                 # tracking + paper MDP, POMDP
+    python benchmarks/reproduction/reproduce_paper.py --episodes 2000 # shorter budget
+    python benchmarks/reproduction/reproduce_paper.py --formulation paper_mdp paper_pomdp
+    python benchmarks/reproduction/reproduce_paper.py --params runs/tuning/s1/best.json
+    python benchmarks/reproduction/reproduce_paper.py --episodes 40 --n-envs 8 --quick \
+        --out-dir /tmp/x
 
 Steps, all with fixed seeds:
 
-1. Train ``TabularQ`` for each formulation (default: the improved ``tracking`` formulation
-   of ``benchmarks/formulations.py`` and the paper's MDP and POMDP, section 4 and Table 5)
+1. Train ``TabularQ`` for each formulation (default: ``experiments.MAIN_FORMULATIONS``, the
+   default formulation of ``experiments/formulations.py`` and the paper's MDP and POMDP,
+   section 4 and Table 5)
    on ``ChakaPitchVecEnv`` for an exact number of episodes (the envs used
    divide the episode count: 20,000 = 200 envs x 100 rounds by default), with TensorBoard
    logs under ``<out-dir>/tb/``. Every finished episode's return is kept in episode order.
 2. Plot both reward curves (paper Fig. 5) and find the first episode whose trailing
    ``--window``-episode mean return is positive (``None`` if never).
 3. Evaluate MDP greedy, MDP + FAA, POMDP greedy, POMDP + FAA, the tuned PID, trimmed flight
-   with no control and SAC (when ``benchmarks/sac_baseline.py`` has a trained model) on every
+   with no control and SAC (when ``benchmarks/sac/sac_baseline.py`` has a trained model) on every
    fixed evaluation set of ``envs.evaluation`` plus the step from theta0 = 0 deg to 1 deg,
    and plot the step response with elevator (Figs. 3 and 6) and the variable-theta tracking
    without and with turbulence + sensor noise (Figs. 7 and 8).
@@ -27,13 +29,13 @@ Steps, all with fixed seeds:
    ``phase="takeoff"`` and flown on the same set.
 5. Write ``<out-dir>/reproduction.json`` (training records, every metric of every controller
    on every set, claim checks, FAA diagnostics, machine load), the PNGs beside it and
-   ``reproduction.md`` (tables rendered from the JSON by ``benchmarks/paper_claims.py``).
+   ``reproduction.md`` (tables rendered from the JSON by
+   ``benchmarks/reproduction/reproduction_report.py``).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import time
 from pathlib import Path
@@ -41,13 +43,12 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks import common  # noqa: E402
-from benchmarks import faa_diagnostics as diag  # noqa: E402
-from benchmarks import paper_claims as claims  # noqa: E402
-from benchmarks import reproduction_report as report  # noqa: E402
-from benchmarks.formulations import Formulation, get_formulation  # noqa: E402
+from benchmarks import common
+from benchmarks.reproduction import faa_diagnostics as diag
+from benchmarks.reproduction import paper_claims as claims
+from benchmarks.reproduction import reproduction_report as report
+from experiments.formulations import MAIN_FORMULATIONS, Formulation, get_formulation
+from experiments.params import formulation_from_params
 
 #: Extra step set for Figs. 3 and 6: one aircraft from theta0 = 0 deg to theta_des = 1 deg.
 STEP_SET_NAME = "step_theta0_0"
@@ -80,15 +81,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--formulation",
         nargs="+",
-        default=["tracking", "paper_mdp", "paper_pomdp"],
-        help="registered formulations to train (benchmarks/formulations.py); the default "
-        "trains the improved 'tracking' formulation beside the paper's MDP and POMDP",
+        default=list(MAIN_FORMULATIONS),
+        help="registered formulations to train (experiments/formulations.py); the default "
+        "trains the default formulation beside the paper's MDP and POMDP",
     )
     p.add_argument(
         "--params",
         action="append",
         default=[],
-        help="a tuning result JSON (tuning.params.load_params) to train beside",
+        help="a tuning parameter file (experiments.params schema) to train beside",
     )
     p.add_argument(
         "--window",
@@ -112,46 +113,18 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-#: FAA settings of formulations loaded with ``--params`` (``{"sigma_scale": ...}``), by name.
-FAA_SETTINGS: dict[str, dict[str, Any]] = {}
-
-
-def load_params_formulation(path: str) -> tuple[str, Formulation]:
-    """A formulation from a tuning parameter file (``tuning.params``), named ``params:<stem>``.
-
-    The episode budget is the file's ``training.total_timesteps`` over the episode length
-    (20,000 when absent); its FAA settings go to :data:`FAA_SETTINGS`.
-    """
-    import envs
-
-    params = importlib.import_module("tuning.params")
-    task_kwargs, tabq_kwargs = params.load_params(path)
-    doc = params.load_param_file(path) if hasattr(params, "load_param_file") else {}
-    steps = envs.make_task_config(**task_kwargs).episode_steps
-    total = (doc.get("training") or {}).get("total_timesteps")
-    episodes = max(1, int(total) // steps) if total else 20_000
-    name = f"params:{Path(path).stem}"
-    FAA_SETTINGS[name] = dict(doc.get("faa") or {})
-    return name, Formulation(
-        dict(task_kwargs),
-        dict(tabq_kwargs),
-        episodes,
-        Path(path).stem,
-        f"tuned parameters from {path}",
-    )
-
-
 def sac_controller() -> common.Controller | None:
-    """SAC from ``benchmarks/sac_baseline.py`` when a trained model exists, else ``None``."""
+    """SAC from ``benchmarks/sac/sac_baseline.py`` when a trained model exists, else ``None``."""
+    from benchmarks.sac import sac_baseline
+
     try:
-        mod = importlib.import_module("benchmarks.sac_baseline")
-        got = mod.load_sac_controller()
-    except (ImportError, AttributeError, FileNotFoundError, OSError) as exc:
+        got = sac_baseline.load_sac_controller()
+    except (FileNotFoundError, OSError) as exc:
         print(f"SAC skipped: {type(exc).__name__}: {exc}")
         return None
     if got is None:
         return None
-    overrides = dict(getattr(mod, "EVAL_TASK_OVERRIDES", None) or {})
+    overrides = dict(sac_baseline.EVAL_TASK_OVERRIDES)
     return common.Controller("SAC", got, common.controller_overrides(overrides))
 
 
@@ -184,8 +157,7 @@ def table_controllers(
     for name, run in runs.items():
         label = PAPER_LABELS.get(name) or forms[name].label or name
         out.append(common.greedy_controller(label + suffix, run))
-        sigma_scale = FAA_SETTINGS.get(name, {}).get("sigma_scale")  # None: the model's own
-        out.append(common.faa_controller(f"{label}+FAA{suffix}", run, sigma_scale))
+        out.append(common.faa_controller(f"{label}+FAA{suffix}", run))
     return out
 
 
@@ -251,7 +223,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     t_start = time.perf_counter()
     forms = {name: get_formulation(name) for name in args.formulation}
     for path in args.params:
-        name, f = load_params_formulation(path)
+        name, f = formulation_from_params(path)
         forms[name] = f
 
     runs = train_all(args, forms, None)
@@ -286,7 +258,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     figures = write_figures(args, runs, forms, trajs, labels)
     data = {
         "benchmark": "reproduce_paper",
-        "command": " ".join(["python", "benchmarks/reproduce_paper.py", *(argv or sys.argv[1:])]),
+        "command": " ".join(["python", "benchmarks/reproduction/reproduce_paper.py",
+                             *(argv or sys.argv[1:])]),
         "budget": {
             "episodes": args.episodes,
             "n_envs_requested": args.n_envs,

@@ -1,0 +1,1 @@
+"""Benchmarks: one folder per study, shared helpers in :mod:`benchmarks.common`."""

@@ -1,0 +1,1 @@
+"""Tuning of the PID baseline."""

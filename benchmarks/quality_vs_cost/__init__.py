@@ -1,0 +1,1 @@
+"""Tracking quality against training cost, from the other studies' results."""

@@ -1,0 +1,1 @@
+"""The SAC baseline on the same task."""

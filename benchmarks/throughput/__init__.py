@@ -1,0 +1,1 @@
+"""Throughput of the environment and of TabularQ training."""

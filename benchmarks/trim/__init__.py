@@ -1,0 +1,1 @@
+"""Trim and longitudinal modes against the paper's."""

@@ -1,0 +1,1 @@
+"""The tuning study: an Optuna study and its best parameters against the presets."""

@@ -1,0 +1,128 @@
+"""The house rules a reviewer can check: one direction of imports, no import loops, no
+``sys.path`` edits and no imports by string, ``sb3_tabq`` free of the aircraft."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PACKAGES = ("sb3_tabq", "envs", "experiments", "benchmarks", "tuning")
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(REPO).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for pkg in PACKAGES for p in sorted((REPO / pkg).rglob("*.py"))}
+
+
+MODULES = _modules()
+
+
+def _imports(path: Path) -> set[str]:
+    """First-party modules a file imports anywhere (function-level imports included)."""
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            # ``from a.b import c``: the module a.b.c if it is one, else a.b
+            names = [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in MODULES
+                     else node.module for a in node.names]
+        else:
+            continue
+        found.update(n for n in names if n in MODULES)
+    return found
+
+
+GRAPH = {name: _imports(path) - {name} for name, path in MODULES.items()}
+
+
+#: the one loop left, being removed in the core package (fast_paths reaching back into
+#: tabular_q); when it is gone, ``test_the_core_loop_is_gone`` passes and must lose its mark
+PENDING_LOOP_EDGE = ("sb3_tabq.fast_paths", "sb3_tabq.tabular_q")
+
+
+def _cycle(skip: tuple[str, str] | None = None) -> list[str] | None:
+    """One import cycle of :data:`GRAPH` without the edge ``skip``, or None (depth-first)."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        stack.append(node)
+        for nxt in sorted(GRAPH[node]):
+            if (node, nxt) == skip:
+                continue
+            if state.get(nxt) == 1:
+                return stack[stack.index(nxt):] + [nxt]
+            if nxt not in state and (found := visit(nxt)):
+                return found
+        stack.pop()
+        state[node] = 2
+        return None
+
+    for node in sorted(GRAPH):
+        if node not in state and (found := visit(node)):
+            return found
+    return None
+
+
+def test_the_scan_sees_the_packages():
+    assert {"sb3_tabq.tabular_q", "envs.pid", "experiments.formulations",
+            "benchmarks.common", "tuning.objective"} <= set(MODULES)
+    assert "envs.evaluation" in GRAPH["envs.pid"]  # function-level imports count too
+
+
+def test_no_import_loops():
+    loop = _cycle(skip=PENDING_LOOP_EDGE)
+    assert loop is None, f"import loop: {' -> '.join(loop or [])}"
+
+
+@pytest.mark.xfail(strict=True, reason="fast_paths still reaches back into tabular_q")
+def test_the_core_loop_is_gone():
+    loop = _cycle()
+    assert loop is None, f"import loop: {' -> '.join(loop or [])}"
+
+
+@pytest.mark.parametrize(("package", "forbidden"), [
+    ("sb3_tabq", ("envs", "experiments", "benchmarks", "tuning")),
+    ("envs", ("sb3_tabq", "experiments", "benchmarks", "tuning")),
+    ("experiments", ("benchmarks", "tuning")),
+    ("tuning", ("benchmarks",)),
+])
+def test_imports_point_one_way(package, forbidden):
+    bad = sorted(f"{m} -> {dep}" for m, deps in GRAPH.items()
+                 if m.split(".")[0] == package for dep in deps
+                 if dep.split(".")[0] in forbidden)
+    assert not bad, f"{package} must not import {forbidden}: {bad}"
+
+
+def test_no_sys_path_edits_and_no_string_imports():
+    bad = []
+    for name, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Attribute) and node.attr == "path" and \
+                    isinstance(node.value, ast.Name) and node.value.id == "sys":
+                bad.append(f"{name}: sys.path")
+            if isinstance(node, ast.Attribute) and node.attr == "import_module":
+                bad.append(f"{name}: importlib.import_module")
+            if isinstance(node, ast.Name) and node.id == "__import__":
+                bad.append(f"{name}: __import__")
+    assert not bad, bad
+
+
+def test_no_study_folder_shadows_a_package():
+    """``python benchmarks/x.py`` puts ``benchmarks/`` first on the path: a study folder named
+    like a top-level package would hide that package from the script."""
+    rooms = {p.name for p in (REPO / "benchmarks").iterdir() if (p / "__init__.py").exists()}
+    assert rooms, "no study folders found"
+    assert not rooms & set(PACKAGES), rooms & set(PACKAGES)
+    assert not {p.stem for p in (REPO / "benchmarks").glob("*/*.py")} & set(PACKAGES)
