@@ -1,11 +1,14 @@
 # Two commands do all set-up on a fresh machine:
-#   make main   - train TabularQ on ChakaPitch, evaluate against PID, write benchmarks/results/
-#   make test   - run the test suite
+#   make main   - train TabularQ on ChakaPitch, evaluate against the PID, write runs/main/
+#                 (models, figures, reproduction.json, TensorBoard runs; not tracked)
+#   make test   - run the test suite (and build the docs with mkdocs --strict)
+# make main ARGS="--out benchmarks/results" refreshes the tracked results; make docs serves
+# the documentation site.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 
-.PHONY: setup main test lint
+.PHONY: setup main test lint docs
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,3 +27,6 @@ test: setup
 
 lint: setup
 	$(VENV)/bin/ruff check .
+
+docs: setup
+	$(PY) -m mkdocs serve

@@ -2,7 +2,10 @@
 
 * :func:`train_formulation` trains ``TabularQ`` on ``ChakaPitchVecEnv`` from a named
   formulation (:mod:`experiments.formulations`) with an exact episode count, recording every
-  finished episode's return in episode order (:class:`EpisodeReturnCallback`).
+  finished episode's return in episode order (:class:`EpisodeReturnCallback`), optionally
+  with a progress bar, Q-table heatmaps and the evaluation ITAE and effort beside the PID's
+  in TensorBoard (:class:`EvaluationLogCallback`); :func:`save_model` / :func:`load_model`
+  keep a trained model as an SB3 zip that knows its formulation.
 * :class:`Controller` pairs anything with SB3's ``predict`` with the task keywords it needs
   at evaluation (observation layout, action mode); :func:`greedy_controller`,
   :func:`faa_controller`, :func:`pid_controller` and :func:`no_control` build the usual ones.
@@ -147,6 +150,80 @@ class EpisodeReturnCallback(BaseCallback):
         return True
 
 
+class EvaluationLogCallback(BaseCallback):
+    """Fly the model on an evaluation set during training and log how it does beside the PID.
+
+    Every ``eval_freq`` env steps and at the end of training, the greedy and FAA policies
+    fly every initial condition of ``set_name``; the mean ITAE (deg s^2) and control effort
+    Σ|ΔδE| (rad) go to the logger as ``eval/<set>/itae_deg_s2_greedy``, ``..._faa`` and
+    ``..._pid`` (the tuned PID on the same set, the same numbers at every step, so the
+    curves share one chart section), and ``eval/<set>/control_effort_rad_*`` likewise.
+
+    :param eval_freq: env steps (summed over envs) between evaluations.
+    :param task_kwargs: the training task's keywords (the controller interface is taken
+        from them, :func:`envs.evaluation.controller_interface`).
+    :param set_name: the evaluation set (``envs.evaluation.EVALUATION_SETS``).
+    """
+
+    METRICS = ("itae_deg_s2", "control_effort_rad")
+
+    def __init__(self, eval_freq: int, task_kwargs: Mapping[str, Any],
+                 set_name: str = "nominal") -> None:
+        from envs.evaluation import controller_interface, get_evaluation_set
+
+        super().__init__()
+        if eval_freq < 1:
+            raise ValueError(f"eval_freq must be >= 1, got {eval_freq}")
+        self.eval_freq = int(eval_freq)
+        self.eval_set = get_evaluation_set(set_name)  # ValueError lists the valid names
+        self.overrides = controller_interface(task_kwargs)
+        self.history: list[dict[str, float]] = []
+        self.wall_time_s = 0.0
+        self._next = 0
+        self._pid: dict[str, float] = {}
+
+    def _means(self, controller: Any, overrides: Mapping[str, Any] | None = None
+               ) -> dict[str, float]:
+        from envs.evaluation import batch_metrics, rollout
+
+        overrides = self.overrides if overrides is None else overrides
+        m = batch_metrics(rollout(controller, self.eval_set, overrides))
+        return {k: float(np.mean(m[k])) for k in self.METRICS}
+
+    def _on_training_start(self) -> None:
+        t0 = time.perf_counter()
+        pid = pid_controller().for_phase(self.eval_set.task_kwargs.get("phase", "cruise"))
+        self._pid = self._means(pid, {})
+        self._next = self.num_timesteps + self.eval_freq
+        self.wall_time_s += time.perf_counter() - t0
+
+    def evaluate(self) -> dict[str, float]:
+        """Fly the set now, log and return ``{"<metric>_<policy>": mean}``."""
+        t0 = time.perf_counter()
+        row = {"env_steps": float(self.num_timesteps)}
+        for label, controller in (("greedy", self.model), ("faa", self.model.faa_policy())):
+            row.update({f"{k}_{label}": v for k, v in self._means(controller).items()})
+        row.update({f"{k}_pid": v for k, v in self._pid.items()})
+        for key, value in row.items():
+            if key != "env_steps":
+                self.logger.record(f"eval/{self.eval_set.name}/{key}", value)
+        self.logger.dump(step=self.num_timesteps)
+        self.history.append(row)
+        self.wall_time_s += time.perf_counter() - t0
+        return row
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self.evaluate()
+            while self._next <= self.num_timesteps:
+                self._next += self.eval_freq
+        return True
+
+    def _on_training_end(self) -> None:
+        if not self.history or self.history[-1]["env_steps"] != self.num_timesteps:
+            self.evaluate()
+
+
 @dataclass
 class TrainingRun:
     """A trained model and what it took."""
@@ -162,10 +239,16 @@ class TrainingRun:
     episode_returns: np.ndarray
     episode_lengths: np.ndarray
     load_before: dict[str, Any] = field(default_factory=dict)
+    evaluation_history: list[dict[str, float]] = field(default_factory=list)
+    evaluation_wall_time_s: float = 0.0
 
     def record(self) -> dict[str, Any]:
         """JSON-able summary (no model, no per-episode arrays)."""
         r = self.episode_returns
+        extra = {} if not self.evaluation_history else {
+            "evaluation_wall_time_s": round(self.evaluation_wall_time_s, 3),
+            "evaluation_history": self.evaluation_history,
+        }
         return {
             "formulation": self.name,
             "task_kwargs": self.task_kwargs,
@@ -181,6 +264,7 @@ class TrainingRun:
             ),
             "load_before": self.load_before,
             "load_after": machine_load(),
+            **extra,
         }
 
 
@@ -193,8 +277,14 @@ def train_formulation(
     task_overrides: Mapping[str, Any] | None = None,
     tensorboard_log: str | Path | None = None,
     verbose: int = 0,
+    progress_bar: bool = False,
+    n_evals: int = 0,
+    heatmaps: bool = False,
 ) -> TrainingRun:
     """Train ``TabularQ`` on ``ChakaPitchVecEnv`` for an exact number of episodes.
+
+    The wall time recorded is the training's: the time of the evaluations during training
+    (``n_evals``) is recorded apart.
 
     :param name: formulation name (TensorBoard run name, records).
     :param formulation: ``(task_kwargs, tabularq_kwargs, episodes)``.
@@ -204,9 +294,16 @@ def train_formulation(
     :param task_overrides: task keywords over the formulation's (e.g. ``phase``).
     :param tensorboard_log: TensorBoard folder (``None``: no TensorBoard).
     :param verbose: TabularQ verbosity.
+    :param progress_bar: show SB3's progress bar.
+    :param n_evals: evaluations during training logged beside the PID's
+        (:class:`EvaluationLogCallback`, on the ``nominal`` set, ``takeoff`` for take-off
+        training); 0: none.
+    :param heatmaps: log the greedy-policy and value tables as TensorBoard images, as often
+        as the evaluations (or 10 times when there are none).
     """
     import envs
     from sb3_tabq import TabularQ
+    from sb3_tabq.callbacks import TableHeatmapCallback
 
     task_kwargs = {**formulation.task_kwargs, **(task_overrides or {})}
     tabq_kwargs = dict(formulation.tabularq_kwargs)
@@ -224,10 +321,21 @@ def train_formulation(
         **resolve_tabularq_kwargs(tabq_kwargs),
     )
     callback = EpisodeReturnCallback()
+    callbacks: list[BaseCallback] = [callback]
+    every = max(plan["n_envs"], plan["total_timesteps"] // max(n_evals, 10))
+    evaluation = None
+    if n_evals > 0:
+        set_name = "takeoff" if task_kwargs.get("phase") == "takeoff" else "nominal"
+        evaluation = EvaluationLogCallback(every, task_kwargs, set_name)
+        callbacks.append(evaluation)
+    if heatmaps:
+        callbacks.append(TableHeatmapCallback(log_freq=every))
     model.learn(
-        plan["total_timesteps"], callback=callback, log_interval=plan["n_envs"], tb_log_name=name
+        plan["total_timesteps"], callback=callbacks, log_interval=plan["n_envs"],
+        tb_log_name=name, progress_bar=progress_bar,
     )
-    wall = time.perf_counter() - t0
+    eval_wall = 0.0 if evaluation is None else evaluation.wall_time_s
+    wall = time.perf_counter() - t0 - eval_wall
     return TrainingRun(
         name=name,
         model=model,
@@ -240,7 +348,53 @@ def train_formulation(
         episode_returns=np.asarray(callback.returns),
         episode_lengths=np.asarray(callback.lengths, dtype=np.int64),
         load_before=load,
+        evaluation_history=[] if evaluation is None else evaluation.history,
+        evaluation_wall_time_s=eval_wall,
     )
+
+
+#: the attribute of a saved model that says what it was trained on (SB3 keeps it in the zip)
+EXPERIMENT_ATTR = "experiment"
+
+
+def save_model(run: TrainingRun, path: str | Path) -> Path:
+    """Save a trained model as an SB3 zip that records its formulation.
+
+    The record (formulation name, task and TabularQ keywords, episodes, seed) rides in the
+    zip as the model attribute :data:`EXPERIMENT_ATTR`, so :func:`load_model` knows how to
+    fly it (observation layout, action mode) without a side file.
+
+    :param run: the trained run.
+    :param path: target ``.zip`` (parent folders are created; the write is atomic).
+    :return: the path written.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    setattr(run.model, EXPERIMENT_ATTR, jsonable({
+        "formulation": run.name, "task_kwargs": run.task_kwargs,
+        "tabularq_kwargs": run.tabularq_kwargs, "episodes": run.plan["episodes"],
+        "seed": run.seed}))
+    run.model.save(path)
+    return path if path.suffix == ".zip" else path.with_name(path.name + ".zip")
+
+
+def load_model(path: str | Path) -> tuple[Any, dict[str, Any]]:
+    """A model saved by :func:`save_model` and its record.
+
+    :raises FileNotFoundError: if there is no such file.
+    :raises ValueError: if the zip carries no record (not saved by :func:`save_model`).
+    """
+    from sb3_tabq import TabularQ
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no saved model at {path}")
+    model = TabularQ.load(path)
+    record = getattr(model, EXPERIMENT_ATTR, None)
+    if not isinstance(record, dict) or "task_kwargs" not in record:
+        raise ValueError(f"{path} records no formulation (save it with "
+                         "benchmarks.common.save_model)")
+    return model, record
 
 
 def moving_mean(values: np.ndarray, window: int) -> np.ndarray:

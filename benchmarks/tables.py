@@ -1,4 +1,4 @@
-"""Regenerate the README's generated tables from ``benchmarks/results/*.json``.
+"""Regenerate the generated tables of the docs and the README from ``benchmarks/results/*.json``.
 
 A generated block is everything between ``<!-- BEGIN name -->`` and ``<!-- END name -->``
 (each on its own line). For each block whose ``name`` is in :data:`TABLES`, the block is
@@ -8,10 +8,13 @@ names them); a block whose JSON file is missing is left too, with a warning.
 
 Usage::
 
-    python benchmarks/tables.py                     # rewrite README.md in place
+    python benchmarks/tables.py                     # rewrite README.md and docs/**/*.md
     python benchmarks/tables.py other.md            # any markdown file with blocks
     python benchmarks/tables.py --check             # exit 1 if a block is stale
     python benchmarks/tables.py --list              # the block names it knows
+
+The test suite runs ``--check``, so a results JSON changed without re-rendering the pages
+that show it fails the tests.
 
 Add a table with :func:`register_table` (or an entry in :data:`TABLES`): a JSON file name
 under the results folder and a function ``data -> markdown``.
@@ -120,16 +123,25 @@ def render_blocks(
     return _BLOCK.sub(substitute, text), rendered
 
 
-def refresh_readme(path: Path = common.REPO_ROOT / "README.md") -> None:
-    """Re-render every known block of the README (benchmarks call it after writing JSON)."""
-    if path.exists():
-        text, _ = render_blocks(path.read_text(), common.RESULTS_DIR, warn=lambda _: None)
-        path.write_text(text)
+def pages() -> list[Path]:
+    """The markdown files whose blocks are generated: README.md and every docs page."""
+    return [common.REPO_ROOT / "README.md", *sorted((common.REPO_ROOT / "docs").rglob("*.md"))]
+
+
+def refresh_pages() -> None:
+    """Re-render every known block of every page (benchmarks call it after writing the
+    tracked results JSON)."""
+    for path in pages():
+        old = path.read_text()
+        text, _ = render_blocks(old, common.RESULTS_DIR, warn=lambda _: None)
+        if text != old:
+            path.write_text(text)
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description="Regenerate README tables from results JSON.")
-    p.add_argument("files", nargs="*", type=Path, default=[common.REPO_ROOT / "README.md"])
+    p = argparse.ArgumentParser(description="Regenerate the pages' tables from results JSON.")
+    p.add_argument("files", nargs="*", type=Path, default=None,
+                   help="markdown files (default: README.md and docs/**/*.md)")
     p.add_argument("--results-dir", type=Path, default=common.RESULTS_DIR)
     p.add_argument("--check", action="store_true", help="do not write; exit 1 if stale")
     p.add_argument("--list", action="store_true", help="print the known block names")
@@ -138,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(sorted(TABLES)))
         return 0
     stale = False
-    for path in args.files:
+    for path in args.files or pages():
         old = path.read_text()
         new, names = render_blocks(old, args.results_dir, warn=lambda s, p=path: print(f"{p}: {s}"))
         if new != old:

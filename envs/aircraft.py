@@ -3,7 +3,7 @@
 Table 1 (stability and control derivatives, 1/rad) is held in two frozen
 :class:`Derivatives` sets, ``CRUISE`` (the default) and ``TAKEOFF``. The paper gives no
 alpha-dot derivatives, so ``CLadot = CDadot = Cmadot = 0``. Each coefficient multiplies
-one entry of the regressor vector of the paper's Eq. 3 (as corrected in SPEC.md)::
+one entry of the regressor vector of the paper's Eq. 3 (corrected, see :mod:`envs.dynamics`)::
 
     [1, alpha, alphadot*c/(2 V1), (u - u1)/u1, q*c/(2 V1), delta_e]
 
@@ -12,7 +12,7 @@ Table 3 (geometry, mass, inertia) is the frozen :class:`Airframe` ``CHAKA50``.
 Table 2 (trim) and Table 4 (linear modes) are *reference values from the paper*, kept
 only for comparison (``PAPER_TRIM``, ``PAPER_MODES``). Table 2's thrust column is headed
 "lbs", but 21,433 is the drag in newtons near 3.8 km at Table 2's alpha and elevator,
-so it is stored as newtons (SPEC.md section 1). Table 2's elevator (-2.28 deg) is not an
+so it is stored as newtons. Table 2's elevator (-2.28 deg) is not an
 equilibrium of Table 1's moment equation; nothing here is adjusted to match it.
 """
 

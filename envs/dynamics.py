@@ -18,8 +18,8 @@ aerodynamics (the paper gives none) reduce exactly to::
 
 Thrust T acts along the body x axis with no moment (the paper's assumption).
 
-Aerodynamics (paper Eq. 3, corrected as in SPEC.md)
----------------------------------------------------
+Aerodynamics (paper Eq. 3, corrected)
+-------------------------------------
 Each coefficient is linear in the regressor ``[1, alpha, alphadot c/(2 V1), (u - u1)/u1,
 q c/(2 V1), delta_e]`` with Table 1's derivatives; the alpha-dot derivatives are not
 given and are zero. Corrections to the printed Eq. 3:

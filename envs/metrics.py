@@ -1,4 +1,4 @@
-"""Step-response and tracking metrics of pitch trajectories (SPEC section 3).
+"""Step-response and tracking metrics of pitch trajectories (the shared evaluation).
 
 Every function works on one trajectory of uniformly or non-uniformly spaced samples
 ``time_s`` (s) starting at the step instant, angles in degrees, elevator in radians.

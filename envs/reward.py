@@ -1,10 +1,10 @@
 """Reward of the pitch task: the paper's Eqs. 11-13 as data, plus improved formulations.
 
-The paper's reward (preset ``"paper"``), evaluated per step in this order (SPEC.md §2):
+The paper's reward (preset ``"paper"``), evaluated per step in this order:
 
 1. Eq. 11, rate penalty: ``-10,000`` if ``|dE_t| - |dE_{t-1}| > 0.1 rad``;
 2. else Eq. 12, bonuses, when the aircraft is "near the target", which the paper leaves
-   undefined and SPEC.md fixes as "at least one bonus condition holds": the SUM of
+   undefined and is taken as "at least one bonus condition holds": the SUM of
    300 if |err| < 0.05 deg, 300 if |err| < 0.02 deg, 400 if |q| < 0.04 deg/s,
    600 if |q| < 0.02 deg/s, 800 if |q| < 0.005 deg/s;
 3. else Eq. 13: ``-(100 |err|)^2 - (40 |q|)^2`` with err = theta - theta_des [rad] and
@@ -29,7 +29,7 @@ zero / off in the paper preset::
 The returned terms ``rate_penalty``, ``bonus``, ``quadratic``, ``alive`` are the parts
 actually paid; they sum to the reward.
 
-Why improved presets (SPEC.md §5): the paper's reward pays for sitting still. The
+Why improved presets: the paper's reward pays for sitting still. The
 q bonuses (up to 1,800 a step) dwarf the error bonuses (600) and the quadratic error
 cost is only paid when *no* bonus condition holds, so a policy that keeps q tiny while
 far from theta_des earns 1,800 a step: a do-nothing policy earns about 709,000 per
@@ -51,7 +51,7 @@ Presets:
     step does not change the ranking of policies that survive). Per-step rewards are
     O(1): 1.5 on target and still, about 0 at 1 deg error.
 ``"tracking_tight"``
-    ``"tracking"`` with the cost scales that made the tabular controller track (issue 8's
+    ``"tracking"`` with the cost scales that made the tabular controller track (the
     formulation study): ``(err / 0.2 deg)^2 + (q / 1 deg/s)^2``, no elevator-change cost
     (the FAA policy smooths the elevator; an absolute-action table cannot see the previous
     action the cost would depend on). At 1 deg error a step costs 25, so the error term, not
@@ -167,7 +167,7 @@ REWARD_PRESETS: dict[str, RewardConfig] = {
     ),
 }
 
-# The scales that made the tabular controller track (issue 8), on top of "tracking".
+# The scales that made the tabular controller track (the formulation study), on top of "tracking".
 REWARD_PRESETS["tracking_tight"] = dataclasses.replace(
     REWARD_PRESETS["tracking"],
     err_weight=1.0 / (0.2 * _DEG),  # cost 1 at 0.2 deg error

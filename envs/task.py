@@ -20,7 +20,7 @@ One step, for every aircraft at once
    (the paper's "virtual desired pitch angle").
 4. The reward (:mod:`envs.reward`) uses the true (noise-free) error and pitch rate.
 5. The observation is the *measured* tracking error and pitch rate: each sensor reads
-   ``true * (1 + sensor_noise * n)``, n ~ N(0, 1) (multiplicative noise, SPEC.md), and the
+   ``true * (1 + sensor_noise * n)``, n ~ N(0, 1) (multiplicative noise), and the
    error is formed from the measured theta. The observed error integral integrates the
    measured error. Observations are limited to the observation space (sensor saturation),
    so they are always finite and inside the space. The first observation of an episode

@@ -1,4 +1,4 @@
-"""The formulation study (issue 8) end to end on a tiny budget, and its README rendering."""
+"""The formulation study end to end on a tiny budget, and its README rendering."""
 
 import json
 
@@ -19,7 +19,7 @@ def test_quick_study_writes_every_rung_target_and_figure(tmp_path):
         # the budget follows the rung's own episode count, scaled
         assert run["training"]["episodes"] == max(
             1, round(get_formulation(rung).episodes * data["episode_scale"]))
-    # the best rung is flown on every set of the issue, the PID beside it
+    # the best rung is flown on every set of the targets, the PID beside it
     assert set(data["rungs"][study.BEST]["0"]["faa"]) == set(study.FULL_SETS) <= set(data["pid"])
     targets = data["targets"]["0"]
     assert {"sse_below_0.02deg_every_ic", "effort_not_above_pid",

@@ -26,7 +26,7 @@ from experiments.formulations import (
 )
 from experiments.params import formulation_from_params, save_params
 
-#: SPEC section 3: every metric each controller gets on each set.
+#: the shared evaluation: every metric each controller gets on each set.
 SPEC_METRICS = (
     "rise_time_s",
     "overshoot_pct",
@@ -44,7 +44,8 @@ CONTROLLERS = ("MDP", "MDP+FAA", "POMDP", "POMDP+FAA", "PID", "no control")
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro")
-    argv = ["--episodes", "40", "--n-envs", "8", "--quick", "--out-dir", str(out)]
+    argv = ["--episodes", "40", "--n-envs", "8", "--quick", "--n-evals", "2", "--no-progress",
+            "--out", str(out)]
     returned = rp.main(argv)
     return out, returned
 
@@ -93,6 +94,69 @@ def test_smoke_figures_and_markdown(smoke):
     md = (out / "reproduction.md").read_text()
     assert "| MDP+FAA |" in md and "checked claims hold" in md
     assert any((out / "tb").iterdir())  # TensorBoard runs were written
+
+
+def _tb_scalars(run_dir):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0, "images": 0})
+    acc.Reload()
+    return acc
+
+
+def test_smoke_saves_every_model_and_logs_evaluation_beside_the_pid(smoke):
+    from envs.evaluation import batch_metrics, rollout
+    from envs.pid import PIDController
+
+    out, data = smoke
+    for name in ("tracking", "paper_mdp", "paper_pomdp"):
+        assert (out / f"{name}.zip").is_file() and (out / f"{name}_takeoff.zip").is_file()
+        assert data["models"][name] == f"{name}.zip"
+    # the loaded model knows its formulation, and flies as the one that was trained
+    model, record = common.load_model(out / "tracking.zip")
+    assert record["formulation"] == "tracking" and record["task_kwargs"]["dt_s"] == 0.1
+    acc = _tb_scalars(next((out / "tb").glob("tracking_*")))
+    tags = set(acc.Tags()["scalars"])
+    for metric in ("itae_deg_s2", "control_effort_rad"):
+        assert {f"eval/nominal/{metric}_{p}" for p in ("faa", "greedy", "pid")} <= tags
+    assert {"tables/policy", "tables/value"} <= set(acc.Tags()["images"])
+    # 2 evaluations during training, the last at the end: it is the saved table's FAA
+    faa = acc.Scalars("eval/nominal/itae_deg_s2_faa")
+    assert len(faa) == 2 and faa[-1].step == data["training"]["tracking"]["env_steps"]
+    flown = batch_metrics(rollout(model.faa_policy(), "nominal", {"action_mode": "trim_offset"}))
+    assert faa[-1].value == pytest.approx(np.mean(flown["itae_deg_s2"]), rel=1e-5)
+    pid = batch_metrics(rollout(PIDController.tuned(), "nominal"))
+    assert acc.Scalars("eval/nominal/itae_deg_s2_pid")[-1].value == pytest.approx(
+        np.mean(pid["itae_deg_s2"]), rel=1e-5)
+    # the take-off training is watched on the take-off set
+    acc = _tb_scalars(next((out / "tb").glob("paper_mdp_takeoff_*")))
+    assert "eval/takeoff/itae_deg_s2_faa" in acc.Tags()["scalars"]
+    # the evaluation time is not counted as training time
+    rec = data["training"]["tracking"]
+    assert rec["evaluation_wall_time_s"] > 0 and len(rec["evaluation_history"]) == 2
+
+
+def test_fly_a_saved_model_beside_the_pid(smoke, tmp_path, capsys):
+    from benchmarks import fly
+    from sb3_tabq import TabularQ
+
+    out, _ = smoke
+    png = tmp_path / "fly.png"
+    got = fly.main([str(out / "paper_mdp.zip"), "--set", "tracking_disturbed", "--quick",
+                    "--greedy", "--out", str(png)])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert set(got["metrics"]) == {"paper_mdp FAA", "paper_mdp greedy", "PID"}
+    assert got["metrics"]["PID"]["n_envs"] == 2
+    assert "| PID |" in capsys.readouterr().out
+    # a zip that does not record its formulation is refused, saying how to save one
+    import envs
+
+    plain = TabularQ(env=envs.ChakaPitchVecEnv(2, seed=0), n_bins=3)
+    plain.save(tmp_path / "plain.zip")
+    with pytest.raises(ValueError, match="save_model"):
+        fly.main([str(tmp_path / "plain.zip")])
+    with pytest.raises(FileNotFoundError):
+        fly.main([str(tmp_path / "missing.zip")])
 
 
 def test_readme_blocks_render_from_json(smoke, tmp_path):

@@ -56,7 +56,7 @@ def test_trim_residual_and_force_balance(phase, airspeed, altitude):
 def test_default_altitude_gives_table2_alpha():
     for phase, (lo, hi) in {"cruise": (3900.0, 4300.0), "takeoff": (3200.0, 3600.0)}.items():
         h = default_altitude_m(phase)
-        assert lo < h < hi  # SPEC: about 4.1 km for cruise
+        assert lo < h < hi  # about 4.1 km for cruise
         assert trim(phase).altitude_m == h
         assert trim(phase).alpha_deg == pytest.approx(PAPER_TRIM["alpha_deg"], abs=0.01)
     with pytest.raises(ValueError, match="pass the altitude"):

@@ -1,9 +1,9 @@
-"""Which change buys what: the paper's formulation, then each improvement added (issue 8).
+"""Which change buys what: the paper's formulation, then each improvement added.
 
 Trains every rung of the ladder in :mod:`experiments.formulations` (``paper_mdp`` ->
 ``ladder_*`` -> ``tracking``) for several seeds, flies the FAA and greedy policies of each
 table at 100 Hz (dt 0.01 s, whatever rate a rung was trained at) on the fixed evaluation
-sets, beside the tuned PID, and checks the issue's targets for the last rung.
+sets, beside the tuned PID, and checks the targets of the improved formulation for the last rung.
 
 Writes ``benchmarks/results/formulation.json`` and ``formulation.png`` (bar chart of ITAE,
 control effort and steady-state error per rung) and prints the JSON path::
@@ -59,7 +59,7 @@ def summary(metrics: dict[str, Any], set_name: str) -> dict[str, Any]:
 
 
 def targets(best: dict[str, Any], pid: dict[str, Any]) -> dict[str, Any]:
-    """The issue's pass/fail checks for one seed of the best rung (FAA policy)."""
+    """The pass/fail targets for one seed of the best rung (FAA policy)."""
     nominal, pid_nom = best["nominal"], pid["nominal"]
     checks = {
         "sse_below_0.02deg_every_ic": nominal["steady_state_error_max_deg"] < 0.02,

@@ -1,4 +1,5 @@
-"""Why the paper's MDP + FAA does or does not settle: numbers behind SPEC section 5.
+"""Why the paper's MDP + FAA does or does not settle: numbers behind the
+known weaknesses of the paper's formulation.
 
 :func:`faa_diagnostics` inspects the trained paper-MDP table (action grid against trim,
 table coverage, greedy levels near the target, where the FAA law can come to rest), the

@@ -6,8 +6,11 @@ Usage (the main command, ``make main``)::
     python benchmarks/reproduction/reproduce_paper.py --episodes 2000 # shorter budget
     python benchmarks/reproduction/reproduce_paper.py --formulation paper_mdp paper_pomdp
     python benchmarks/reproduction/reproduce_paper.py --params runs/tuning/s1/best.json
-    python benchmarks/reproduction/reproduce_paper.py --episodes 40 --n-envs 8 --quick \
-        --out-dir /tmp/x
+    python benchmarks/reproduction/reproduce_paper.py --episodes 40 --n-envs 8 --quick --out /tmp/x
+    python benchmarks/reproduction/reproduce_paper.py --out benchmarks/results  # refresh tracked
+
+Output goes to ``runs/main/`` (not tracked) unless ``--out`` says otherwise; the tracked
+results under ``benchmarks/results/`` change only with ``--out benchmarks/results``.
 
 Steps, all with fixed seeds:
 
@@ -15,8 +18,11 @@ Steps, all with fixed seeds:
    default formulation of ``experiments/formulations.py`` and the paper's MDP and POMDP,
    section 4 and Table 5)
    on ``ChakaPitchVecEnv`` for an exact number of episodes (the envs used
-   divide the episode count: 20,000 = 200 envs x 100 rounds by default), with TensorBoard
-   logs under ``<out-dir>/tb/``. Every finished episode's return is kept in episode order.
+   divide the episode count: 20,000 = 200 envs x 100 rounds by default), with a progress
+   bar and TensorBoard logs under ``<out>/tb/`` (training scalars, Q-table heatmaps, and the
+   nominal-set ITAE and effort of the greedy and FAA policies beside the PID's during
+   training). Every finished episode's return is kept in episode order, and every trained
+   model is saved as ``<out>/<formulation>.zip`` (``benchmarks/fly.py`` flies it).
 2. Plot both reward curves (paper Fig. 5) and find the first episode whose trailing
    ``--window``-episode mean return is positive (``None`` if never).
 3. Evaluate MDP greedy, MDP + FAA, POMDP greedy, POMDP + FAA, the tuned PID, trimmed flight
@@ -27,7 +33,7 @@ Steps, all with fixed seeds:
 4. Take-off: the cruise-trained tables fly the take-off set (step 3); with
    ``--takeoff-training`` (default on) the formulations are also trained with
    ``phase="takeoff"`` and flown on the same set.
-5. Write ``<out-dir>/reproduction.json`` (training records, every metric of every controller
+5. Write ``<out>/reproduction.json`` (training records, every metric of every controller
    on every set, claim checks, FAA diagnostics, machine load), the PNGs beside it and
    ``reproduction.md`` (tables rendered from the JSON by
    ``benchmarks/reproduction/reproduction_report.py``).
@@ -42,6 +48,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from benchmarks import common
 from benchmarks.reproduction import faa_diagnostics as diag
@@ -60,6 +67,8 @@ FIGURES = {
     "takeoff": "reproduction_takeoff_step.png",
 }
 PAPER_LABELS = {"paper_mdp": "MDP", "paper_pomdp": "POMDP"}
+#: where ``make main`` writes unless ``--out`` says otherwise (git ignores ``runs/``)
+DEFAULT_OUT = common.REPO_ROOT / "runs" / "main"
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -104,13 +113,25 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="only fly the cruise-trained tables on the take-off set",
     )
     p.add_argument("--no-tensorboard", dest="tensorboard", action="store_false")
+    p.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="no progress bars")
+    p.add_argument("--n-evals", type=int, default=10,
+                   help="evaluations during each training, logged to TensorBoard beside the "
+                   "PID's (0: none)")
     p.add_argument(
         "--quick",
         action="store_true",
         help="reduced evaluation sets (2 initial conditions, at most 2 s): smoke tests",
     )
-    p.add_argument("--out-dir", type=Path, default=common.RESULTS_DIR)
-    return p.parse_args(argv)
+    p.add_argument("--out", "--out-dir", dest="out", type=Path, default=DEFAULT_OUT,
+                   help="output folder (default runs/main; benchmarks/results refreshes the "
+                   "tracked results)")
+    args = p.parse_args(argv)
+    if args.episodes is not None and args.episodes < 1:
+        p.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.n_evals < 0:
+        p.error(f"--n-evals must be >= 0, got {args.n_evals}")
+    return args
 
 
 def sac_controller() -> common.Controller | None:
@@ -128,26 +149,45 @@ def sac_controller() -> common.Controller | None:
     return common.Controller("SAC", got, common.controller_overrides(overrides))
 
 
+def model_path(out: Path, name: str, phase: str | None = None) -> Path:
+    """Where the model of formulation ``name`` (trained on ``phase``) is saved."""
+    tag = name if phase is None else f"{name}_{phase}"
+    return out / f"{tag.replace(':', '_')}.zip"
+
+
 def train_all(args: argparse.Namespace, forms: dict[str, Formulation], phase: str | None):
     runs = {}
-    for name, f in forms.items():
-        tag = name if phase is None else f"{name}_{phase}"
-        tb = args.out_dir / "tb" if args.tensorboard else None
+    for i, (name, f) in enumerate(forms.items(), start=1):
+        path = model_path(args.out, name, phase)
+        tb = args.out / "tb" if args.tensorboard else None
+        episodes = f.episodes if args.episodes is None else args.episodes
+        where = "" if phase is None else f" on {phase}"
+        print(f"[{i}/{len(forms)}] training {name}{where}: {episodes:,} episodes", flush=True)
         runs[name] = common.train_formulation(
-            tag.replace(":", "_"),
+            path.stem,
             f,
             episodes=args.episodes,
             n_envs=args.n_envs,
             seed=args.seed,
             task_overrides=None if phase is None else {"phase": phase},
             tensorboard_log=tb,
+            progress_bar=args.progress,
+            n_evals=args.n_evals if args.tensorboard else 0,
+            heatmaps=args.tensorboard,
         )
         r = runs[name]
-        print(
-            f"trained {tag}: {r.plan['episodes']} episodes, {r.env_steps:,} steps, "
-            f"{r.wall_time_s:.1f} s"
-        )
+        common.save_model(r, path)
+        print(f"    {r.env_steps:,} env steps in {r.wall_time_s:.1f} s -> {path}", flush=True)
     return runs
+
+
+def evaluate_all(controllers: list[common.Controller], sets: list[Any], progress: bool
+                 ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Every controller on every set, with a progress bar over controllers."""
+    metrics, trajs = {}, {}
+    for c in tqdm(controllers, desc="evaluating", unit="controller", disable=not progress):
+        metrics[c.label], trajs[c.label] = common.evaluate_controller(c, sets)
+    return metrics, trajs
 
 
 def table_controllers(
@@ -219,32 +259,29 @@ def plot_sets(
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
-    args.out_dir.mkdir(parents=True, exist_ok=True)
+    args.out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     forms = {name: get_formulation(name) for name in args.formulation}
     for path in args.params:
         name, f = formulation_from_params(path)
         forms[name] = f
 
+    print(f"training {', '.join(forms)}; output -> {args.out}", flush=True)
     runs = train_all(args, forms, None)
     sets = evaluation_sets(args.quick)
     controllers = [*table_controllers(runs, forms), common.pid_controller(), common.no_control()]
     sac = sac_controller()
     if sac is not None:
         controllers.append(sac)
-    metrics, trajs = {}, {}
-    for c in controllers:
-        metrics[c.label], trajs[c.label] = common.evaluate_controller(c, sets)
-        print(f"evaluated {c.label}")
+    metrics, trajs = evaluate_all(controllers, sets, args.progress)
 
     takeoff: dict[str, Any] = {"cruise_tables_on_takeoff_set": True, "takeoff_trained": None}
     if args.takeoff_training:
         t_runs = train_all(args, forms, "takeoff")
         t_set = [s for s in sets if s.name == "takeoff"]
-        t_metrics = {}
-        for c in [*table_controllers(t_runs, forms, " (takeoff-trained)")]:
-            t_metrics[c.label], tr = common.evaluate_controller(c, t_set)
-            trajs[c.label] = tr
+        t_metrics, t_trajs = evaluate_all(
+            table_controllers(t_runs, forms, " (takeoff-trained)"), t_set, args.progress)
+        trajs.update(t_trajs)
         takeoff["takeoff_trained"] = {
             "training": {n: r.record() for n, r in t_runs.items()},
             "metrics": t_metrics,
@@ -275,6 +312,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "metrics": metrics,
         "takeoff": takeoff,
         "figures": figures,
+        "models": {
+            **{n: model_path(args.out, n).name for n in runs},
+            **({f"{n} (takeoff-trained)": model_path(args.out, n, "takeoff").name
+                for n in forms} if args.takeoff_training else {}),
+        },
     }
     data["claims"] = claims.check_claims(data)
     data["faa_diagnostics"] = diag.faa_diagnostics(runs, trajs)
@@ -282,15 +324,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     data["total_wall_time_s"] = round(time.perf_counter() - t_start, 2)
     data["machine_load_end"] = common.machine_load()
     data = common.jsonable(data)
-    common.write_json(args.out_dir / "reproduction.json", data)
-    md = args.out_dir / "reproduction.md"
+    common.write_json(args.out / "reproduction.json", data)
+    md = args.out / "reproduction.md"
     md.write_text(report.render_markdown(data) + "\n")
     print(md)
+    first = model_path(args.out, next(iter(runs)))
+    print(f"\ndone in {data['total_wall_time_s']:.0f} s. Next:\n"
+          f"  python benchmarks/fly.py {first} --set tracking_disturbed   # fly it beside the PID\n"
+          f"  tensorboard --logdir {args.out / 'tb'}   # training curves, Q-table heatmaps")
     return data
 
 
 def write_figures(args, runs, forms, trajs, labels) -> dict[str, str]:
-    out = args.out_dir
+    out = args.out
     returns = {
         PAPER_LABELS.get(n) or forms[n].label or n: r.episode_returns for n, r in runs.items()
     }

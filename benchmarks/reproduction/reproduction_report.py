@@ -1,8 +1,8 @@
 """Markdown tables of a reproduction (``benchmarks/results/reproduction.json``).
 
 Used by ``benchmarks/reproduction/reproduce_paper.py`` (``reproduction.md``) and by
-``benchmarks/tables.py`` (the README's generated blocks), so that every number in
-the README comes from the JSON.
+``benchmarks/tables.py`` (the generated blocks of the docs and the README), so that every
+number there comes from the JSON.
 """
 
 from __future__ import annotations
@@ -106,7 +106,25 @@ def render_notes(data: Mapping[str, Any]) -> str:
     return "\n".join(f"- {n}" for n in data.get("notes", []))
 
 
+#: (set, metric, column header) of the headline table
+HEADLINE_COLUMNS = (
+    ("nominal", "itae_deg_s2", "nominal step: ITAE (deg s²)"),
+    ("nominal", "control_effort_rad", "effort (rad)"),
+    ("tracking_disturbed", "rms_error_deg", "disturbed tracking: RMS error (deg)"),
+    ("tracking_disturbed", "control_effort_rad", "effort (rad)"),
+)
+
+
+def render_headline(data: Mapping[str, Any]) -> str:
+    """The FAA policy of every trained formulation beside the tuned PID, on the nominal step
+    and on the disturbed variable reference (means over the initial conditions)."""
+    labels = [c for c in data["controllers"] if c.endswith("+FAA") or c == "PID"]
+    rows = [[c, *(metric_mean(data, c, s, m) for s, m, _ in HEADLINE_COLUMNS)] for c in labels]
+    return markdown_table(["controller", *(h for _, _, h in HEADLINE_COLUMNS)], rows)
+
+
 RENDERERS: dict[str, Callable[[Mapping[str, Any]], str]] = {
+    "reproduction-headline": render_headline,
     "reproduction-training": render_training,
     "reproduction-nominal": render_nominal,
     "reproduction-sets": render_sets,

@@ -2,9 +2,9 @@
 
 Trains SB3 ``SAC`` on the MDP pitch task (observation [theta - theta_des, q], absolute
 elevator in +-0.25 rad) with the same reward preset as the reproduction (``--reward``,
-default ``"paper"``; SPEC.md section 5: that reward pays for sitting still, so
+default ``"paper"``; that reward pays for sitting still, so
 ``--reward tracking`` is offered too), evaluates the trained policy with the shared
-evaluation code (:func:`envs.evaluation.evaluate`, the fixed sets of SPEC.md section 3)
+evaluation code (:func:`envs.evaluation.evaluate`, the fixed evaluation sets)
 and writes ``benchmarks/results/sac.json`` (``sac_<reward>.json`` for other rewards)
 and the learning curve ``sac_learning_curve.png``::
 
@@ -22,7 +22,7 @@ not change the optimal policy, it keeps the critic targets O(1-100). Logged epis
 rewards (``rollout/ep_rew_mean``, the EvalCallback, the evaluation JSON) are unscaled.
 
 :class:`SACController` wraps a trained model with the scaling, so it takes the env's raw
-observation and returns the raw elevator, like every other controller of SPEC.md
+observation and returns the raw elevator, like every other controller of the shared
 section 3. :func:`load_sac_controller` loads the saved one (``None`` if absent), so that
 the reproduction can include SAC without retraining.
 
@@ -59,7 +59,7 @@ from benchmarks.sac.sac_scaling import (
     SACController,
     ScaledVecEnv,
 )
-from benchmarks.tables import refresh_readme
+from benchmarks.tables import refresh_pages
 
 MODELS_DIR = RESULTS_DIR / "models"
 TB_DIR = RESULTS_DIR / "tb"
@@ -300,7 +300,7 @@ def load_sac_controller(path: str | Path | None = None) -> SACController | None:
 
 
 def evaluate_controller(controller: Any, sets: tuple[str, ...] | None = None) -> dict[str, Any]:
-    """The shared evaluation (SPEC.md section 3) of a raw-observation controller."""
+    """The shared evaluation of a raw-observation controller."""
     from envs.evaluation import EVALUATION_SETS, evaluate
 
     return evaluate(
@@ -396,7 +396,7 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(a.out) if a.out else RESULTS_DIR / f"sac{suffix}.json"
     model_path = Path(a.model) if a.model else MODELS_DIR / f"sac_chaka{suffix}.zip"
     if a.readme_only:
-        refresh_readme()
+        refresh_pages()
         return
     if a.replot:
         result = json.loads(out.read_text())
@@ -419,7 +419,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     run(cfg, out, model_path, verbose=a.verbose)
     if a.out is None:
-        refresh_readme()
+        refresh_pages()
     print(out)
 
 

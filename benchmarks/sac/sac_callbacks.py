@@ -3,7 +3,7 @@
 - :class:`NominalMetricsCallback` runs after each EvalCallback evaluation: it rolls the
   current policy out on the shared ``nominal`` evaluation set and logs reward-independent
   numbers (IAE, ITAE, control effort), because the paper reward pays for sitting still
-  (SPEC.md section 5) and its value alone says little about tracking.
+  (it pays for sitting still) and its value alone says little about tracking.
 - :class:`WallClockBudget` stops training after a wall-clock budget.
 """
 

@@ -52,7 +52,7 @@ from stable_baselines3.common.logger import configure
 
 import envs  # registers ChakaPitch-v0
 from benchmarks.common import RESULTS_DIR
-from benchmarks.tables import refresh_readme
+from benchmarks.tables import refresh_pages
 from benchmarks.throughput.tabq_throughput import FastVecEnv
 from benchmarks.throughput.throughput_profile import profile_call
 from benchmarks.throughput.throughput_report import claims, plot_rates, throughput_markdown
@@ -376,7 +376,7 @@ def main() -> None:
     parser.add_argument("--tiny", action="store_true", help="seconds-long budgets (plumbing)")
     args = parser.parse_args()
     if args.markdown_only:
-        refresh_readme()
+        refresh_pages()
         return
     base = TINY if args.tiny else Budgets()
     budgets = Budgets(**{**asdict(base), "repeats": args.repeats if not args.tiny else 1})
@@ -384,7 +384,7 @@ def main() -> None:
     run_benchmark(budgets, args.out, args.markdown, args.max_load, args.max_wait_s,
                   command=command)
     if args.out == RESULTS_JSON:
-        refresh_readme()
+        refresh_pages()
 
 
 if __name__ == "__main__":

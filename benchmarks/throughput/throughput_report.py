@@ -1,4 +1,4 @@
-"""Report side of ``benchmarks/throughput/throughput.py``: the claims, the plot, the README section.
+"""Report side of ``benchmarks/throughput/throughput.py``: the claims, the plot, the docs section.
 
 :func:`throughput_markdown` renders the README performance section from
 ``benchmarks/results/throughput.json``: every number in the text comes from the JSON;
@@ -104,7 +104,7 @@ def throughput_markdown(json_path: str | Path | Mapping[str, Any]) -> str:
     big = runs.get("tabq_4096")
     one = runs.get("tabq_1env")
     lo, hi = _loads(res)
-    out = ["## Performance", ""]
+    out = []
     if big and one:
         out += [
             f"TabularQ's `learn()` runs at **{_rate(big['steps_per_s'])} env-steps/s** with "
@@ -117,7 +117,7 @@ def throughput_markdown(json_path: str | Path | Mapping[str, Any]) -> str:
             f"{10_000_000 / runs['dqn']['steps_per_s'] / 3600:.1f} h and with SAC "
             f"{10_000_000 / runs['sac']['steps_per_s'] / 86400:.1f} days.", ""]
     out += _runs_table(res)
-    out += ["", "Targets of the throughput issue:", "",
+    out += ["", "Targets:", "",
             "| Claim | Measured | Target | Met |", "|---|---:|---:|:---:|"]
     out += [f"| {c['claim']} | {_value(c)} | {_target(c)} | {_verdict(c['pass'])} |"
             for c in res["claims"]]
@@ -169,7 +169,7 @@ def throughput_markdown(json_path: str | Path | Mapping[str, Any]) -> str:
 
 
 def claims(result: dict[str, Any]) -> list[dict[str, Any]]:
-    """The issue's targets, checked against the measured figures."""
+    """The throughput targets, checked against the measured figures."""
     runs = result["runs"]
     big = runs.get("tabq_4096")
     one = runs.get("tabq_1env")

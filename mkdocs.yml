@@ -1,0 +1,65 @@
+site_name: sb3_tabq
+site_description: Tabular Q-learning with fuzzy action assignment for Stable-Baselines3, and the Chaka-50 pitch-attitude environment
+docs_dir: docs
+site_dir: site
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+  palette:
+    - scheme: default
+      toggle:
+        icon: material/brightness-7
+        name: dark mode
+    - scheme: slate
+      toggle:
+        icon: material/brightness-4
+        name: light mode
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+  - pymdownx.details
+# benchmarks/results/*.png are served as results/<name>.png (docs/hooks.py)
+hooks:
+  - docs/hooks.py
+exclude_docs: |
+  hooks.py
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+nav:
+  - Home: index.md
+  - The main job: main.md
+  - User guide:
+      - TabularQ: guide/tabularq.md
+      - Schedules: guide/schedules.md
+      - Fuzzy action assignment: guide/faa.md
+      - Callbacks and TensorBoard: guide/callbacks.md
+      - Save, load, resume: guide/save_load.md
+      - DiscretizeObservation: guide/wrapper.md
+      - rl-zoo3: guide/rl_zoo.md
+      - Experiment configuration: guide/experiments.md
+  - Environment:
+      - Reference: env/reference.md
+      - The aircraft model: env/model.md
+      - Conventions and deviations: env/deviations.md
+      - PID and evaluation: env/evaluation.md
+  - Studies:
+      - Reproducing the paper: studies/reproduction.md
+      - A formulation that tracks: studies/formulation.md
+      - SAC baseline: studies/sac.md
+      - Tuning: studies/tuning.md
+      - Performance: studies/performance.md
+  - Architecture: architecture.md
+  - Development: development.md

@@ -1,0 +1,66 @@
+"""The docs site builds with ``mkdocs build --strict`` (no broken link or image), every
+generated table of the docs and the README is current, and the README stays a front door."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+from benchmarks import tables
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_mkdocs_build_strict(tmp_path):
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path)],
+        cwd=REPO, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert (tmp_path / "index.html").is_file()
+    # the benchmark figures are published beside the pages that show them
+    assert (tmp_path / "results" / "formulation.png").is_file()
+
+
+def test_generated_tables_are_current(capsys):
+    code = tables.main(["--check"])
+    out = capsys.readouterr().out
+    assert code == 0, f"stale generated blocks (run python benchmarks/tables.py):\n{out}"
+    # every block of every page is one the renderer knows
+    assert "unknown block" not in out and "missing" not in out
+
+
+def test_every_docs_page_is_in_the_nav():
+    nav = (REPO / "mkdocs.yml").read_text()
+    pages = {p.relative_to(REPO / "docs").as_posix() for p in (REPO / "docs").rglob("*.md")}
+    listed = set(re.findall(r":\s*([\w/]+\.md)\s*$", nav, flags=re.M))
+    assert pages == listed, (pages - listed, listed - pages)
+
+
+def test_readme_is_a_front_door():
+    text = (REPO / "README.md").read_text()
+    assert len(text.splitlines()) <= 250
+    assert "make main" in text and "make test" in text
+    # images resolve inside the repository
+    for target in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text):
+        assert not target.startswith("../") and (REPO / target).is_file(), target
+
+
+def test_no_file_refers_to_private_notes():
+    """Users of the repository have neither the project's private notes nor its tracker:
+    no tracked text file may point at them."""
+    files = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True,
+                           check=True).stdout.split()
+    pattern = re.compile(r"\bSPEC\b|\.\./shared|[Ii]ssue [0-9]")
+    bad = []
+    for name in files:
+        path = REPO / name
+        if path.suffix in {".png", ".zip"} or not path.is_file():
+            continue
+        for i, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            if pattern.search(line):
+                bad.append(f"{name}:{i}: {line.strip()[:80]}")
+    assert not bad, "\n".join(bad)
