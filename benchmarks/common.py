@@ -322,7 +322,7 @@ def train_formulation(
     )
     callback = EpisodeReturnCallback()
     callbacks: list[BaseCallback] = [callback]
-    every = max(plan["n_envs"], plan["total_timesteps"] // max(n_evals, 10))
+    every = max(plan["n_envs"], plan["total_timesteps"] // (n_evals if n_evals > 0 else 10))
     evaluation = None
     if n_evals > 0:
         set_name = "takeoff" if task_kwargs.get("phase") == "takeoff" else "nominal"

@@ -227,3 +227,14 @@ def test_readme_block_is_rendered_from_the_results():
     text = render_markdown(results)
     assert "| tuned | 4.5 ± 0.25 | 3.12 / 0.0625 |" in text
     assert "7 trials (5 complete, 1 pruned, 1 failed) in 1.5 min" in text
+
+
+def test_episodes_count_the_tasks_own_steps():
+    """--episodes is episodes of the base task: 5 s at dt 0.01 s is 500 steps, at 0.1 s 50."""
+    paper = optimize.objective_config(optimize.build_parser().parse_args(
+        ["--episodes", "10", "--n-envs", "8"]))
+    fast = optimize.objective_config(optimize.build_parser().parse_args(
+        ["--episodes", "10", "--n-envs", "8", "--task", '{"dt_s": 0.1}']))
+    assert (paper.total_timesteps, fast.total_timesteps) == (5_000, 500)
+    with pytest.raises(ValueError, match="episodes"):
+        optimize.objective_config(optimize.build_parser().parse_args(["--episodes", "0"]))

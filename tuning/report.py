@@ -99,7 +99,9 @@ def render_markdown(results: Mapping[str, Any]) -> str:
         f"{s['n_pruned']} pruned, {s['n_failed']} failed) in {_fmt(s['wall_s'] / 60, 3)} min "
         f"wall time, sampler {s['sampler']}, pruner {s['pruner']}, groups "
         f"{', '.join(s['groups'])}; {_fmt(s['total_timesteps'])} env steps per trial "
-        f"({_fmt(s['total_timesteps'] / 500)} episodes of 500 steps) on "
+        # files written before episode_steps was recorded trained the paper's 500-step episodes
+        f"({_fmt(s['total_timesteps'] / s.get('episode_steps', 500))} episodes of "
+        f"{s.get('episode_steps', 500)} steps) on "
         f"{s['n_envs']} envs. Score = {results['metric']} (lower is better).",
         "",
         f"Every trained row is retrained with the same budget on seeds "

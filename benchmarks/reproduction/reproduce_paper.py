@@ -149,6 +149,14 @@ def sac_controller() -> common.Controller | None:
     return common.Controller("SAC", got, common.controller_overrides(overrides))
 
 
+def shown(path: Path) -> Path:
+    """``path`` relative to the working directory when it lies below it (for messages)."""
+    try:
+        return path.resolve().relative_to(Path.cwd())
+    except ValueError:
+        return path
+
+
 def model_path(out: Path, name: str, phase: str | None = None) -> Path:
     """Where the model of formulation ``name`` (trained on ``phase``) is saved."""
     tag = name if phase is None else f"{name}_{phase}"
@@ -177,7 +185,8 @@ def train_all(args: argparse.Namespace, forms: dict[str, Formulation], phase: st
         )
         r = runs[name]
         common.save_model(r, path)
-        print(f"    {r.env_steps:,} env steps in {r.wall_time_s:.1f} s -> {path}", flush=True)
+        print(f"    {r.env_steps:,} env steps in {r.wall_time_s:.1f} s -> {shown(path)}",
+              flush=True)
     return runs
 
 
@@ -266,7 +275,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         name, f = formulation_from_params(path)
         forms[name] = f
 
-    print(f"training {', '.join(forms)}; output -> {args.out}", flush=True)
+    print(f"training {', '.join(forms)}; output -> {shown(args.out)}", flush=True)
     runs = train_all(args, forms, None)
     sets = evaluation_sets(args.quick)
     controllers = [*table_controllers(runs, forms), common.pid_controller(), common.no_control()]
@@ -328,10 +337,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     md = args.out / "reproduction.md"
     md.write_text(report.render_markdown(data) + "\n")
     print(md)
-    first = model_path(args.out, next(iter(runs)))
+    first = shown(model_path(args.out, next(iter(runs))))
     print(f"\ndone in {data['total_wall_time_s']:.0f} s. Next:\n"
-          f"  python benchmarks/fly.py {first} --set tracking_disturbed   # fly it beside the PID\n"
-          f"  tensorboard --logdir {args.out / 'tb'}   # training curves, Q-table heatmaps")
+          f"  python benchmarks/fly.py {first} --set tracking_disturbed   # beside the PID\n"
+          f"  tensorboard --logdir {shown(args.out / 'tb')}   # curves, heatmaps, ITAE vs PID")
     return data
 
 

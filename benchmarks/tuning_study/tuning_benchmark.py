@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.common import RESULTS_DIR
+from envs.task import make_task_config
 from experiments.params import TrialSpec, encode_tabularq_kwargs, load_param_file
 from tuning import optimize
 from tuning.objective import ObjectiveConfig, score_controller, train_and_score
@@ -127,6 +128,7 @@ def main(argv: list[str] | None = None) -> None:
                   "sampler": "tpe", "pruner": "median", "groups": st["groups"],
                   "eval_sets": st["eval_sets"], "effort_weight": st["effort_weight"],
                   "total_timesteps": config.total_timesteps, "n_envs": config.n_envs,
+                  "episode_steps": make_task_config(**config.base.task_kwargs).episode_steps,
                   "seed": config.seed},
         "best_params": {"task_kwargs": best_doc["task_kwargs"],
                         "tabularq_kwargs": encode_tabularq_kwargs(best_doc["tabularq_kwargs"]),
