@@ -156,8 +156,9 @@ class EvaluationLogCallback(BaseCallback):
     Every ``eval_freq`` env steps and at the end of training, the greedy and FAA policies
     fly every initial condition of ``set_name``; the mean ITAE (deg s^2) and control effort
     Σ|ΔδE| (rad) go to the logger as ``eval/<set>/itae_deg_s2_greedy``, ``..._faa`` and
-    ``..._pid`` (the tuned PID on the same set, the same numbers at every step, so the
-    curves share one chart section), and ``eval/<set>/control_effort_rad_*`` likewise.
+    ``..._pid`` (the tuned PID on the same set, the same numbers at every step), and
+    ``eval/<set>/control_effort_rad_*`` likewise. A TensorBoard run also gets a custom-
+    scalars layout that draws each metric's three curves in one chart ("CUSTOM SCALARS").
 
     :param eval_freq: env steps (summed over envs) between evaluations.
     :param task_kwargs: the training task's keywords (the controller interface is taken
@@ -195,7 +196,20 @@ class EvaluationLogCallback(BaseCallback):
         pid = pid_controller().for_phase(self.eval_set.task_kwargs.get("phase", "cruise"))
         self._pid = self._means(pid, {})
         self._next = self.num_timesteps + self.eval_freq
+        self._add_layout()
         self.wall_time_s += time.perf_counter() - t0
+
+    def _add_layout(self) -> None:
+        """One chart per metric with the greedy, FAA and PID curves, on TensorBoard outputs."""
+        from stable_baselines3.common.logger import TensorBoardOutputFormat
+
+        name = self.eval_set.name
+        layout = {f"eval {name} vs PID": {
+            metric: ["Multiline", [f"eval/{name}/{metric}_{p}" for p in ("greedy", "faa", "pid")]]
+            for metric in self.METRICS}}
+        for fmt in self.logger.output_formats:
+            if isinstance(fmt, TensorBoardOutputFormat):
+                fmt.writer.add_custom_scalars(layout)
 
     def evaluate(self) -> dict[str, float]:
         """Fly the set now, log and return ``{"<metric>_<policy>": mean}``."""

@@ -120,6 +120,7 @@ def test_smoke_saves_every_model_and_logs_evaluation_beside_the_pid(smoke):
     for metric in ("itae_deg_s2", "control_effort_rad"):
         assert {f"eval/nominal/{metric}_{p}" for p in ("faa", "greedy", "pid")} <= tags
     assert {"tables/policy", "tables/value"} <= set(acc.Tags()["images"])
+    assert "custom_scalars__config__" in acc.Tags()["tensors"]  # the vs-PID charts
     # 2 evaluations during training, the last at the end: it is the saved table's FAA
     faa = acc.Scalars("eval/nominal/itae_deg_s2_faa")
     assert len(faa) == 2 and faa[-1].step == data["training"]["tracking"]["env_steps"]
