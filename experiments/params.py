@@ -91,14 +91,6 @@ class TrialSpec:
         return {"task_kwargs": dict(self.task_kwargs),
                 "tabularq_kwargs": encode_tabularq_kwargs(self.tabularq_kwargs)}
 
-    @classmethod
-    def from_formulation(cls, formulation: Formulation) -> TrialSpec:
-        """The spec of a formulation (its preset resolved)."""
-        from experiments.formulations import resolve_tabularq_kwargs
-
-        return cls(dict(formulation.task_kwargs),
-                   resolve_tabularq_kwargs(formulation.tabularq_kwargs))
-
 
 def encode_schedule(value: Any) -> float | dict[str, Any]:
     """A number, or ``{"schedule": "linear", start, end, end_fraction}`` for SB3's
