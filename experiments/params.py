@@ -175,6 +175,7 @@ def save_params(
     path: str | os.PathLike[str],
     task_kwargs: Mapping[str, Any],
     tabularq_kwargs: Mapping[str, Any],
+    *,
     training: Mapping[str, Any] | None = None,
     score: float | None = None,
     study: Mapping[str, Any] | None = None,
