@@ -33,7 +33,9 @@ registered without ``max_episode_steps`` (a TimeLimit wrapper would ignore
 ### Info
 Floats of the true (noise-free) aircraft after the step: ``theta_rad``, ``q_radps``,
 ``u_mps``, ``w_mps``, ``alpha_rad``, ``altitude_m``, ``theta_des_rad``,
-``error_rad`` (= theta - theta_des), ``delta_e_rad`` (applied elevator), ``time_s``; after
+``error_rad`` (= theta - theta_des), ``delta_e_rad`` (applied elevator: the surface
+position), ``delta_e_command_rad`` (the commanded elevator; equal to the applied one unless
+the elevator servo, ``servo_time_constant_s`` / ``servo_rate_limit_dps``, is on), ``time_s``; after
 a step also ``gust_w_mps``, ``action_clipped``, ``diverged`` and ``reward_terms``
 (``rate_penalty``, ``bonus``, ``quadratic``, ``alive``: they sum to the reward).
 """
@@ -115,6 +117,7 @@ class ChakaPitchEnv(gym.Env):
                 "alpha_rad": math.atan2(w, u), "altitude_m": -z,
                 "theta_des_rad": theta_des, "error_rad": theta - theta_des,
                 "delta_e_rad": task.delta_e_rad.item(),
+                "delta_e_command_rad": task.delta_e_command_rad.item(),
                 "time_s": task.step_count.item() * task.dt_s}
 
     def _record(self) -> None:

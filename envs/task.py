@@ -11,14 +11,21 @@ One step, for every aircraft at once
    action space and turned into an absolute elevator angle by the action mode:
    ``"absolute"`` (the paper: the action *is* delta_e), ``"trim_offset"``
    (delta_e = trim delta_e + action) or ``"incremental"`` (delta_e = previous delta_e +
-   action). delta_e is then limited to +-0.25 rad. ``action_clipped`` is True when the
-   applied delta_e differs from the commanded one (action outside its space, or the
-   command beyond the elevator's travel).
-2. The Dryden vertical gust (if on) advances one step with the current airspeed; RK4
-   integrates the rigid body over dt with elevator, thrust (fixed at trim) and gust held.
+   action; with the servo, the previous *command*). The trim is that of the flown condition,
+   or of the design point with ``trim_reference="design"``. The command is then limited to
+   +-0.25 rad. ``action_clipped`` is True when the limited command differs from the one
+   the action asked for (action outside its space, or the command beyond the elevator's
+   travel); the servo's lag does not count as clipping.
+2. The elevator servo (if on, :mod:`envs.servo`) moves the surface toward the command,
+   solved exactly over dt; without it the surface is at the command at once. The Dryden
+   vertical gust (if on) advances one step with the current airspeed; RK4 integrates the
+   rigid body over dt with the elevator (the surface's mean position over the step),
+   thrust (fixed at trim) and gust held.
 3. The reference theta_des(t) is evaluated; the tracking error is ``theta - theta_des``
    (the paper's "virtual desired pitch angle").
-4. The reward (:mod:`envs.reward`) uses the true (noise-free) error and pitch rate.
+4. The reward (:mod:`envs.reward`) uses the true (noise-free) error and pitch rate, and
+   the elevator *command* and its change (the servo's position lags it; without the servo
+   they are the same).
 5. The observation is the *measured* tracking error and pitch rate: each sensor reads
    ``true * (1 + sensor_noise * n)``, n ~ N(0, 1) (multiplicative noise, SPEC.md), and the
    error is formed from the measured theta. The observed error integral integrates the
@@ -34,6 +41,9 @@ One step, for every aircraft at once
 Initial state: trimmed level flight at the configured airspeed and altitude, with the
 pitch angle replaced by theta0 ~ U(theta0_range_deg) (the paper's "random theta0 in
 [0, 2] deg"; body velocities and hence alpha stay at trim). Thrust stays at its trim value.
+The elevator (surface and last command) starts at the reference trim: the flown
+condition's, or with ``trim_reference="design"`` the design point's, so that off design
+the controller takes over a mistrimmed aircraft and must find the trim itself.
 
 Randomness: each aircraft has its own generator (:mod:`envs.random_streams`); at reset it
 draws, in this order, theta0, the reference's episode parameters, the gust's stationary
@@ -54,7 +64,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from envs.aircraft import ELEVATOR_LIMIT_RAD
+from envs.aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
 from envs.dynamics import THETA, Q, U, W, Z, make_flight_model, rk4_step, rk4_step_scalar
 from envs.random_streams import NoiseBlocks, make_generators
 from envs.references import Reference, make_reference
@@ -65,6 +75,7 @@ from envs.reward import (
     get_reward_config,
     reward_single,
 )
+from envs.servo import servo_step, servo_step_scalar
 from envs.task_config import (
     ACTION_MODES,
     DEFAULT_SENSOR_NOISE,
@@ -72,6 +83,7 @@ from envs.task_config import (
     ERROR_LIMIT_RAD,
     OBSERVATIONS,
     Q_LIMIT_RADPS,
+    TRIM_REFERENCES,
     TaskConfig,
     make_task_config,
 )
@@ -84,6 +96,7 @@ __all__ = [
     "DEFAULT_TURBULENCE_SIGMA_MPS",
     "OBSERVATIONS",
     "PitchTrackingTask",
+    "TRIM_REFERENCES",
     "TaskConfig",
     "inside_envelope",
     "make_task_config",
@@ -148,7 +161,12 @@ class PitchTrackingTask:
                                     strict=True))
         self._action_limit = cfg.resolved_action_limit_rad
         self._thrust_n = float(self.trim_point.thrust_n)
-        self._trim_delta_e_rad = float(self.trim_point.delta_e_rad)
+        # the trim a controller is given (trim-offset actions, elevator at reset)
+        self._trim_delta_e_rad = self._reference_trim_delta_e_rad()
+        self._servo_on = cfg.servo_enabled
+        self._servo_tau_s = float(cfg.servo_time_constant_s or 0.0)
+        rate = cfg.servo_rate_limit_dps
+        self._servo_rate_radps = math.inf if rate is None else math.radians(rate)
         if scalar_path and n != 1:
             raise ValueError("scalar_path needs num_envs == 1")
         self.scalar_path = (n == 1) if scalar_path is None else bool(scalar_path)
@@ -160,7 +178,8 @@ class PitchTrackingTask:
         self.noise = NoiseBlocks(self.generators, noise_channels)
         # Batch state; filled by reset().
         self.state = np.tile(self.trim_point.state, (n, 1))
-        self.delta_e_rad = np.full(n, self._trim_delta_e_rad)
+        self.delta_e_rad = np.full(n, self._trim_delta_e_rad)  # surface position
+        self.delta_e_command_rad = self.delta_e_rad.copy()  # last (limited) command
         self.error_integral_rads = np.zeros(n)
         self.step_count = np.zeros(n, dtype=np.int64)
         self.theta_des_rad = np.zeros(n)
@@ -172,6 +191,18 @@ class PitchTrackingTask:
         if seed is None:
             return [None] * self.num_envs
         return [int(seed) + i for i in range(self.num_envs)]
+
+    def _reference_trim_delta_e_rad(self) -> float:
+        """Trim elevator of the flown condition, or of the design point (``trim_reference``)."""
+        cfg = self.config
+        if cfg.trim_reference == "design":
+            return float(trim(cfg.phase, REFERENCE_AIRSPEED_MPS, None).delta_e_rad)
+        return float(self.trim_point.delta_e_rad)
+
+    @property
+    def trim_delta_e_rad(self) -> float:
+        """The trim elevator the controller is given (rad): see ``trim_reference``."""
+        return self._trim_delta_e_rad
 
     def _observed_fields(self) -> tuple[str, ...]:
         """The observation's columns, in order (the one place that decides them)."""
@@ -231,6 +262,7 @@ class PitchTrackingTask:
         self.gust.reset_from_noise(ids, gust_init)
         self.noise.restart(ids)
         self.delta_e_rad[ids] = self._trim_delta_e_rad
+        self.delta_e_command_rad[ids] = self._trim_delta_e_rad
         self.error_integral_rads[ids] = 0.0
         self.step_count[ids] = 0
         self.theta_des_rad[ids] = self.reference.value(
@@ -256,7 +288,8 @@ class PitchTrackingTask:
         :param action: ``(N, 1)`` or ``(N,)`` actions in the action space.
         :return: ``obs (N, d), reward (N,), terminated (N,), truncated (N,), info`` where
             info holds ``(N,)`` arrays (``(N, 6)`` for ``state``): ``state``,
-            ``theta_des_rad``, ``error_rad``, ``delta_e_rad``, ``gust_w_mps``,
+            ``theta_des_rad``, ``error_rad``, ``delta_e_rad`` (surface position at the end
+            of the step), ``delta_e_command_rad`` (the limited command), ``gust_w_mps``,
             ``action_clipped``, ``diverged`` and the reward terms.
         """
         if self.scalar_path:
@@ -266,13 +299,19 @@ class PitchTrackingTask:
         action = self._check_action(action)
         limit = self._action_limit
         clipped = (action < -limit) | (action > limit)
-        prev = self.delta_e_rad
+        prev = self.delta_e_command_rad
         command = self._elevator_command(np.clip(action, -limit, limit), prev)
         delta_e = np.clip(command, -ELEVATOR_LIMIT_RAD, ELEVATOR_LIMIT_RAD)
         clipped |= delta_e != command
+        if self._servo_on:
+            surface, surface_mean = servo_step(self.delta_e_rad, delta_e, self.dt_s,
+                                               self._servo_tau_s, self._servo_rate_radps)
+        else:
+            surface = surface_mean = delta_e
         white = self.noise.draw()
         gust = self._advance_gust(white)
-        new_state = rk4_step(self.state, delta_e, self._thrust_n, gust, self.model, self.dt_s)
+        new_state = rk4_step(self.state, surface_mean, self._thrust_n, gust, self.model,
+                             self.dt_s)
         diverged = ~inside_envelope(new_state[:, U], new_state[:, W], new_state[:, Q],
                                     new_state[:, THETA], new_state[:, Z])
         if diverged.any():
@@ -291,11 +330,12 @@ class PitchTrackingTask:
                                            -limit, limit)
         reward, terms = compute_reward(self.reward_config, error, q, delta_e, prev,
                                        self.error_integral_rads, self.trim_point.delta_e_rad)
-        self.delta_e_rad = delta_e
+        self.delta_e_rad = surface
+        self.delta_e_command_rad = delta_e
         truncated = (self.step_count >= self.config.episode_steps) & ~diverged
         info = {"state": new_state, "theta_des_rad": self.theta_des_rad,
-                "error_rad": error, "delta_e_rad": delta_e, "gust_w_mps": gust,
-                "action_clipped": clipped, "diverged": diverged, **terms}
+                "error_rad": error, "delta_e_rad": surface, "delta_e_command_rad": delta_e,
+                "gust_w_mps": gust, "action_clipped": clipped, "diverged": diverged, **terms}
         return self._observe(m_err, m_q), reward, diverged, truncated, info
 
     def step_single(self, action: Any) -> tuple[list[float], float, bool, bool, dict[str, Any]]:
@@ -310,17 +350,23 @@ class PitchTrackingTask:
         a = self._check_action_single(action)
         limit = self._action_limit
         clipped = a < -limit or a > limit
-        prev = self.delta_e_rad.item()
+        prev = self.delta_e_command_rad.item()
         command = self._elevator_command(min(max(a, -limit), limit), prev)
         delta_e = min(max(command, -ELEVATOR_LIMIT_RAD), ELEVATOR_LIMIT_RAD)
         clipped = clipped or delta_e != command
+        if self._servo_on:
+            surface, surface_mean = servo_step_scalar(self.delta_e_rad.item(), delta_e,
+                                                      self.dt_s, self._servo_tau_s,
+                                                      self._servo_rate_radps)
+        else:
+            surface = surface_mean = delta_e
         white = self.noise.draw_env(0) if self.noise.n_channels else None
         old = self.state[0].tolist()
         gust = 0.0
         if self.gust.enabled:
             airspeed = math.sqrt(old[U] * old[U] + old[W] * old[W])
             gust = self.gust.step_from_noise(airspeed, white[0], white[1]).item()
-        new = rk4_step_scalar(old, delta_e, self._thrust_n, gust, self.model, self.dt_s)
+        new = rk4_step_scalar(old, surface_mean, self._thrust_n, gust, self.model, self.dt_s)
         diverged = not inside_envelope(new[U], new[W], new[Q], new[THETA], new[Z])
         if diverged:
             new = tuple(old)
@@ -341,10 +387,12 @@ class PitchTrackingTask:
         cfg = self.reward_config
         reward, rate_term, bonus, quadratic = reward_single(
             cfg, theta - theta_des, q, delta_e, prev, integral, self.trim_point.delta_e_rad)
-        self.delta_e_rad[0] = delta_e
+        self.delta_e_rad[0] = surface
+        self.delta_e_command_rad[0] = delta_e
         truncated = k >= self.config.episode_steps and not diverged
         info = {"state": new, "theta_des_rad": theta_des, "error_rad": theta - theta_des,
-                "delta_e_rad": delta_e, "gust_w_mps": gust, "action_clipped": clipped,
+                "delta_e_rad": surface, "delta_e_command_rad": delta_e,
+                "gust_w_mps": gust, "action_clipped": clipped,
                 "diverged": diverged, "rate_penalty": float(rate_term), "bonus": float(bonus),
                 "quadratic": float(quadratic), "alive": cfg.alive_bonus}
         return (self._observe_single(m_err, m_q, integral, delta_e), float(reward), diverged,
@@ -390,7 +438,7 @@ class PitchTrackingTask:
 
     def _observe(self, m_err: np.ndarray, m_q: np.ndarray) -> np.ndarray:
         values = {"error": m_err, "q": m_q, "error_integral": self.error_integral_rads,
-                  "previous_action": self.delta_e_rad}
+                  "previous_action": self.delta_e_command_rad}
         cols = [values[f] for f in self._obs_fields]
         return np.clip(np.stack(cols, axis=1), self._obs_low, self._obs_high)
 

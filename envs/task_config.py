@@ -15,6 +15,10 @@ from envs.aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
 
 OBSERVATIONS = ("mdp", "pomdp")
 ACTION_MODES = ("absolute", "trim_offset", "incremental")
+#: Where the trim elevator of ``action_mode="trim_offset"`` (and the elevator at reset) comes
+#: from: the flown condition, or the design point (cruise or take-off at 160 m/s and the
+#: default altitude), which is all a controller flying off design may know.
+TRIM_REFERENCES = ("flown", "design")
 DEFAULT_TURBULENCE_SIGMA_MPS = 10.0
 DEFAULT_SENSOR_NOISE = 0.1
 # Observation-space limits (sensor ranges); the envelope terminates well inside them.
@@ -30,7 +34,8 @@ class TaskConfig:
     :param observation: ``"mdp"`` ([error, q]) or ``"pomdp"`` ([error]).
     :param observe_error_integral: append the integral of the measured error (rad s),
         limited to +-``error_integral_limit_rads``.
-    :param observe_previous_action: append the elevator applied at the previous step (rad).
+    :param observe_previous_action: append the elevator commanded at the previous step (rad;
+        the applied one unless the servo is on).
     :param action_mode: ``"absolute"``, ``"trim_offset"`` or ``"incremental"``.
     :param action_limit_rad: half-width of the action space; ``None`` is 0.25 rad for
         absolute and trim-offset actions and 0.01 rad (1 rad/s) for incremental ones.
@@ -45,6 +50,15 @@ class TaskConfig:
     :param airspeed_mps: trim airspeed.
     :param altitude_m: trim altitude (``None``: where trim alpha is 0.39 deg).
     :param error_integral_limit_rads: anti-windup limit of the observed error integral.
+    :param servo_time_constant_s: time constant of the elevator actuator (s); ``None`` or 0:
+        no lag (see :mod:`envs.servo`; 0.05 s for a regional jet).
+    :param servo_rate_limit_dps: surface rate limit of the actuator (deg/s); ``None``: no
+        limit (40 deg/s for a regional jet). With both ``None`` the elevator moves instantly,
+        as in the paper.
+    :param trim_reference: ``"flown"`` (the trim of this condition) or ``"design"`` (the trim
+        of the phase's design point, 160 m/s at the default altitude): the elevator that
+        ``action_mode="trim_offset"`` offsets, and the elevator at reset. ``"design"`` is how
+        a controller flies off design: it is never told the true trim.
     """
 
     phase: str = "cruise"
@@ -64,6 +78,9 @@ class TaskConfig:
     airspeed_mps: float = REFERENCE_AIRSPEED_MPS
     altitude_m: float | None = None
     error_integral_limit_rads: float = 0.05
+    servo_time_constant_s: float | None = None
+    servo_rate_limit_dps: float | None = None
+    trim_reference: str = "flown"
 
     def __post_init__(self) -> None:
         if not isinstance(self.phase, str):
@@ -88,10 +105,30 @@ class TaskConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
         if self.action_limit_rad is not None and not (0.0 < self.action_limit_rad <= 1.0):
             raise ValueError(f"action_limit_rad must be in (0, 1] rad, got {self.action_limit_rad}")
+        self._check_servo()
+        if self.trim_reference not in TRIM_REFERENCES:
+            raise ValueError(f"unknown trim_reference {self.trim_reference!r}; valid: "
+                             f"{TRIM_REFERENCES}")
         low, high = self.theta0_range_deg
         if not (math.isfinite(low) and math.isfinite(high) and low <= high):
             raise ValueError(f"theta0_range_deg must be finite with low <= high, got "
                              f"{self.theta0_range_deg}")
+
+    def _check_servo(self) -> None:
+        for name, low_ok in (("servo_time_constant_s", 0.0), ("servo_rate_limit_dps", None)):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
+                raise ValueError(f"{name} must be a number or None, got {value!r}")
+            if not math.isfinite(value) or value < 0.0 or (low_ok is None and value == 0.0):
+                need = ">= 0 (0: no lag)" if low_ok is not None else "> 0 (None: no limit)"
+                raise ValueError(f"{name} must be finite and {need}, got {value}")
+
+    @property
+    def servo_enabled(self) -> bool:
+        """True when the elevator goes through the actuator model (a lag or a rate limit)."""
+        return bool(self.servo_time_constant_s) or self.servo_rate_limit_dps is not None
 
     @property
     def episode_steps(self) -> int:
