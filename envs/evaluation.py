@@ -11,6 +11,13 @@ by default).
 Each set fixes task conditions, initial pitch angles and a seed; ``task_overrides`` add
 what the controller needs (``observation``, ``action_mode``, ``observe_*``) on top.
 Metric definitions are in :mod:`envs.metrics`.
+
+Servo sets (``servo*``) fly the nominal, disturbed and variable-reference conditions through
+the regional-jet elevator actuator of :mod:`envs.servo` (tau 0.05 s, 40 deg/s). Off-design
+sets (``offdesign_*``: altitude 3 km and 6 km at 160 m/s, airspeed 145 and 175 m/s at the
+design altitude, 10 s so that integral action can settle) use ``trim_reference="design"``:
+every controller is given only the design point's trim elevator
+(:func:`given_trim_delta_e_rad`), never the trim of the condition it flies.
 """
 
 from __future__ import annotations
@@ -21,14 +28,21 @@ from typing import Any
 
 import numpy as np
 
+from envs.aircraft import REFERENCE_AIRSPEED_MPS
 from envs.metrics import step_metrics
+from envs.servo import REGIONAL_JET_RATE_LIMIT_DPS, REGIONAL_JET_TIME_CONSTANT_S
+from envs.trim import default_altitude_m
 
 __all__ = [
     "CONTROLLER_KEYS",
     "controller_interface",
     "EVALUATION_SETS",
+    "SERVO",
+    "given_trim_delta_e_rad",
     "EvaluationSet",
     "NoControl",
+    "OFF_DESIGN_SETS",
+    "SERVO_SETS",
     "Trajectories",
     "batch_metrics",
     "evaluate",
@@ -76,6 +90,13 @@ class EvaluationSet:
     description: str = ""
 
 
+#: Task keywords of the regional-jet elevator actuator flown by the servo sets.
+SERVO: dict[str, float] = {"servo_time_constant_s": REGIONAL_JET_TIME_CONSTANT_S,
+                           "servo_rate_limit_dps": REGIONAL_JET_RATE_LIMIT_DPS}
+_DESIGN_ALTITUDE_M = default_altitude_m("cruise", REFERENCE_AIRSPEED_MPS)
+_OFF_DESIGN = {"trim_reference": "design", "episode_seconds": 10.0}
+
+
 def _set(
     name: str, seed: int, description: str, theta0=_NOMINAL_THETA0_DEG, **kwargs
 ) -> EvaluationSet:
@@ -117,8 +138,45 @@ EVALUATION_SETS: dict[str, EvaluationSet] = {
             turbulence=True,
             sensor_noise=True,
         ),
+        _set("servo", 800_000, "nominal through the elevator servo (tau 0.05 s, 40 deg/s)",
+             **SERVO),
+        _set(
+            "servo_turbulence_noise",
+            810_000,
+            "servo + turbulence + sensor noise",
+            turbulence=True,
+            sensor_noise=True,
+            **SERVO,
+        ),
+        _set(
+            "servo_tracking_disturbed",
+            820_000,
+            "servo + tracking + turbulence + sensor noise",
+            theta0=_TRACKING_THETA0_DEG,
+            reference="tracking",
+            episode_seconds=20.0,
+            turbulence=True,
+            sensor_noise=True,
+            **SERVO,
+        ),
+        _set("offdesign_altitude_3km", 900_000,
+             "cruise at 3 km, 160 m/s, design-point trim only, 10 s",
+             altitude_m=3000.0, **_OFF_DESIGN),
+        _set("offdesign_altitude_6km", 910_000,
+             "cruise at 6 km, 160 m/s, design-point trim only, 10 s",
+             altitude_m=6000.0, **_OFF_DESIGN),
+        _set("offdesign_airspeed_145", 920_000,
+             "cruise at 145 m/s, design altitude, design-point trim only, 10 s",
+             airspeed_mps=145.0, altitude_m=_DESIGN_ALTITUDE_M, **_OFF_DESIGN),
+        _set("offdesign_airspeed_175", 930_000,
+             "cruise at 175 m/s, design altitude, design-point trim only, 10 s",
+             airspeed_mps=175.0, altitude_m=_DESIGN_ALTITUDE_M, **_OFF_DESIGN),
     )
 }
+#: The off-design sets, where every controller gets only the design-point trim.
+OFF_DESIGN_SETS = tuple(n for n in EVALUATION_SETS if n.startswith("offdesign_"))
+#: The sets flown through the elevator servo.
+SERVO_SETS = tuple(n for n in EVALUATION_SETS if n.startswith("servo"))
 
 
 def get_evaluation_set(spec: str | EvaluationSet) -> EvaluationSet:
@@ -130,13 +188,32 @@ def get_evaluation_set(spec: str | EvaluationSet) -> EvaluationSet:
     return EVALUATION_SETS[spec]
 
 
+def given_trim_delta_e_rad(set_spec: str | EvaluationSet) -> float:
+    """The trim elevator a controller flying a set may use (rad).
+
+    The trim of the set's flight condition, or with ``trim_reference="design"`` (the
+    off-design sets) the trim of the phase's design point, as the task's trim-offset actions
+    use it. Give it to absolute-action controllers (the PID, no control) so that every
+    controller knows the same trim.
+    """
+    from envs.task import make_task_config
+    from envs.trim import trim
+
+    cfg = make_task_config(**get_evaluation_set(set_spec).task_kwargs)
+    if cfg.trim_reference == "design":
+        return float(trim(cfg.phase, REFERENCE_AIRSPEED_MPS, None).delta_e_rad)
+    return float(trim(cfg.phase, cfg.airspeed_mps, cfg.altitude_m).delta_e_rad)
+
+
 @dataclass
 class Trajectories:
     """Recorded rollout of N envs over T steps; every array is ``(N, T + 1)``.
 
     Sample 0 is the reset instant (the task's state, reference and starting (trim) elevator,
     reward 0); sample k >= 1 is the true state after step k, with the elevator actually
-    applied (after clipping) and the reward of that step. Samples after an env
+    applied (the surface position, after clipping and the servo if any), the limited
+    command (``delta_e_command_rad``; the same without the servo) and the reward of that
+    step. Samples after an env
     terminated are NaN and ``valid`` False. ``alpha_rad`` is the inertial angle of attack
     ``atan2(w, u)`` (without the gust).
     """
@@ -147,6 +224,7 @@ class Trajectories:
     q_radps: np.ndarray
     alpha_rad: np.ndarray
     delta_e_rad: np.ndarray
+    delta_e_command_rad: np.ndarray
     reward: np.ndarray
     error_rad: np.ndarray
     action_clipped: np.ndarray
@@ -214,6 +292,7 @@ class _Recorder:
         "q_radps",
         "alpha_rad",
         "delta_e_rad",
+        "delta_e_command_rad",
         "reward",
         "error_rad",
         "action_clipped",
@@ -227,12 +306,12 @@ class _Recorder:
         self.terminated = np.zeros(n, dtype=bool)
         self.diverged = np.zeros(n, dtype=bool)
         self.theta0_deg = theta0_deg
-        self._write(
-            0, 0.0, np.zeros(n), task.state, task.theta_des_rad, task.delta_e_rad, np.zeros(n)
-        )
+        self._write(0, 0.0, np.zeros(n), task.state, task.theta_des_rad, task.delta_e_rad,
+                    task.delta_e_command_rad, np.zeros(n))
         self.valid[:, 0] = True
 
-    def _write(self, k: int, time_s, reward, state, theta_des, delta_e, clipped) -> None:
+    def _write(self, k: int, time_s, reward, state, theta_des, delta_e, command,
+               clipped) -> None:
         live = self.alive
         st = np.asarray(state, dtype=np.float64)
         theta_des = np.asarray(theta_des, dtype=np.float64)
@@ -243,6 +322,7 @@ class _Recorder:
             "q_radps": st[:, 2],
             "alpha_rad": np.arctan2(st[:, 1], st[:, 0]),
             "delta_e_rad": np.asarray(delta_e, dtype=np.float64).reshape(-1),
+            "delta_e_command_rad": np.asarray(command, dtype=np.float64).reshape(-1),
             "reward": np.asarray(reward, dtype=np.float64),
             "error_rad": st[:, 3] - theta_des,
             "action_clipped": np.asarray(clipped, dtype=np.float64),
@@ -259,6 +339,7 @@ class _Recorder:
             info["state"],
             info["theta_des_rad"],
             info["delta_e_rad"],
+            info.get("delta_e_command_rad", info["delta_e_rad"]),
             info["action_clipped"],
         )
         self.valid[live, k] = True
@@ -297,6 +378,9 @@ def trajectory_metrics(trajs: Trajectories, i: int) -> dict[str, Any]:
     )
     if trajs.terminated[i]:
         out["settling_time_s"] = None
+    # the command's travel: what the controller asks of the actuator (the surface's travel,
+    # control_effort_rad, is smaller behind the servo's lag and rate limit)
+    out["command_effort_rad"] = float(np.sum(np.abs(np.diff(trajs.delta_e_command_rad[i, v]))))
     out["episode_reward"] = float(np.sum(trajs.reward[i, v]))
     out["clipped_fraction"] = float(np.mean(trajs.action_clipped[i, v][1:]))
     out["terminated"] = bool(trajs.terminated[i])

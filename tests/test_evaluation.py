@@ -37,6 +37,13 @@ def test_sets_are_fixed_and_named():
         "takeoff",
         "tracking",
         "tracking_disturbed",
+        "servo",
+        "servo_turbulence_noise",
+        "servo_tracking_disturbed",
+        "offdesign_altitude_3km",
+        "offdesign_altitude_6km",
+        "offdesign_airspeed_145",
+        "offdesign_airspeed_175",
     }
     assert expected <= set(EVALUATION_SETS)
     nominal = EVALUATION_SETS["nominal"]
@@ -132,3 +139,54 @@ def test_plot_rollouts_writes_png(tmp_path, pid_nominal):
     path = plot_rollouts({"pid": pid_nominal}, str(tmp_path / "p.png"), title="t")
     assert (tmp_path / "p.png").stat().st_size > 1000
     assert path.endswith("p.png")
+
+
+def test_servo_sets_fly_through_the_actuator():
+    """The PID on the servo set: the surface lags its command, never moves faster than
+    40 deg/s, and travels less than the command does; the conditions are otherwise nominal."""
+    from envs.evaluation import SERVO, SERVO_SETS
+
+    assert set(SERVO_SETS) == {"servo", "servo_turbulence_noise", "servo_tracking_disturbed"}
+    for name in SERVO_SETS:
+        assert {k: EVALUATION_SETS[name].task_kwargs[k] for k in SERVO} == SERVO
+    tr = rollout(PIDController.tuned(), "servo")
+    rate_degps = np.rad2deg(np.abs(np.diff(tr.delta_e_rad, axis=1))) / 0.01
+    assert rate_degps.max() <= 40.0 * (1 + 1e-9)
+    assert rate_degps.max() > 39.0  # the first kick of a 1 deg error hits the limit
+    lag = np.abs(tr.delta_e_command_rad - tr.delta_e_rad)[:, 1:]
+    assert lag.max() > 1e-3
+    m = trajectory_metrics(tr, 0)
+    assert m["control_effort_rad"] < m["command_effort_rad"]
+    nominal = rollout(PIDController.tuned(), "nominal")
+    np.testing.assert_array_equal(nominal.delta_e_rad, nominal.delta_e_command_rad)
+
+
+def test_off_design_sets_give_every_controller_the_design_trim_only():
+    from envs.evaluation import OFF_DESIGN_SETS, given_trim_delta_e_rad
+    from envs.pid import cruise_trim_delta_e_rad
+    from envs.trim import trim
+
+    assert len(OFF_DESIGN_SETS) == 4
+    design = cruise_trim_delta_e_rad()
+    for name in OFF_DESIGN_SETS:
+        kw = EVALUATION_SETS[name].task_kwargs
+        flown = trim("cruise", kw.get("airspeed_mps", 160.0), kw["altitude_m"]).delta_e_rad
+        assert abs(flown - design) > np.deg2rad(0.3), name  # really off design
+        assert given_trim_delta_e_rad(name) == design
+    assert given_trim_delta_e_rad("nominal") == design
+    # An absolute-action controller given the design trim and a trim-offset one flying a
+    # zero offset hold exactly the same elevator: nobody reads the flown trim.
+    name = "offdesign_airspeed_175"
+    held = rollout(NoControl(given_trim_delta_e_rad(name)), name)
+    offset = rollout(NoControl(action_mode="trim_offset"), name,
+                     task_overrides={"action_mode": "trim_offset"})
+    np.testing.assert_array_equal(held.delta_e_rad, offset.delta_e_rad)
+    np.testing.assert_allclose(held.delta_e_rad, design)
+    np.testing.assert_array_equal(held.theta_rad, offset.theta_rad)
+    # holding the design trim off design does not hold theta: the aircraft drifts
+    drift = np.abs(np.rad2deg(held.theta_rad[:, -1] - held.theta_rad[:, 0]))
+    assert drift.min() > 0.5
+    # the PID's proportional action leaves an offset there that integral action must remove
+    pid = evaluate(PIDController.tuned(trim_delta_e_rad=design), sets=(name,))[name]
+    assert pid["n_terminated"] == 0
+    assert pid["aggregate"]["steady_state_error_deg"]["min"] > 0.05
