@@ -43,11 +43,14 @@ pitch angle replaced by theta0 ~ U(theta0_range_deg) (the paper's "random theta0
 [0, 2] deg"; body velocities and hence alpha stay at trim). Thrust stays at its trim value.
 The elevator (surface and last command) starts at the reference trim: the flown
 condition's, or with ``trim_reference="design"`` the design point's, so that off design
-the controller takes over a mistrimmed aircraft and must find the trim itself.
+the controller takes over a mistrimmed aircraft and must find the trim itself. With
+``trim_error_deg`` > 0 that given trim is also off by an error drawn per episode, uniform in
++-``trim_error_deg`` (training for off-design flight without flying off design).
 
 Randomness: each aircraft has its own generator (:mod:`envs.random_streams`); at reset it
 draws, in this order, theta0, the reference's episode parameters, the gust's stationary
-initial state, then a block of white noise for the gust and the sensors.
+initial state, the trim error (only when ``trim_error_deg`` is set), then a block of white
+noise for the gust and the sensors.
 
 One aircraft: for N = 1 the step runs on Python floats (:meth:`PitchTrackingTask.step_single`,
 about 4x faster than numpy on length-1 arrays). It calls the same functions as the batched
@@ -178,6 +181,9 @@ class PitchTrackingTask:
         self.noise = NoiseBlocks(self.generators, noise_channels)
         # Batch state; filled by reset().
         self.state = np.tile(self.trim_point.state, (n, 1))
+        # the trim each aircraft's controller is given: the reference trim, plus a random
+        # error per episode when trim_error_deg is set
+        self.given_trim_rad = np.full(n, self._trim_delta_e_rad)
         self.delta_e_rad = np.full(n, self._trim_delta_e_rad)  # surface position
         self.delta_e_command_rad = self.delta_e_rad.copy()  # last (limited) command
         self.error_integral_rads = np.zeros(n)
@@ -259,10 +265,13 @@ class PitchTrackingTask:
             self.reference_params[i] = self.reference.sample(rng, 1)[0]
             if self.gust.enabled:
                 gust_init[k] = rng.standard_normal(2)
+            if self.config.trim_error_deg:  # drawn only when on: other streams unchanged
+                bound = math.radians(self.config.trim_error_deg)
+                self.given_trim_rad[i] = self._trim_delta_e_rad + rng.uniform(-bound, bound)
         self.gust.reset_from_noise(ids, gust_init)
         self.noise.restart(ids)
-        self.delta_e_rad[ids] = self._trim_delta_e_rad
-        self.delta_e_command_rad[ids] = self._trim_delta_e_rad
+        self.delta_e_rad[ids] = self.given_trim_rad[ids]
+        self.delta_e_command_rad[ids] = self.given_trim_rad[ids]
         self.error_integral_rads[ids] = 0.0
         self.step_count[ids] = 0
         self.theta_des_rad[ids] = self.reference.value(
@@ -300,7 +309,8 @@ class PitchTrackingTask:
         limit = self._action_limit
         clipped = (action < -limit) | (action > limit)
         prev = self.delta_e_command_rad
-        command = self._elevator_command(np.clip(action, -limit, limit), prev)
+        command = self._elevator_command(np.clip(action, -limit, limit), prev,
+                                         self.given_trim_rad)
         delta_e = np.clip(command, -ELEVATOR_LIMIT_RAD, ELEVATOR_LIMIT_RAD)
         clipped |= delta_e != command
         if self._servo_on:
@@ -351,7 +361,8 @@ class PitchTrackingTask:
         limit = self._action_limit
         clipped = a < -limit or a > limit
         prev = self.delta_e_command_rad.item()
-        command = self._elevator_command(min(max(a, -limit), limit), prev)
+        command = self._elevator_command(min(max(a, -limit), limit), prev,
+                                         self.given_trim_rad.item())
         delta_e = min(max(command, -ELEVATOR_LIMIT_RAD), ELEVATOR_LIMIT_RAD)
         clipped = clipped or delta_e != command
         if self._servo_on:
@@ -421,13 +432,13 @@ class PitchTrackingTask:
             raise ValueError(f"action must be finite, got {a} (NaN or inf)")
         return a
 
-    def _elevator_command(self, action, prev):
+    def _elevator_command(self, action, prev, given_trim):
         """Absolute elevator command of the action mode (arrays or floats)."""
         mode = self.config.action_mode
         if mode == "absolute":
             return action
         if mode == "trim_offset":
-            return self._trim_delta_e_rad + action
+            return given_trim + action
         return prev + action
 
     def _advance_gust(self, white: np.ndarray) -> np.ndarray:

@@ -59,6 +59,9 @@ class TaskConfig:
         of the phase's design point, 160 m/s at the default altitude): the elevator that
         ``action_mode="trim_offset"`` offsets, and the elevator at reset. ``"design"`` is how
         a controller flies off design: it is never told the true trim.
+    :param trim_error_deg: half-width (deg) of a uniform random error added, per episode, to
+        the trim a controller is given (trim-offset actions and the elevator at reset); 0:
+        none. Trains a controller to find the trim itself.
     """
 
     phase: str = "cruise"
@@ -81,12 +84,14 @@ class TaskConfig:
     servo_time_constant_s: float | None = None
     servo_rate_limit_dps: float | None = None
     trim_reference: str = "flown"
+    trim_error_deg: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.phase, str):
             raise ValueError(f"phase must be a name, got {self.phase!r}")
         for name in ("turbulence_sigma_mps", "turbulence_length_m", "sensor_noise",
-                     "episode_seconds", "dt_s", "airspeed_mps", "error_integral_limit_rads"):
+                     "episode_seconds", "dt_s", "airspeed_mps", "error_integral_limit_rads",
+                     "trim_error_deg"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise ValueError(f"{name} must be a number, got {value!r}")
@@ -94,7 +99,7 @@ class TaskConfig:
             raise ValueError(f"unknown observation {self.observation!r}; valid: {OBSERVATIONS}")
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"unknown action_mode {self.action_mode!r}; valid: {ACTION_MODES}")
-        for name in ("turbulence_sigma_mps", "sensor_noise"):
+        for name in ("turbulence_sigma_mps", "sensor_noise", "trim_error_deg"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")

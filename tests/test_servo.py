@@ -280,3 +280,23 @@ def test_design_trim_reference_hides_the_flown_trim():
             task.step_single(np.zeros(1))
     assert abs(oracle.state[0, 3] - math.radians(1.0)) < math.radians(0.01)
     assert abs(honest.state[0, 3] - math.radians(1.0)) > math.radians(0.3)
+
+
+def test_trim_error_draws_a_given_trim_per_episode_and_leaves_other_streams_alone():
+    base = make_task(4, seed=3, action_mode="trim_offset", sensor_noise=True)
+    off = make_task(4, seed=3, action_mode="trim_offset", sensor_noise=True,
+                    trim_error_deg=1.0)
+    trim_de = base.trim_delta_e_rad
+    base.reset()
+    off.reset()
+    np.testing.assert_array_equal(base.state, off.state)  # theta0 drawn as before
+    err = off.given_trim_rad - trim_de
+    assert np.all(np.abs(err) <= math.radians(1.0)) and np.unique(err).size == 4
+    np.testing.assert_allclose(off.delta_e_rad, off.given_trim_rad)  # takes over mistrimmed
+    _, _, _, _, info = off.step(np.zeros((4, 1)))
+    np.testing.assert_allclose(info["delta_e_rad"], off.given_trim_rad)  # zero offset
+    first = off.given_trim_rad.copy()
+    off.reset()
+    assert not np.allclose(off.given_trim_rad, first)  # a new error each episode
+    with pytest.raises(ValueError, match="trim_error_deg"):
+        make_task_config(trim_error_deg=-1.0)
