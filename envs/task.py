@@ -27,7 +27,7 @@ One step, for every aircraft at once
    the elevator *command* and its change (the servo's position lags it; without the servo
    they are the same).
 5. The observation is the *measured* tracking error and pitch rate: each sensor reads
-   ``true * (1 + sensor_noise * n)``, n ~ N(0, 1) (multiplicative noise, SPEC.md), and the
+   ``true * (1 + sensor_noise * n)``, n ~ N(0, 1) (multiplicative noise), and the
    error is formed from the measured theta. The observed error integral integrates the
    measured error. Observations are limited to the observation space (sensor saturation),
    so they are always finite and inside the space. The first observation of an episode

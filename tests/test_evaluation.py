@@ -163,8 +163,7 @@ def test_servo_sets_fly_through_the_actuator():
 
 def test_off_design_sets_give_every_controller_the_design_trim_only():
     from envs.evaluation import OFF_DESIGN_SETS, given_trim_delta_e_rad
-    from envs.pid import cruise_trim_delta_e_rad
-    from envs.trim import trim
+    from envs.trim import cruise_trim_delta_e_rad, trim
 
     assert len(OFF_DESIGN_SETS) == 4
     design = cruise_trim_delta_e_rad()

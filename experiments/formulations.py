@@ -1,0 +1,176 @@
+"""The one registry of training formulations: what ``make main``, the studies and tuning train.
+
+A formulation is what it takes to train a tabular controller: the env's task keywords
+(``envs.task.make_task_config`` fields, e.g. ``observation``, ``reward``, ``action_mode``),
+the ``TabularQ`` keywords and the number of training episodes. ``tabularq_kwargs`` may
+name a :mod:`experiments.presets` preset under the key ``"preset"``; the other entries
+override the preset's (:func:`resolve_tabularq_kwargs`). The FAA membership width is the
+``TabularQ`` keyword ``faa_sigma_scale`` (a fraction of the cell width; the paper's is 0.5),
+so it travels with the formulation and is saved with the model. Keeping the entries
+JSON-able (preset names, not schedule objects) lets every result file record exactly what
+was trained.
+
+:data:`DEFAULT_FORMULATION` is the one ``make main`` trains first (beside the paper's MDP
+and POMDP, :data:`MAIN_FORMULATIONS`). Add a formulation with :func:`register_formulation`
+(or a literal entry below); ``benchmarks/reproduction/reproduce_paper.py --formulation NAME``
+then trains it beside the paper's. A tuning result file becomes a formulation with
+:func:`experiments.params.formulation_from_params`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, NamedTuple
+
+from experiments.presets import (
+    TRACKING_ELEVATOR_OFFSETS_RAD,
+    TRACKING_Q_EDGES_RADPS,
+    TRACKING_THETA_EDGES_RAD,
+    get_preset,
+)
+
+__all__ = [
+    "DEFAULT_FORMULATION",
+    "FORMULATIONS",
+    "MAIN_FORMULATIONS",
+    "Formulation",
+    "get_formulation",
+    "register_formulation",
+    "resolve_tabularq_kwargs",
+]
+
+#: The formulation ``make main`` trains and flies first, ``benchmarks/fly.py`` and the
+#: docs' quick start use: change this one line to make another registered one the default.
+DEFAULT_FORMULATION = "tracking"
+
+#: Training conditions of the paper (section 4, Table 5): 5 s episodes, theta_des 1 deg,
+#: theta0 uniform in [0, 2] deg, cruise derivatives, the paper's reward.
+PAPER_TASK: dict[str, Any] = {
+    "phase": "cruise",
+    "reference": "constant",
+    "reward": "paper",
+    "theta0_range_deg": (0.0, 2.0),
+    "episode_seconds": 5.0,
+}
+
+
+class Formulation(NamedTuple):
+    """``(task_kwargs, tabularq_kwargs, episodes)`` plus a label and a one-line description.
+
+    :param task_kwargs: keyword arguments of the training env (``ChakaPitchVecEnv``).
+    :param tabularq_kwargs: keyword arguments of ``TabularQ``; ``"preset"`` names a preset.
+    :param episodes: training episodes of the full budget.
+    :param label: short name for tables and plots.
+    :param description: one line for reports.
+    """
+
+    task_kwargs: Mapping[str, Any]
+    tabularq_kwargs: Mapping[str, Any]
+    episodes: int
+    label: str = ""
+    description: str = ""
+
+
+FORMULATIONS: dict[str, Formulation] = {
+    "paper_mdp": Formulation(
+        {**PAPER_TASK, "observation": "mdp"},
+        {"preset": "paper_mdp"},
+        20_000,
+        "MDP",
+        "paper: observe [theta - theta_des, q], Table 5 bins, 21 levels, reward Eqs. 11-13",
+    ),
+    "paper_pomdp": Formulation(
+        {**PAPER_TASK, "observation": "pomdp"},
+        {"preset": "paper_pomdp"},
+        20_000,
+        "POMDP",
+        "paper: observe theta - theta_des only, Table 5 bins, 21 levels, reward Eqs. 11-13",
+    ),
+}
+
+
+def resolve_tabularq_kwargs(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``TabularQ`` keywords: the preset named by ``kwargs["preset"]`` updated by the rest.
+
+    :param kwargs: keywords, optionally with ``"preset"``.
+    """
+    kwargs = dict(kwargs)
+    name = kwargs.pop("preset", None)
+    return {**(get_preset(name) if name else {}), **kwargs}
+
+
+def get_formulation(name: str) -> Formulation:
+    """The registered formulation ``name``.
+
+    :param name: a key of :data:`FORMULATIONS`.
+    :raises ValueError: for an unknown name (the message lists the registered ones).
+    """
+    if name not in FORMULATIONS:
+        raise ValueError(f"unknown formulation {name!r}; registered: {sorted(FORMULATIONS)}")
+    return FORMULATIONS[name]
+
+
+def register_formulation(name: str, formulation: Formulation, overwrite: bool = False) -> None:
+    """Add a formulation to the registry.
+
+    :param name: registry key.
+    :param formulation: the formulation.
+    :param overwrite: replace an existing entry instead of raising.
+    :raises ValueError: if ``name`` exists and ``overwrite`` is False, or the episode count
+        is not a positive integer.
+    """
+    if name in FORMULATIONS and not overwrite:
+        raise ValueError(f"formulation {name!r} is already registered")
+    if int(formulation.episodes) != formulation.episodes or formulation.episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {formulation.episodes}")
+    FORMULATIONS[name] = formulation
+
+
+# ------------------------------------------------------------------ the formulation ladder
+# Each rung adds one change to the one before; benchmarks/formulation/formulation_study.py
+# trains and evaluates them all. The last rung is the improved formulation ("tracking").
+_TRIM = {**PAPER_TASK, "observation": "mdp", "action_mode": "trim_offset"}
+_FINE_LEVELS = [float(v) for v in TRACKING_ELEVATOR_OFFSETS_RAD]
+_FINE_EDGES = [[float(v) for v in TRACKING_THETA_EDGES_RAD],
+               [float(v) for v in TRACKING_Q_EDGES_RADPS]]
+_TRACKING_TQ = {"preset": "tracking_mdp"}
+FORMULATIONS.update({
+    "ladder_trim_centred": Formulation(
+        _TRIM, {"preset": "paper_mdp"}, 20_000, "+trim-centred levels",
+        "paper MDP, but the 21 levels are offsets from trim (a level sits at trim)",
+    ),
+    "ladder_fine_levels": Formulation(
+        _TRIM,
+        {"preset": "paper_mdp", "action_levels": _FINE_LEVELS},
+        20_000, "+fine levels",
+        "+ 19 offsets from trim, finest near trim (0, +-1, +-2 ... +-128 mrad, +-0.25 rad)",
+    ),
+    "ladder_fine_bins": Formulation(
+        _TRIM,
+        {"preset": "paper_mdp", "action_levels": _FINE_LEVELS, "obs_edges": _FINE_EDGES},
+        20_000, "+fine bins",
+        "+ geometric theta/q edges finest at zero (0.1 mrad, 0.2 mrad/s)",
+    ),
+    "ladder_tracking_reward": Formulation(
+        {**_TRIM, "reward": "tracking_tight"}, {**_TRACKING_TQ, "gamma": 0.994}, 20_000,
+        "+tracking reward",
+        "+ reward tracking_tight (quadratic error/rate cost, small bonuses) and its schedules "
+        "(gamma 0.994: a 1.7 s horizon at 100 Hz)",
+    ),
+    "ladder_10hz": Formulation(
+        {**_TRIM, "reward": "tracking_tight", "dt_s": 0.1}, _TRACKING_TQ, 320_000, "+10 Hz",
+        "+ decisions at 10 Hz in training (dt 0.1 s, gamma 0.94: the same 1.7 s horizon; "
+        "320,000 episodes = 16 M steps)",
+    ),
+    "tracking": Formulation(
+        {**_TRIM, "reward": "tracking_tight", "dt_s": 0.1, "theta0_range_deg": (-1.0, 3.0),
+         "turbulence_sigma_mps": 5.0},
+        _TRACKING_TQ, 320_000, "tracking",
+        "+ wider start (theta0 in [-1, 3] deg) and Dryden turbulence (sigma_w 5 m/s) in "
+        "training; flown at 100 Hz",
+    ),
+})
+
+#: What ``make main`` trains by default: the default formulation beside the paper's two.
+MAIN_FORMULATIONS: tuple[str, ...] = tuple(
+    dict.fromkeys((DEFAULT_FORMULATION, "paper_mdp", "paper_pomdp")))
