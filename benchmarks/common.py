@@ -241,6 +241,7 @@ class TrainingRun:
     load_before: dict[str, Any] = field(default_factory=dict)
     evaluation_history: list[dict[str, float]] = field(default_factory=list)
     evaluation_wall_time_s: float = 0.0
+    flight: dict[str, Any] = field(default_factory=dict)
 
     def record(self) -> dict[str, Any]:
         """JSON-able summary (no model, no per-episode arrays)."""
@@ -253,6 +254,7 @@ class TrainingRun:
             "formulation": self.name,
             "task_kwargs": self.task_kwargs,
             "tabularq_kwargs": self.tabularq_kwargs,
+            "flight": self.flight,
             **self.plan,
             "seed": self.seed,
             "wall_time_s": round(self.wall_time_s, 3),
@@ -350,6 +352,7 @@ def train_formulation(
         load_before=load,
         evaluation_history=[] if evaluation is None else evaluation.history,
         evaluation_wall_time_s=eval_wall,
+        flight=dict(formulation.flight),
     )
 
 
@@ -360,9 +363,10 @@ EXPERIMENT_ATTR = "experiment"
 def save_model(run: TrainingRun, path: str | Path) -> Path:
     """Save a trained model as an SB3 zip that records its formulation.
 
-    The record (formulation name, task and TabularQ keywords, episodes, seed) rides in the
-    zip as the model attribute :data:`EXPERIMENT_ATTR`, so :func:`load_model` knows how to
-    fly it (observation layout, action mode) without a side file.
+    The record (formulation name, task and TabularQ keywords, episodes, seed, flight-time
+    settings) rides in the zip as the model attribute :data:`EXPERIMENT_ATTR`, so
+    :func:`load_model` knows how to fly it (observation layout, action mode, output
+    low-pass) without a side file.
 
     :param run: the trained run.
     :param path: target ``.zip`` (parent folders are created; the write is atomic).
@@ -373,7 +377,7 @@ def save_model(run: TrainingRun, path: str | Path) -> Path:
     setattr(run.model, EXPERIMENT_ATTR, jsonable({
         "formulation": run.name, "task_kwargs": run.task_kwargs,
         "tabularq_kwargs": run.tabularq_kwargs, "episodes": run.plan["episodes"],
-        "seed": run.seed}))
+        "seed": run.seed, "flight": run.flight}))
     run.model.save(path)
     return path if path.suffix == ".zip" else path.with_name(path.name + ".zip")
 
@@ -452,10 +456,23 @@ def greedy_controller(label: str, run: TrainingRun) -> Controller:
     return Controller(label, run.model, controller_overrides(run.task_kwargs))
 
 
+def flight_policy(faa: Any, flight: Mapping[str, Any] | None) -> Any:
+    """An FAA policy as its formulation flies it: wrapped in
+    :class:`envs.flight_policy.HeldFilteredPolicy` with the formulation's ``flight`` keywords
+    (hold, output low-pass), or as it is when there are none."""
+    if not flight:
+        return faa
+    from envs.flight_policy import HeldFilteredPolicy
+
+    return HeldFilteredPolicy(faa, **flight)
+
+
 def faa_controller(label: str, run: TrainingRun) -> Controller:
     """The fuzzy-action-assignment policy on a trained model's table (Eqs. 15-16), with the
-    model's own membership width (the formulation's ``faa_sigma_scale``)."""
-    return Controller(label, run.model.faa_policy(), controller_overrides(run.task_kwargs))
+    model's own membership width (the formulation's ``faa_sigma_scale``), flown with the
+    formulation's flight-time settings (:func:`flight_policy`)."""
+    return Controller(label, flight_policy(run.model.faa_policy(), run.flight),
+                      controller_overrides(run.task_kwargs))
 
 
 def trim_delta_e_rad(phase: str) -> float:

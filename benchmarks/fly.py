@@ -49,7 +49,8 @@ def controllers(model: Any, record: dict[str, Any], greedy: bool, pid: bool
     """The model's FAA policy (and greedy policy), and the tuned PID."""
     name = record.get("formulation", "model")
     overrides = common.controller_overrides(record["task_kwargs"])
-    out = [common.Controller(f"{name} FAA", model.faa_policy(), overrides)]
+    faa = common.flight_policy(model.faa_policy(), record.get("flight"))
+    out = [common.Controller(f"{name} FAA", faa, overrides)]
     if greedy:
         out.append(common.Controller(f"{name} greedy", model, overrides))
     if pid:

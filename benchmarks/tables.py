@@ -31,6 +31,7 @@ from typing import Any
 
 from benchmarks import common
 from benchmarks.formulation.formulation_study import formulation_markdown
+from benchmarks.pid.pid_front import front_markdown
 from benchmarks.pid.tune_pid import pid_markdown
 from benchmarks.quality_vs_cost.quality_vs_cost import quality_markdown
 from benchmarks.reproduction import reproduction_report as report
@@ -67,6 +68,7 @@ TABLES.update({
     "pid": ("pid.json", pid_markdown),
     "env-throughput": ("env_throughput.json", _env_throughput),
     "formulation": ("formulation.json", formulation_markdown),
+    "pid-front": ("pid_front.json", front_markdown),
     "sac": ("sac.json", sac_table_markdown),
     "sac-tracking": ("sac_tracking.json", sac_table_markdown),
     "sac-tracking-gamma0995": ("sac_tracking_gamma0995.json", sac_table_markdown),

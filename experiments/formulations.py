@@ -41,7 +41,7 @@ __all__ = [
 
 #: The formulation ``make main`` trains and flies first, ``benchmarks/fly.py`` and the
 #: docs' quick start use: change this one line to make another registered one the default.
-DEFAULT_FORMULATION = "tracking"
+DEFAULT_FORMULATION = "flyable"
 
 #: Training conditions of the paper (section 4, Table 5): 5 s episodes, theta_des 1 deg,
 #: theta0 uniform in [0, 2] deg, cruise derivatives, the paper's reward.
@@ -62,6 +62,9 @@ class Formulation(NamedTuple):
     :param episodes: training episodes of the full budget.
     :param label: short name for tables and plots.
     :param description: one line for reports.
+    :param flight: how the FAA policy is flown, keywords of
+        :class:`envs.flight_policy.HeldFilteredPolicy` (``hold_steps``, ``lowpass_tau_s``);
+        empty: the FAA policy as it is.
     """
 
     task_kwargs: Mapping[str, Any]
@@ -69,6 +72,7 @@ class Formulation(NamedTuple):
     episodes: int
     label: str = ""
     description: str = ""
+    flight: Mapping[str, Any] = {}
 
 
 FORMULATIONS: dict[str, Formulation] = {
@@ -168,6 +172,17 @@ FORMULATIONS.update({
         _TRACKING_TQ, 320_000, "tracking",
         "+ wider start (theta0 in [-1, 3] deg) and Dryden turbulence (sigma_w 5 m/s) in "
         "training; flown at 100 Hz",
+    ),
+    # the flyable controller: trained through the regional-jet elevator servo and flown with
+    # a low-pass on the FAA output that takes the sensor noise out of the elevator
+    "flyable": Formulation(
+        {**_TRIM, "reward": "tracking_tight", "dt_s": 0.1, "theta0_range_deg": (-1.0, 3.0),
+         "turbulence_sigma_mps": 5.0, "servo_time_constant_s": 0.05,
+         "servo_rate_limit_dps": 40.0},
+        _TRACKING_TQ, 320_000, "flyable",
+        "+ the elevator servo (tau 0.05 s, 40 deg/s) in training; flown with a 0.05 s "
+        "low-pass on the FAA output",
+        flight={"lowpass_tau_s": 0.05},
     ),
 })
 

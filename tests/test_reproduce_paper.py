@@ -18,6 +18,7 @@ from benchmarks import tables as readme_tables
 from benchmarks.reproduction import faa_diagnostics, paper_claims
 from benchmarks.reproduction import reproduce_paper as rp
 from experiments.formulations import (
+    DEFAULT_FORMULATION,
     FORMULATIONS,
     Formulation,
     get_formulation,
@@ -25,6 +26,8 @@ from experiments.formulations import (
     resolve_tabularq_kwargs,
 )
 from experiments.params import formulation_from_params, save_params
+
+DEFAULT = DEFAULT_FORMULATION
 
 #: the shared evaluation: every metric each controller gets on each set.
 SPEC_METRICS = (
@@ -55,10 +58,10 @@ def test_smoke_json_schema(smoke):
     data = json.loads((out / "reproduction.json").read_text())
     assert data == returned
     # the default trains the improved formulation beside the paper's two
-    assert set(data["training"]) == {"tracking", "paper_mdp", "paper_pomdp"}
-    for name, steps in (("paper_mdp", 500), ("paper_pomdp", 500), ("tracking", 50)):
+    assert set(data["training"]) == {DEFAULT, "paper_mdp", "paper_pomdp"}
+    for name, steps in (("paper_mdp", 500), ("paper_pomdp", 500), (DEFAULT, 50)):
         t = data["training"][name]
-        # 40 episodes on 8 envs: 5 rounds of one episode each, exactly (tracking decides at
+        # 40 episodes on 8 envs: 5 rounds of one episode each, exactly (the default decides at
         # 10 Hz in training: 50 steps of 0.1 s per 5 s episode)
         assert (t["episodes"], t["n_envs"], t["rounds"]) == (40, 8, 5)
         assert t["env_steps"] == 40 * steps
@@ -76,7 +79,7 @@ def test_smoke_json_schema(smoke):
     # Trimmed flight never moves the elevator.
     assert data["metrics"]["no control"]["nominal"]["aggregate"]["control_effort_rad"]["max"] == 0
     tt = data["takeoff"]["takeoff_trained"]
-    assert set(tt["training"]) == {"tracking", "paper_mdp", "paper_pomdp"}
+    assert set(tt["training"]) == {DEFAULT, "paper_mdp", "paper_pomdp"}
     assert tt["training"]["paper_mdp"]["task_kwargs"]["phase"] == "takeoff"
     assert "takeoff" in tt["metrics"]["MDP+FAA (takeoff-trained)"]
     ids = {c["id"] for c in data["claims"]}
@@ -109,20 +112,21 @@ def test_smoke_saves_every_model_and_logs_evaluation_beside_the_pid(smoke):
     from envs.pid import PIDController
 
     out, data = smoke
-    for name in ("tracking", "paper_mdp", "paper_pomdp"):
+    for name in (DEFAULT, "paper_mdp", "paper_pomdp"):
         assert (out / f"{name}.zip").is_file() and (out / f"{name}_takeoff.zip").is_file()
         assert data["models"][name] == f"{name}.zip"
     # the loaded model knows its formulation, and flies as the one that was trained
-    model, record = common.load_model(out / "tracking.zip")
-    assert record["formulation"] == "tracking" and record["task_kwargs"]["dt_s"] == 0.1
-    acc = _tb_scalars(next((out / "tb").glob("tracking_*")))
+    model, record = common.load_model(out / f"{DEFAULT}.zip")
+    assert record["formulation"] == DEFAULT and record["task_kwargs"]["dt_s"] == 0.1
+    assert record["flight"] == dict(get_formulation(DEFAULT).flight)
+    acc = _tb_scalars(next((out / "tb").glob(f"{DEFAULT}_*")))
     tags = set(acc.Tags()["scalars"])
     for metric in ("itae_deg_s2", "control_effort_rad"):
         assert {f"eval/nominal/{metric}_{p}" for p in ("faa", "greedy", "pid")} <= tags
     assert {"tables/policy", "tables/value"} <= set(acc.Tags()["images"])
     # 2 evaluations during training, the last at the end: it is the saved table's FAA
     faa = acc.Scalars("eval/nominal/itae_deg_s2_faa")
-    assert len(faa) == 2 and faa[-1].step == data["training"]["tracking"]["env_steps"]
+    assert len(faa) == 2 and faa[-1].step == data["training"][DEFAULT]["env_steps"]
     flown = batch_metrics(rollout(model.faa_policy(), "nominal", {"action_mode": "trim_offset"}))
     assert faa[-1].value == pytest.approx(np.mean(flown["itae_deg_s2"]), rel=1e-5)
     pid = batch_metrics(rollout(PIDController.tuned(), "nominal"))
@@ -132,7 +136,7 @@ def test_smoke_saves_every_model_and_logs_evaluation_beside_the_pid(smoke):
     acc = _tb_scalars(next((out / "tb").glob("paper_mdp_takeoff_*")))
     assert "eval/takeoff/itae_deg_s2_faa" in acc.Tags()["scalars"]
     # the evaluation time is not counted as training time
-    rec = data["training"]["tracking"]
+    rec = data["training"][DEFAULT]
     assert rec["evaluation_wall_time_s"] > 0 and len(rec["evaluation_history"]) == 2
 
 

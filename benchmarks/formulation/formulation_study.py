@@ -1,21 +1,33 @@
 """Which change buys what: the paper's formulation, then each improvement added.
 
 Trains every rung of the ladder in :mod:`experiments.formulations` (``paper_mdp`` ->
-``ladder_*`` -> ``tracking``) for several seeds, flies the FAA and greedy policies of each
-table at 100 Hz (dt 0.01 s, whatever rate a rung was trained at) on the fixed evaluation
-sets, beside the tuned PID, and checks the targets of the improved formulation for the last rung.
+``ladder_*`` -> ``tracking`` -> the default formulation, ``flyable``) for several seeds,
+flies the FAA and greedy policies of each table at 100 Hz (dt 0.01 s, whatever rate a rung
+was trained at; the FAA policy with the formulation's flight-time settings, e.g. its output
+low-pass) on the fixed evaluation sets, beside the tuned PID, and checks the targets of the
+flyable controller for the last rung (:func:`targets`): accuracy and elevator activity
+against the PID and its ITAE-effort front (``pid_front.json``), the servo sets and the
+off-design sets.
 
 Writes ``benchmarks/results/formulation.json`` and ``formulation.png`` (bar chart of ITAE,
 control effort and steady-state error per rung) and prints the JSON path::
 
-    python benchmarks/formulation/formulation_study.py          # 3 seeds, full budgets (~7 min)
+    python benchmarks/formulation/formulation_study.py          # 3 seeds, full budgets
+    python benchmarks/formulation/formulation_study.py --rungs tracking flyable --jobs 3
     python benchmarks/formulation/formulation_study.py --quick  # smoke test (seconds)
+
+``--rungs`` retrains only the rungs named; the others are carried over from the existing
+``formulation.json`` (listed under ``carried_over``, with their own training records).
+``--jobs`` trains that many (rung, seed) pairs at once, in separate processes.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -26,19 +38,27 @@ from benchmarks.common import (  # noqa: E402
     Controller,
     controller_overrides,
     evaluate_controller,
+    flight_policy,
+    load_json,
     pid_controller,
     reduced_sets,
     train_formulation,
     write_json,
 )
-from experiments.formulations import get_formulation
+from envs.evaluation import OFF_DESIGN_SETS, SERVO_SETS
+from experiments.formulations import DEFAULT_FORMULATION, get_formulation
 
 LADDER = ("paper_mdp", "ladder_trim_centred", "ladder_fine_levels", "ladder_fine_bins",
-          "ladder_tracking_reward", "ladder_10hz", "tracking")
-BEST = "tracking"
+          "ladder_tracking_reward", "ladder_10hz", "tracking", DEFAULT_FORMULATION)
+BEST = DEFAULT_FORMULATION
 #: rungs flown on every set (the others on the nominal set only): the best and the one before
-FULLY_EVALUATED = ("ladder_10hz", BEST)
-FULL_SETS = ("nominal", "turbulence_noise", "takeoff", "tracking", "tracking_disturbed")
+FULLY_EVALUATED = ("tracking", BEST)
+FULL_SETS = ("nominal", "turbulence_noise", "takeoff", "tracking", "tracking_disturbed",
+             *SERVO_SETS, *OFF_DESIGN_SETS)
+#: steady-state error bound off design (deg), on every initial condition
+OFF_DESIGN_SSE_DEG = 0.05
+#: elevator activity allowed in turbulence + noise, relative to the PID's
+TURBULENCE_EFFORT_FACTOR = 1.5
 METRICS = ("steady_state_error_deg", "overshoot_pct", "itae_deg_s2", "control_effort_rad",
            "reversals_per_s", "rms_error_deg", "settling_time_s")
 
@@ -58,27 +78,68 @@ def summary(metrics: dict[str, Any], set_name: str) -> dict[str, Any]:
     return out
 
 
-def targets(best: dict[str, Any], pid: dict[str, Any]) -> dict[str, Any]:
-    """The pass/fail targets for one seed of the best rung (FAA policy)."""
-    nominal, pid_nom = best["nominal"], pid["nominal"]
-    checks = {
-        "sse_below_0.02deg_every_ic": nominal["steady_state_error_max_deg"] < 0.02,
-        "overshoot_below_5pct_every_ic": (nominal["overshoot_max_pct"] or 0.0) < 5.0,
-        "itae_at_most_2x_pid": nominal["itae_deg_s2"] <= 2.0 * pid_nom["itae_deg_s2"],
-        "itae_beats_pid": nominal["itae_deg_s2"] < pid_nom["itae_deg_s2"],
-        "effort_not_above_pid": nominal["control_effort_rad"] <= pid_nom["control_effort_rad"],
+def _check(value: float | None, bound: float | None, *, strict: bool = False) -> dict[str, Any]:
+    ok = value is not None and bound is not None and (value < bound if strict else value <= bound)
+    return {"pass": bool(ok), "value": value, "bound": bound}
+
+
+def targets(best: dict[str, Any], pid: dict[str, Any], front: list[dict[str, Any]] | None
+            ) -> dict[str, dict[str, Any]]:
+    """The flyable controller's pass/fail checks for one seed (FAA policy), with the numbers.
+
+    Each entry is ``{"pass", "value", "bound"}`` (``value`` the preset's, ``bound`` what it
+    had to reach, from the tuned PID on the same set unless said otherwise).
+    """
+    nom, pid_nom = best["nominal"], pid["nominal"]
+    checks: dict[str, dict[str, Any]] = {
+        "nominal_itae_le_pid": _check(nom["itae_deg_s2"], pid_nom["itae_deg_s2"]),
+        "nominal_effort_le_pid": _check(nom["control_effort_rad"], pid_nom["control_effort_rad"]),
     }
-    for s in ("turbulence_noise", "takeoff"):
+    front_itae = None if front is None else front_itae_at(front, nom["control_effort_rad"])
+    entry = _check(nom["itae_deg_s2"], front_itae)
+    entry["note"] = ("ITAE of the PID front at the preset's effort (log-log interpolation); "
+                     "bound None: the effort lies outside the front's range")
+    if front_itae is not None:
+        entry["itae_over_front"] = nom["itae_deg_s2"] / front_itae
+    checks["nominal_on_or_below_pid_front"] = entry
+    if "turbulence_noise" in best:
+        tn, pid_tn = best["turbulence_noise"], pid["turbulence_noise"]
+        checks["turbulence_noise_rms_le_pid"] = _check(tn["rms_error_deg"], pid_tn["rms_error_deg"])
+        checks["turbulence_noise_effort_le_1.5x_pid"] = _check(
+            tn["control_effort_rad"], TURBULENCE_EFFORT_FACTOR * pid_tn["control_effort_rad"])
+    for s in SERVO_SETS:
         if s in best:
-            checks[f"{s}_stable"] = best[s]["n_terminated"] == 0
-            checks[f"{s}_rms_within_2x_pid"] = (
-                best[s]["rms_error_deg"] <= 2.0 * pid[s]["rms_error_deg"])
+            checks[f"{s}_no_envelope_exit"] = _check(best[s]["n_terminated"], 0)
+            checks[f"{s}_itae_le_pid"] = _check(best[s]["itae_deg_s2"], pid[s]["itae_deg_s2"])
+    for s in OFF_DESIGN_SETS:
+        if s in best:
+            checks[f"{s}_no_envelope_exit"] = _check(best[s]["n_terminated"], 0)
+            checks[f"{s}_sse_below_0.05deg_every_ic"] = _check(
+                best[s]["steady_state_error_max_deg"], OFF_DESIGN_SSE_DEG, strict=True)
     for s in ("tracking", "tracking_disturbed"):
         if s in best:
-            checks[f"{s}_stable"] = best[s]["n_terminated"] == 0
-            checks[f"{s}_rms_within_2x_pid"] = (
-                best[s]["rms_error_deg"] <= 2.0 * pid[s]["rms_error_deg"])
+            checks[f"{s}_rms_le_pid"] = _check(best[s]["rms_error_deg"], pid[s]["rms_error_deg"])
     return checks
+
+
+def front_itae_at(front: Sequence[dict[str, Any]], effort_rad: float,
+                  set_name: str = "nominal") -> float | None:
+    """The PID front's ITAE at an effort (``pid_front.json`` points), log-log interpolated.
+
+    Only points not dominated by one of less effort count. ``None`` outside the front's
+    effort range (no PID was tuned there).
+    """
+    pts = sorted((p[set_name]["control_effort_rad"], p[set_name]["itae_deg_s2"]) for p in front)
+    hull: list[tuple[float, float]] = []
+    for e, i in pts:
+        if not hull or i < hull[-1][1]:
+            hull.append((e, i))
+    if not hull or not (hull[0][0] <= effort_rad <= hull[-1][0]):
+        return None
+    if len(hull) == 1:
+        return hull[0][1]
+    le, li = np.log([e for e, _ in hull]), np.log([i for _, i in hull])
+    return float(math.exp(np.interp(math.log(effort_rad), le, li)))
 
 
 def run_rung(name: str, seed: int, episodes: int | None, n_envs: int, sets: list[Any],
@@ -87,11 +148,20 @@ def run_rung(name: str, seed: int, episodes: int | None, n_envs: int, sets: list
     run = train_formulation(name, form, episodes=episodes, n_envs=n_envs, seed=seed,
                             tensorboard_log=tb_dir)
     over = flight_overrides(run.task_kwargs)
-    out: dict[str, Any] = {"training": run.record()}
-    for label, predictor in (("faa", run.model.faa_policy()), ("greedy", run.model)):
+    out: dict[str, Any] = {"training": run.record(), "flight": dict(form.flight)}
+    faa = run.model.faa_policy()
+    policies = [("faa", flight_policy(faa, form.flight)), ("greedy", run.model)]
+    if form.flight:  # the table's own FAA law, without the flight-time shaping, for reference
+        policies.append(("faa_unshaped", faa))
+    for label, predictor in policies:
         metrics, _ = evaluate_controller(Controller(label, predictor, over), sets)
         out[label] = {s: summary(metrics, s) for s in metrics}
     return out
+
+
+def _run_rung_job(job: tuple) -> tuple[str, str, dict[str, Any]]:
+    name, seed, *rest = job
+    return name, str(seed), run_rung(name, seed, *rest)
 
 
 def bar_chart(result: dict[str, Any], path: Path) -> None:
@@ -151,8 +221,7 @@ def formulation_markdown(data: dict[str, Any]) -> str:
     lines.append(f"FAA policy, nominal set (20 initial conditions), one figure per training seed "
                  f"({', '.join(seeds)}); every table flown at 100 Hz.")
     lines.append("")
-    full = [r for r in data["ladder"]
-             if set(data["rungs"][r][seeds[0]]["faa"]) == set(data["pid"])]
+    full = [r for r in data["ladder"] if len(data["rungs"][r][seeds[0]]["faa"]) > 1]
     sets = list(data["pid"])
     lines.append("Rungs flown on every set (FAA): RMS pitch error (deg) and control effort "
                  "(rad) per seed, beside the tuned PID:")
@@ -162,6 +231,8 @@ def formulation_markdown(data: dict[str, Any]) -> str:
     lines.append("|---|---|---|---|---|---|---|")
     for name in sets:
         for rung in full:
+            if name not in data["rungs"][rung][seeds[0]]["faa"]:
+                continue
             per = [data["rungs"][rung][s]["faa"][name] for s in seeds]
             lines.append(
                 f"| {name} | {get_formulation(rung).label or rung} "
@@ -172,11 +243,20 @@ def formulation_markdown(data: dict[str, Any]) -> str:
                 f"| {' / '.join(str(p['n_terminated']) for p in per)} |")
     lines.append("")
     names = list(next(iter(data["targets"].values())))
-    lines.append("| target (best rung, FAA) | " + " | ".join(f"seed {s}" for s in seeds) + " |")
+    best = get_formulation(data["best"]).label or data["best"]
+    lines.append(f"Targets of the flyable controller ({best}, FAA policy as flown), per seed: "
+                 "the preset's value against the bound (the tuned PID's on the same set "
+                 "unless named):")
+    lines.append("")
+    lines.append("| target | " + " | ".join(f"seed {s}" for s in seeds) + " |")
     lines.append("|---|" + "---|" * len(seeds))
     for name in names:
-        marks = ["yes" if data["targets"][s][name] else "**no**" for s in seeds]
-        lines.append(f"| {name} | " + " | ".join(marks) + " |")
+        cells = []
+        for s in seeds:
+            t = data["targets"][s][name]
+            mark = "yes" if t["pass"] else "**no**"
+            cells.append(f"{mark} ({_fmt(t['value'])} vs {_fmt(t['bound'])})")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -186,41 +266,87 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--n-envs", type=int, default=256)
     parser.add_argument("--episode-scale", type=float, default=1.0,
                         help="multiply every rung's episode budget (smoke tests)")
+    parser.add_argument("--rungs", nargs="+", default=None,
+                        help="retrain only these rungs; carry the others over from --out")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="(rung, seed) trainings run at once, in separate processes")
     parser.add_argument("--quick", action="store_true",
                         help="tiny budgets, 2 initial conditions, 1 s episodes (seconds)")
     parser.add_argument("--out", type=Path, default=RESULTS_DIR)
     parser.add_argument("--tensorboard", type=Path, default=None)
     args = parser.parse_args(argv)
+    unknown = sorted(set(args.rungs or ()) - set(LADDER))
+    if unknown:
+        parser.error(f"unknown rung(s) {unknown}; the ladder: {list(LADDER)}")
+    if args.jobs < 1:
+        parser.error(f"--jobs must be >= 1, got {args.jobs}")
     scale = 0.002 if args.quick else args.episode_scale
     n_ic, max_s = (2, 1.0) if args.quick else (None, None)
     nominal_sets = reduced_sets(("nominal",), n_ic, max_s)
     best_sets = reduced_sets(FULL_SETS, n_ic, max_s)
     t0 = time.perf_counter()
+    previous, carried = _previous(args, scale)
     pid_metrics, _ = evaluate_controller(pid_controller(), best_sets)
     result: dict[str, Any] = {
         "ladder": list(LADDER), "best": BEST, "seeds": args.seeds, "n_envs": args.n_envs,
         "episode_scale": scale, "flown_at_dt_s": 0.01,
         "pid": {s: summary(pid_metrics, s) for s in pid_metrics}, "rungs": {},
+        "carried_over": carried,
     }
+    jobs = []
     for name in LADDER:
+        if name in carried:
+            result["rungs"][name] = previous["rungs"][name]
+            continue
         episodes = max(1, int(round(get_formulation(name).episodes * scale)))
         sets = best_sets if name in FULLY_EVALUATED else nominal_sets
-        result["rungs"][name] = {
-            str(seed): run_rung(name, seed, episodes, args.n_envs, sets, args.tensorboard)
-            for seed in args.seeds
-        }
-        print(name, {s: round(v["faa"]["nominal"]["itae_deg_s2"], 3)
-                     for s, v in result["rungs"][name].items()}, flush=True)
+        jobs += [(name, seed, episodes, args.n_envs, sets, args.tensorboard)
+                 for seed in args.seeds]
+    done: dict[str, dict[str, Any]] = {}
+    if args.jobs == 1:
+        outputs = map(_run_rung_job, jobs)
+    else:
+        pool = ProcessPoolExecutor(max_workers=args.jobs)
+        outputs = pool.map(_run_rung_job, jobs)
+    for name, seed, out in outputs:
+        done.setdefault(name, {})[seed] = out
+        print(name, seed, round(out["faa"]["nominal"]["itae_deg_s2"], 3), flush=True)
+    for name in LADDER:
+        if name in done:
+            result["rungs"][name] = {str(s): done[name][str(s)] for s in args.seeds}
+    front = _front(args.out)
+    result["pid_front_file"] = None if front is None else "pid_front.json"
     result["targets"] = {
-        str(seed): targets(result["rungs"][BEST][str(seed)]["faa"], result["pid"])
+        str(seed): targets(result["rungs"][BEST][str(seed)]["faa"], result["pid"], front)
         for seed in args.seeds
     }
     result["all_targets_met_every_seed"] = all(
-        all(v.values()) for v in result["targets"].values())
+        all(t["pass"] for t in v.values()) for v in result["targets"].values())
     result["wall_time_s"] = round(time.perf_counter() - t0, 1)
     args.out.mkdir(parents=True, exist_ok=True)
     bar_chart(result, args.out / "formulation.png")
     return write_json(args.out / "formulation.json", result)  # prints the path
+
+
+def _previous(args: argparse.Namespace, scale: float) -> tuple[dict[str, Any], list[str]]:
+    """The existing results and the rungs to carry over from them (``--rungs``)."""
+    if args.rungs is None:
+        return {}, []
+    path = args.out / "formulation.json"
+    previous = load_json(path) if path.exists() else {}
+    carried = [r for r in LADDER if r not in args.rungs]
+    missing = [r for r in carried
+               if set(previous.get("rungs", {}).get(r, {})) != {str(s) for s in args.seeds}
+               or previous.get("episode_scale") != scale]
+    if missing:
+        raise SystemExit(f"cannot carry over {missing} from {path}: not there for seeds "
+                         f"{args.seeds} at episode scale {scale}; retrain them (--rungs)")
+    return previous, carried
+
+
+def _front(results_dir: Path) -> list[dict[str, Any]] | None:
+    path = results_dir / "pid_front.json"
+    return load_json(path)["points"] if path.exists() else None
 
 
 if __name__ == "__main__":
