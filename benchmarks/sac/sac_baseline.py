@@ -1,79 +1,79 @@
-"""Continuous-action baseline: Stable-Baselines3 SAC on ``ChakaPitch-v0``.
+"""Continuous-action baseline: Stable-Baselines3 SAC on the task the tabular controller learns.
 
-Trains SB3 ``SAC`` on the MDP pitch task (observation [theta - theta_des, q], absolute
-elevator in +-0.25 rad) with the same reward preset as the reproduction (``--reward``,
-default ``"paper"``; that reward pays for sitting still, so
-``--reward tracking`` is offered too), evaluates the trained policy with the shared
-evaluation code (:func:`envs.evaluation.evaluate`, the fixed evaluation sets)
-and writes ``benchmarks/results/sac.json`` (``sac_<reward>.json`` for other rewards)
-and the learning curve ``sac_learning_curve.png``::
+SAC trains on a registered formulation (``--formulation``, default
+:data:`experiments.formulations.DEFAULT_FORMULATION`): its task keywords are read from the
+registry, never copied, so SAC gets every lever the tabular default gets (decision step,
+trim-offset actions, reward, start range, training turbulence, elevator servo), and it is
+flown as the tabular FAA policy is (every evaluation set at 100 Hz, through the
+formulation's flight-time settings, e.g. the output low-pass). ``--formulation paper_mdp``
+trains on the paper's raw task (100 Hz, absolute elevator, theta0 in [0, 2] deg, the
+paper's reward). One seed per process; every set of the shared evaluation
+(:func:`envs.evaluation.evaluate`) is flown at the end::
 
-    .venv/bin/python benchmarks/sac/sac_baseline.py [--reward paper] [--timesteps N]
-        [--minutes 15] [--n-envs 4] [--seed 0]
+    python benchmarks/sac/sac_baseline.py --seed 0 [--timesteps 300000] [--device auto]
+    python benchmarks/sac/sac_report.py              # the seeds together, curves, tables
 
-Scaling. SB3 expects actions in [-1, 1]; SAC squashes its Gaussian with tanh. The model
-sees ``obs / obs_scales`` (fixed physical scales, default 0.02 rad of error and
-0.05 rad/s of pitch rate: deterministic, unlike ``VecNormalize``, so training and
-evaluation see the same numbers) and acts in [-1, 1], mapped linearly onto
-[-0.25, 0.25] rad (the affine map of ``gymnasium.wrappers.RescaleAction``). The reward is
-multiplied by a fixed ``reward_scale`` (1e-3 for the paper preset, whose per-step rewards
-reach 1,800 and -10,000; 1 for the O(1) tracking preset): a positive constant factor does
-not change the optimal policy, it keeps the critic targets O(1-100). Logged episode
-rewards (``rollout/ep_rew_mean``, the EvalCallback, the evaluation JSON) are unscaled.
+writes ``benchmarks/results/sac_<formulation>_seed<k>.json`` (training record, learning
+curve, evaluation) and the model ``benchmarks/results/models/sac_<formulation>_seed<k>.zip``
+(not in git) with its scaling and formulation beside it (``.scaling.json``).
 
-:class:`SACController` wraps a trained model with the scaling, so it takes the env's raw
-observation and returns the raw elevator, like every other controller of the shared
-section 3. :func:`load_sac_controller` loads the saved one (``None`` if absent), so that
-the reproduction can include SAC without retraining.
+Hyper-parameters start from rl-zoo3's SAC entry for ``LunarLanderContinuous`` (batch 256,
+learning rate 7.3e-4 decayed linearly to 0, ``ent_coef="auto"``, tau 0.01, buffer 1e6,
+``train_freq=1``, ``gradient_steps=1``, 10,000 learning starts, [400, 300], gamma 0.99);
+what is changed, and why, is in :class:`SACConfig` and on the docs' SAC page.
 
-Cost. With torch on one CPU thread and [64, 64] networks SAC does roughly 70-190
-gradient steps per second on this machine (measured at the time of writing, under load
-from other jobs); with 4 envs per vectorised step and one gradient step each, that is
-roughly 290-760 env steps per second, depending on the load. The default budget is
-360,000 env steps or 15 minutes of wall-clock time, whichever comes first (the result
-JSON records what was done).
+Scaling: the model sees ``obs / obs_scales`` (fixed physical scales per observed field,
+:data:`benchmarks.sac.sac_scaling.FIELD_SCALES`; deterministic, unlike ``VecNormalize``,
+so training and evaluation see the same numbers) and acts in [-1, 1], mapped linearly onto
+the task's action range (``--action-limit``, +-0.1 rad of trim offset by default).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import platform
+import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from benchmarks.common import RESULTS_DIR
-from benchmarks.sac.sac_report import (
-    plot_responses,
-    replot,
-    sac_table_markdown,
-)
+from benchmarks.common import RESULTS_DIR, jsonable, machine_load, write_json
+from benchmarks.sac.sac_report import sac_table_markdown
 from benchmarks.sac.sac_scaling import (
     DEFAULT_REWARD_SCALES,
     EVAL_TASK_OVERRIDES,
     PitchScaling,
     SACController,
     ScaledVecEnv,
+    scaling_for_task,
 )
-from benchmarks.tables import refresh_pages
+from experiments.formulations import DEFAULT_FORMULATION, get_formulation
 
 MODELS_DIR = RESULTS_DIR / "models"
 TB_DIR = RESULTS_DIR / "tb"
-DEFAULT_MODEL_PATH = MODELS_DIR / "sac_chaka.zip"
-DEFAULT_TIMESTEPS = 360_000  # about 15 min at ~400 env steps/s (see the module docstring)
-DEFAULT_MINUTES = 15.0  # wall-clock cap: the machine is shared, its speed varies with load
+#: the model the reproduction flies beside its controllers, when it exists
+DEFAULT_MODEL_PATH = MODELS_DIR / f"sac_{DEFAULT_FORMULATION}_seed0.zip"
+DEFAULT_TIMESTEPS = 300_000
+#: sets on the learning curve: the nominal step, and turbulence + sensor noise
+CURVE_SETS = ("nominal", "turbulence_noise")
+DEVICES = ("auto", "cpu", "cuda")
+LR_SCHEDULES = ("linear", "constant")
 
 __all__ = [
     "DEFAULT_MODEL_PATH",
     "PitchScaling",
     "SACConfig",
     "SACController",
-    "evaluate_controller",
+    "flown_controller",
+    "load_sac",
     "load_sac_controller",
+    "resolve_device",
+    "result_path",
+    "run",
     "sac_table_markdown",
     "train_sac",
 ]
@@ -81,346 +81,507 @@ __all__ = [
 
 @dataclass
 class SACConfig:
-    """Everything one training run depends on.
+    """Everything one training run depends on (checked at construction).
 
-    :param reward: reward preset of the training task.
-    :param reward_scale: factor on the training reward; ``None`` = preset default.
+    Starting point: rl-zoo3 ``LunarLanderContinuous`` SAC. Changed:
+
+    - ``gamma``: from the horizon, ``1 - dt_s / horizon_s`` (2 s, the time the pitch
+      response takes): 0.95 at the 10 Hz decisions of the tracking formulations, 0.995 on
+      the paper's 100 Hz task; zoo's 0.99 looks 10 s ahead at 10 Hz, 1 s at 100 Hz.
+    - ``net_arch`` [64, 64] (zoo [400, 300]): a 2-entry observation and a smooth control
+      law; a gradient step on one CPU thread costs several times less.
+    - ``n_envs`` 4 aircraft per vectorised step with one gradient step each (zoo: one env):
+      one gradient step per 4 env steps, so that a few hundred thousand steps fit in the
+      wall-clock budget; the replay ratio is the lever ``gradient_steps`` sets.
+    - no gSDE (zoo uses it only for some envs): each action is held for 0.1 s at 10 Hz, so
+      white exploration noise does not average out as it does at 100 Hz.
+    - ``action_limit_rad`` 0.1 rad of trim offset (the task's default is 0.25 rad): tanh
+      squashing spends most of the exploration near the limits otherwise.
+    - fixed observation scaling (not ``VecNormalize``).
+
+    :param formulation: registered formulation whose task keywords SAC trains on.
+    :param action_limit_rad: half-width of the action range (rad); ``None``: the
+        formulation's (the task default, 0.25 rad).
     :param timesteps: env-step budget (summed over the envs).
     :param minutes: wall-clock budget; training stops at whichever comes first.
     :param n_envs: aircraft per vectorised step (``ChakaPitchVecEnv``).
     :param seed: seed of the training envs and of SAC.
+    :param device: ``auto`` (CUDA when present), ``cpu``, ``cuda`` or ``cuda:N``.
+    :param torch_threads: torch CPU threads.
     :param net_arch: hidden layers of the actor and of each critic.
-    :param learning_rate: Adam step size.
+    :param learning_rate: Adam step size at the start.
+    :param lr_schedule: ``linear`` (to 0 at the end of the budget, rl-zoo3's ``lin_``) or
+        ``constant``.
     :param buffer_size: replay buffer length (transitions).
     :param learning_starts: env steps of random actions before training.
     :param batch_size: minibatch size.
-    :param gamma: discount.
+    :param horizon_s: look-ahead that sets ``gamma`` when ``gamma`` is ``None``.
+    :param gamma: discount; ``None``: ``1 - dt_s / horizon_s``.
+    :param tau: target-network soft-update rate.
     :param train_freq: vectorised steps between training phases.
     :param gradient_steps: gradient steps per training phase.
-    :param eval_every_steps: env steps between EvalCallback evaluations.
-    :param checkpoint_every_steps: env steps between checkpoints.
-    :param n_eval_episodes: episodes per EvalCallback evaluation (run in parallel).
-    :param theta0_range_deg: initial pitch range of the training task.
+    :param use_sde: generalised state-dependent exploration.
+    :param ent_coef: entropy coefficient (``"auto"`` or a number as text).
+    :param reward_scale: factor on the training reward; ``None``: 1e-3 for the paper
+        rewards (per-step values up to 1,800), 1 otherwise.
+    :param obs_scales: one physical scale per observed field; ``None``: the defaults.
+    :param eval_every_steps: env steps between learning-curve evaluations.
+    :param curve_sets: evaluation sets on the learning curve.
     """
 
-    reward: str = "paper"
-    reward_scale: float | None = None
+    formulation: str = DEFAULT_FORMULATION
+    action_limit_rad: float | None = 0.1
     timesteps: int = DEFAULT_TIMESTEPS
     minutes: float | None = None
     n_envs: int = 4
     seed: int = 0
+    device: str = "auto"
+    torch_threads: int = 1
     net_arch: tuple[int, ...] = (64, 64)
-    learning_rate: float = 3e-4
-    buffer_size: int = 300_000
-    learning_starts: int = 5_000
+    learning_rate: float = 7.3e-4
+    lr_schedule: str = "linear"
+    buffer_size: int = 1_000_000
+    learning_starts: int = 10_000
     batch_size: int = 256
-    gamma: float = 0.99
+    horizon_s: float = 2.0
+    gamma: float | None = None
+    tau: float = 0.01
     train_freq: int = 1
     gradient_steps: int = 1
-    eval_every_steps: int = 20_000
-    checkpoint_every_steps: int = 100_000
-    n_eval_episodes: int = 10
-    theta0_range_deg: tuple[float, float] = (0.0, 2.0)
+    use_sde: bool = False
+    ent_coef: str = "auto"
+    reward_scale: float | None = None
+    obs_scales: tuple[float, ...] | None = None
+    eval_every_steps: int = 10_000
+    curve_sets: tuple[str, ...] = CURVE_SETS
 
     def __post_init__(self) -> None:
+        from envs.evaluation import get_evaluation_set
+        from envs.task import make_task_config
+
+        get_formulation(self.formulation)  # ValueError names the registered ones
+        for name in ("timesteps", "n_envs", "batch_size", "buffer_size", "train_freq",
+                     "gradient_steps", "eval_every_steps", "torch_threads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if isinstance(self.learning_starts, bool) or self.learning_starts < 0:
+            raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts!r}")
+        self.net_arch = tuple(self.net_arch)
+        if not self.net_arch or any(int(n) != n or n < 1 for n in self.net_arch):
+            raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch}")
+        self._positive("learning_rate", self.learning_rate)
+        self._positive("horizon_s", self.horizon_s)
+        if self.minutes is not None:
+            self._positive("minutes", self.minutes)
+        if not (math.isfinite(self.tau) and 0.0 < self.tau <= 1.0):
+            raise ValueError(f"tau must be in (0, 1], got {self.tau}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        if not (self.device in DEVICES or str(self.device).startswith("cuda:")):
+            raise ValueError(f"device must be one of {DEVICES} or cuda:N, got {self.device!r}")
+        if self.ent_coef != "auto":
+            try:
+                self._positive("ent_coef", float(self.ent_coef))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"ent_coef must be 'auto' or a number > 0, got "
+                                 f"{self.ent_coef!r}") from exc
+        task = make_task_config(**self.task_kwargs())  # ValueError names a bad task option
+        if self.gamma is None:
+            self.gamma = 1.0 - task.dt_s / self.horizon_s
+        if not (math.isfinite(self.gamma) and 0.0 < self.gamma < 1.0):
+            raise ValueError(f"gamma must be in (0, 1), got {self.gamma} (horizon_s "
+                             f"{self.horizon_s} at dt_s {task.dt_s})")
         if self.reward_scale is None:
-            self.reward_scale = DEFAULT_REWARD_SCALES.get(self.reward, 1.0)
-        for name in ("timesteps", "n_envs", "batch_size", "n_eval_episodes"):
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.minutes is not None and not self.minutes > 0:
-            raise ValueError(f"minutes must be > 0, got {self.minutes}")
-        if not self.reward_scale > 0:
-            raise ValueError(f"reward_scale must be > 0, got {self.reward_scale}")
+            reward = task.reward if isinstance(task.reward, str) else ""
+            self.reward_scale = DEFAULT_REWARD_SCALES.get(reward, 1.0)
+        self._positive("reward_scale", self.reward_scale)
+        self.curve_sets = tuple(self.curve_sets)
+        for name in self.curve_sets:
+            get_evaluation_set(name)
+        scaling_for_task(task, None if self.obs_scales is None else tuple(self.obs_scales))
+
+    @staticmethod
+    def _positive(name: str, value: float) -> None:
+        if isinstance(value, bool) or not (math.isfinite(float(value)) and value > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+
+    def task_kwargs(self) -> dict[str, Any]:
+        """The training task: the formulation's keywords, and SAC's action range."""
+        kwargs = dict(get_formulation(self.formulation).task_kwargs)
+        if self.action_limit_rad is not None:
+            kwargs["action_limit_rad"] = float(self.action_limit_rad)
+        return kwargs
+
+    def flight(self) -> dict[str, Any]:
+        """The formulation's flight-time settings (``HeldFilteredPolicy`` keywords)."""
+        return dict(get_formulation(self.formulation).flight)
+
+    def task_config(self) -> Any:
+        from envs.task import make_task_config
+
+        return make_task_config(**self.task_kwargs())
+
+    def scaling(self) -> PitchScaling:
+        return scaling_for_task(self.task_config(),
+                                None if self.obs_scales is None else tuple(self.obs_scales))
+
+    def to_dict(self) -> dict[str, Any]:
+        return jsonable(asdict(self))
 
 
-def _task_kwargs(cfg: SACConfig) -> dict[str, Any]:
+def resolve_device(name: str) -> str:
+    """``auto`` -> ``cuda`` when torch sees a GPU, else ``cpu``; ``cuda`` without one fails.
+
+    :raises ValueError: for ``cuda``/``cuda:N`` when CUDA is not available, or another name.
+    """
+    import torch
+
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cpu":
+        return "cpu"
+    if name == "cuda" or str(name).startswith("cuda:"):
+        if not torch.cuda.is_available():
+            raise ValueError(f"device {name!r} asked for, but torch sees no CUDA device; "
+                             "use --device auto or cpu")
+        return name
+    raise ValueError(f"device must be one of {DEVICES} or cuda:N, got {name!r}")
+
+
+def device_record(model: Any) -> dict[str, Any]:
+    """Where the model trained: torch device, CPU threads, GPU name, versions."""
+    import stable_baselines3
+    import torch
+
+    dev = str(model.device)
     return {
-        "observation": "mdp",
-        "action_mode": "absolute",
-        "reward": cfg.reward,
-        "theta0_range_deg": tuple(cfg.theta0_range_deg),
+        "device": dev,
+        "gpu": torch.cuda.get_device_name(model.device) if dev.startswith("cuda") else None,
+        "torch_threads": int(torch.get_num_threads()),
+        "torch": torch.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "machine": f"{platform.machine()} {platform.processor()}".strip(),
+        "cpu_count": os.cpu_count(),
     }
 
 
-def make_training_env(
-    cfg: SACConfig, scaling: PitchScaling, seed: int, n_envs: int, reward_scale: float
-):
-    """``ChakaPitchVecEnv`` under ``VecMonitor`` (raw episode returns) and the scaling."""
+def result_path(formulation: str, seed: int, results_dir: Path = RESULTS_DIR) -> Path:
+    """``<results>/sac_<formulation>_seed<k>.json``."""
+    return Path(results_dir) / f"sac_{formulation}_seed{seed}.json"
+
+
+def model_path(formulation: str, seed: int, models_dir: Path = MODELS_DIR) -> Path:
+    """``<models>/sac_<formulation>_seed<k>.zip``."""
+    return Path(models_dir) / f"sac_{formulation}_seed{seed}.zip"
+
+
+def make_training_env(cfg: SACConfig, scaling: PitchScaling, seed: int, n_envs: int) -> Any:
+    """``ChakaPitchVecEnv`` on the formulation's task, under ``VecMonitor`` (raw episode
+    returns) and the scaling."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     from envs import ChakaPitchVecEnv
 
-    raw = ChakaPitchVecEnv(n_envs, seed=seed, **_task_kwargs(cfg))
-    return ScaledVecEnv(VecMonitor(raw), scaling, reward_scale=reward_scale)
+    raw = ChakaPitchVecEnv(n_envs, seed=seed, **cfg.task_kwargs())
+    return ScaledVecEnv(VecMonitor(raw), scaling, reward_scale=float(cfg.reward_scale))
 
 
-def _model_paths(model_path: Path) -> tuple[Path, Path]:
-    return model_path, model_path.with_suffix(".scaling.json")
+def flown_controller(model: Any, scaling: PitchScaling, flight: dict[str, Any] | None) -> Any:
+    """The trained policy as it is flown: raw observation in, raw action out, through the
+    formulation's flight-time settings (hold, output low-pass) when it has any."""
+    from benchmarks.common import flight_policy
+
+    return flight_policy(SACController(model, scaling), flight)
+
+
+def _sac_kwargs(cfg: SACConfig, device: str) -> dict[str, Any]:
+    from stable_baselines3.common.utils import LinearSchedule
+
+    lr: Any = cfg.learning_rate
+    if cfg.lr_schedule == "linear":
+        lr = LinearSchedule(cfg.learning_rate, 0.0, 1.0)  # rl-zoo3 "lin_": to 0 at the end
+    ent_coef: Any = cfg.ent_coef if cfg.ent_coef == "auto" else float(cfg.ent_coef)
+    return {
+        "learning_rate": lr,
+        "buffer_size": int(cfg.buffer_size),
+        "learning_starts": int(cfg.learning_starts),
+        "batch_size": int(cfg.batch_size),
+        "tau": float(cfg.tau),
+        "gamma": float(cfg.gamma),
+        "train_freq": int(cfg.train_freq),
+        "gradient_steps": int(cfg.gradient_steps),
+        "ent_coef": ent_coef,
+        "use_sde": bool(cfg.use_sde),
+        "policy_kwargs": {"net_arch": [int(n) for n in cfg.net_arch]},
+        "seed": int(cfg.seed),
+        "device": device,
+    }
 
 
 def train_sac(
     cfg: SACConfig,
-    model_path: Path = DEFAULT_MODEL_PATH,
+    model_file: Path | None = None,
     tensorboard: bool = True,
     verbose: int = 0,
 ) -> tuple[Any, dict[str, Any]]:
-    """Train SAC; save the model and its scaling; return the model and a training record.
+    """Train SAC; save the model and its side file; return the model and a training record.
 
     :param cfg: the run configuration.
-    :param model_path: where the final model goes (``.zip``; the scaling JSON beside it).
+    :param model_file: where the final model goes (``.zip``; ``None``: not saved).
     :param tensorboard: log to ``benchmarks/results/tb``.
     :param verbose: SB3 verbosity.
-    :return: ``(model, record)`` with env steps, gradient steps, wall time and the
+    :return: ``(model, record)``: env and gradient steps, the training wall time (without
+        the learning-curve evaluations, whose time is recorded apart), the device and the
         learning curve.
     """
     import torch
     from stable_baselines3 import SAC
-    from stable_baselines3.common.callbacks import (
-        CallbackList,
-        CheckpointCallback,
-        EvalCallback,
-    )
+    from stable_baselines3.common.callbacks import CallbackList
 
-    from benchmarks.sac.sac_callbacks import NominalMetricsCallback, WallClockBudget
+    from benchmarks.sac.sac_callbacks import LearningCurveCallback, WallClockBudget
+    from envs.evaluation import controller_interface
 
-    torch.set_num_threads(1)  # the machine is shared; one thread is also the fastest here
-    scaling = PitchScaling()
-    model_path = Path(model_path)
-    run_dir = model_path.parent / model_path.stem
-    env = make_training_env(cfg, scaling, cfg.seed, cfg.n_envs, cfg.reward_scale)
-    eval_env = make_training_env(
-        cfg, scaling, cfg.seed + 10_000, cfg.n_eval_episodes, cfg.reward_scale
-    )
-    model = SAC(
-        "MlpPolicy",
-        env,
-        learning_rate=cfg.learning_rate,
-        buffer_size=cfg.buffer_size,
-        learning_starts=cfg.learning_starts,
-        batch_size=cfg.batch_size,
-        gamma=cfg.gamma,
-        train_freq=cfg.train_freq,
-        gradient_steps=cfg.gradient_steps,
-        policy_kwargs={"net_arch": list(cfg.net_arch)},
-        seed=cfg.seed,
-        device="cpu",
-        tensorboard_log=str(TB_DIR) if tensorboard else None,
-        verbose=verbose,
-    )
-    per_vec_step = max(1, cfg.n_envs)
-    metrics_cb = NominalMetricsCallback(SACController(model, scaling))
-    eval_cb = EvalCallback(
-        eval_env,
-        n_eval_episodes=cfg.n_eval_episodes,
-        eval_freq=max(1, cfg.eval_every_steps // per_vec_step),
-        log_path=str(run_dir),
-        best_model_save_path=str(run_dir / "best"),
-        deterministic=True,
-        callback_after_eval=metrics_cb,
-        verbose=verbose,
-    )
-    ckpt_cb = CheckpointCallback(
-        save_freq=max(1, cfg.checkpoint_every_steps // per_vec_step),
-        save_path=str(run_dir / "checkpoints"),
-        name_prefix="sac",
-    )
-    callbacks = [eval_cb, ckpt_cb]
-    if cfg.minutes is not None:
-        callbacks.append(WallClockBudget(cfg.minutes * 60.0))
+    torch.set_num_threads(int(cfg.torch_threads))
+    device = resolve_device(cfg.device)
+    scaling = cfg.scaling()
+    flight = cfg.flight()
+    env = make_training_env(cfg, scaling, cfg.seed, cfg.n_envs)
+    model = SAC("MlpPolicy", env, tensorboard_log=str(TB_DIR) if tensorboard else None,
+                verbose=verbose, **_sac_kwargs(cfg, device))
+    curve = LearningCurveCallback(
+        lambda m: flown_controller(m, scaling, flight), cfg.curve_sets, cfg.eval_every_steps,
+        controller_interface(cfg.task_kwargs()))
+    callbacks: list[Any] = [curve]
+    budget = WallClockBudget(cfg.minutes * 60.0) if cfg.minutes is not None else None
+    if budget is not None:
+        callbacks.append(budget)
+    load_before = machine_load()
     t0 = time.perf_counter()
-    model.learn(
-        total_timesteps=int(cfg.timesteps),
-        callback=CallbackList(callbacks),
-        tb_log_name=f"sac_{cfg.reward}",
-        progress_bar=False,
-    )
-    wall_s = time.perf_counter() - t0
-    save_sac(model, scaling, model_path, meta={"config": _jsonable(asdict(cfg))})
+    model.learn(total_timesteps=int(cfg.timesteps), callback=CallbackList(callbacks),
+                tb_log_name=f"sac_{cfg.formulation}_seed{cfg.seed}", progress_bar=False)
+    total_s = time.perf_counter() - t0
+    wall_s = total_s - curve.eval_wall_time_s
+    if model_file is not None:
+        save_sac(model, cfg, scaling, Path(model_file))
+    steps_per_episode = cfg.task_config().episode_steps
     record = {
         "env_steps": int(model.num_timesteps),
         "gradient_steps": int(model._n_updates),
-        "wall_time_s": wall_s,
-        "env_steps_per_s": model.num_timesteps / wall_s,
-        "gradient_steps_per_s": model._n_updates / wall_s,
-        "episodes": int(model.num_timesteps // _task_steps(cfg)),
-        "torch_threads": int(torch.get_num_threads()),
-        "learning_curve": _learning_curve(eval_cb, metrics_cb),
+        "wall_time_s": round(wall_s, 3),
+        "learning_curve_eval_wall_time_s": round(curve.eval_wall_time_s, 3),
+        "total_wall_time_s": round(total_s, 3),
+        "env_steps_per_s": round(model.num_timesteps / wall_s, 1),
+        "gradient_steps_per_s": round(model._n_updates / wall_s, 1),
+        "episodes": int(model.num_timesteps // steps_per_episode),
+        "stopped_by_wall_clock": bool(budget is not None and budget.stopped),
+        **device_record(model),
+        "load_before": load_before,
+        "load_after": machine_load(),
+        "learning_curve": curve.history,
     }
     return model, record
 
 
-def _task_steps(cfg: SACConfig) -> int:
-    from envs.task import make_task_config
-
-    return make_task_config(**_task_kwargs(cfg)).episode_steps
-
-
-def _learning_curve(eval_cb: Any, metrics_cb: Any) -> dict[str, list[float]]:
-    rewards = np.asarray(eval_cb.evaluations_results, dtype=np.float64).reshape(
-        len(eval_cb.evaluations_timesteps), -1
-    )
-    return {
-        "timesteps": [int(t) for t in eval_cb.evaluations_timesteps],
-        "eval_reward_mean": [float(v) for v in rewards.mean(axis=1)] if rewards.size else [],
-        "eval_reward_std": [float(v) for v in rewards.std(axis=1)] if rewards.size else [],
-        "nominal_iae_deg_s": list(metrics_cb.iae_deg_s),
-        "nominal_itae_deg_s2": list(metrics_cb.itae_deg_s2),
-        "nominal_control_effort_rad": list(metrics_cb.control_effort_rad),
-    }
+def save_sac(model: Any, cfg: SACConfig, scaling: PitchScaling, model_file: Path) -> Path:
+    """Save the model and, beside it (``<stem>.scaling.json``), its scaling, formulation,
+    task keywords and flight-time settings; both writes are atomic."""
+    model_file = Path(model_file)
+    model_file.parent.mkdir(parents=True, exist_ok=True)
+    tmp = model_file.with_name(f".{model_file.stem}.tmp.zip")
+    model.save(str(tmp))
+    os.replace(tmp, model_file)
+    write_json(_side_file(model_file), {
+        "scaling": scaling.to_dict(), "formulation": cfg.formulation,
+        "task_kwargs": cfg.task_kwargs(), "flight": cfg.flight(), "config": cfg.to_dict()})
+    return model_file
 
 
-def save_sac(
-    model: Any, scaling: PitchScaling, model_path: Path, meta: dict[str, Any] | None = None
-) -> Path:
-    """Save the model and, beside it, its scaling (``<stem>.scaling.json``)."""
-    zip_path, scaling_path = _model_paths(Path(model_path))
-    zip_path.parent.mkdir(parents=True, exist_ok=True)
-    model.save(str(zip_path))
-    scaling_path.write_text(json.dumps({"scaling": scaling.to_dict(), **(meta or {})}, indent=2))
-    return zip_path
+def _side_file(model_file: Path) -> Path:
+    return Path(model_file).with_suffix(".scaling.json")
+
+
+def load_sac(path: str | Path | None = None) -> tuple[Any, dict[str, Any], dict[str, Any]] | None:
+    """A saved SAC policy as it is flown, with the task keywords to evaluate it with.
+
+    :param path: the model ``.zip``; ``None``: :data:`DEFAULT_MODEL_PATH`.
+    :return: ``(controller, task_overrides, record)``, or ``None`` if there is no model.
+        ``record`` is the side file (formulation, task keywords, flight settings); a model
+        of the earlier paper-task runs (no formulation recorded) flies with absolute actions.
+    """
+    from envs.evaluation import controller_interface
+
+    zip_path = Path(path) if path is not None else DEFAULT_MODEL_PATH
+    if not zip_path.exists():
+        return None
+    side = _side_file(zip_path)
+    record = json.loads(side.read_text()) if side.exists() else {}
+    controller = load_sac_controller(zip_path)
+    if "task_kwargs" not in record:
+        return controller, dict(EVAL_TASK_OVERRIDES), record
+    flight = record.get("flight") or {}
+    from benchmarks.common import flight_policy
+
+    return (flight_policy(controller, flight), controller_interface(record["task_kwargs"]),
+            record)
 
 
 def load_sac_controller(path: str | Path | None = None) -> SACController | None:
-    """The saved SAC policy as a raw-observation controller, or ``None`` if not trained yet.
+    """The saved SAC policy as a raw-observation controller (no flight-time settings), or
+    ``None`` if not trained yet.
 
     :param path: the model ``.zip``; ``None`` = :data:`DEFAULT_MODEL_PATH`.
     """
-    zip_path, scaling_path = _model_paths(Path(path) if path is not None else DEFAULT_MODEL_PATH)
+    zip_path = Path(path) if path is not None else DEFAULT_MODEL_PATH
     if not zip_path.exists():
         return None
     import torch
     from stable_baselines3 import SAC
 
     torch.set_num_threads(1)
+    side = _side_file(zip_path)
     scaling = PitchScaling()
-    if scaling_path.exists():
-        scaling = PitchScaling.from_dict(json.loads(scaling_path.read_text())["scaling"])
+    if side.exists():
+        scaling = PitchScaling.from_dict(json.loads(side.read_text())["scaling"])
     return SACController(SAC.load(str(zip_path), device="cpu"), scaling)
 
 
-def evaluate_controller(controller: Any, sets: tuple[str, ...] | None = None) -> dict[str, Any]:
-    """The shared evaluation of a raw-observation controller."""
-    from envs.evaluation import EVALUATION_SETS, evaluate
+def evaluate_sac(model: Any, cfg: SACConfig, sets: tuple[Any, ...] | None = None) -> dict:
+    """The shared evaluation of the trained policy, flown as the formulation flies.
 
-    return evaluate(
-        controller, sets=tuple(sets or EVALUATION_SETS), task_overrides=EVAL_TASK_OVERRIDES
-    )
+    :param model: the trained SAC.
+    :param cfg: its configuration.
+    :param sets: evaluation sets (names or sets); ``None``: every set.
+    """
+    from envs.evaluation import EVALUATION_SETS, controller_interface, evaluate
 
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    return x
+    controller = flown_controller(model, cfg.scaling(), cfg.flight())
+    return evaluate(controller, tuple(sets or EVALUATION_SETS),
+                    controller_interface(cfg.task_kwargs()))
 
 
 def run(
     cfg: SACConfig,
-    out_json: Path,
-    model_path: Path,
-    sets: tuple[str, ...] | None = None,
+    out_json: Path | None = None,
+    model_file: Path | None = None,
+    sets: tuple[Any, ...] | None = None,
     tensorboard: bool = True,
-    plot: bool = True,
     verbose: int = 0,
-    response_sets: tuple[Any, ...] = ("nominal", "tracking"),
+    command: str | None = None,
 ) -> dict[str, Any]:
-    """Train, save, evaluate and write the result JSON and its PNGs.
+    """Train one seed, save it, evaluate it on every set and write its result JSON.
 
     :param cfg: the run configuration.
-    :param out_json: the result JSON.
-    :param model_path: the model ``.zip``.
-    :param sets: evaluation sets (all by default).
+    :param out_json: the result JSON (``None``: :func:`result_path`).
+    :param model_file: the model ``.zip`` (``None``: :func:`model_path`).
+    :param sets: evaluation sets (``None``: all).
     :param tensorboard: log to ``benchmarks/results/tb``.
-    :param plot: draw the learning curve and the responses on ``response_sets``.
     :param verbose: SB3 verbosity.
-    :param response_sets: sets of the SAC / PID / no-control response plots.
+    :param command: the command line recorded in the JSON.
+    :return: the result written.
     """
+    from envs.evaluation import controller_interface
 
-    model, record = train_sac(cfg, model_path, tensorboard=tensorboard, verbose=verbose)
-    controller = SACController(model, PitchScaling())
+    out_json = Path(out_json) if out_json is not None else result_path(cfg.formulation, cfg.seed)
+    model_file = (Path(model_file) if model_file is not None
+                  else model_path(cfg.formulation, cfg.seed))
+    model, record = train_sac(cfg, model_file, tensorboard=tensorboard, verbose=verbose)
     t0 = time.perf_counter()
-    evaluation = evaluate_controller(controller, sets)
-    import stable_baselines3
-
+    evaluation = evaluate_sac(model, cfg, sets)
+    form = get_formulation(cfg.formulation)
     result = {
-        "name": "sac",
-        "algorithm": f"SAC (stable-baselines3 {stable_baselines3.__version__})",
-        "reward": cfg.reward,
-        "evaluation_reward": "paper (the evaluation sets' default)",
-        "config": _jsonable(asdict(cfg)),
-        "scaling": controller.scaling.to_dict(),
-        "model_path": str(Path(model_path).resolve().relative_to(RESULTS_DIR.parent.parent))
-        if Path(model_path).resolve().is_relative_to(RESULTS_DIR.parent.parent)
-        else str(model_path),
-        "training": {**record, "machine": f"{platform.machine()} {platform.processor()}".strip()},
-        "evaluation_wall_time_s": time.perf_counter() - t0,
+        "name": "SAC",
+        "algorithm": f"SAC (stable-baselines3 {record['stable_baselines3']})",
+        "formulation": cfg.formulation,
+        "formulation_label": form.label or cfg.formulation,
+        "seed": cfg.seed,
+        "reward": cfg.task_config().reward,
+        "task_kwargs": cfg.task_kwargs(),
+        "flight": cfg.flight(),
+        "evaluation_task_overrides": controller_interface(cfg.task_kwargs()),
+        "flown_at_dt_s": 0.01,
+        "config": cfg.to_dict(),
+        "hyperparameters_from": "rl-zoo3 hyperparams/sac.yml, LunarLanderContinuous "
+                                "(changes: see SACConfig and the docs' SAC page)",
+        "scaling": cfg.scaling().to_dict(),
+        "model_path": _shown(model_file),
+        "command": command,
+        "training": record,
+        "evaluation_wall_time_s": round(time.perf_counter() - t0, 3),
         "evaluation": evaluation,
     }
-    out_json = Path(out_json)
-    out_json.parent.mkdir(parents=True, exist_ok=True)
-    if plot:
-        replot(result, out_json)
-        result["response_pngs"] = plot_responses(controller, out_json, response_sets)
-    out_json.write_text(json.dumps(result, indent=2))
+    write_json(out_json, result)
     return result
 
 
-def main(argv: list[str] | None = None) -> None:
+def _shown(path: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(RESULTS_DIR.parent.parent))
+    except ValueError:
+        return str(path)
+
+
+def _float_or_none(text: str) -> float | None:
+    return None if text.lower() in ("none", "task") else float(text)
+
+
+def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, SACConfig]:
+    """The command line and the configuration it makes; bad values stop here (exit 2)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--reward", default="paper", help="reward preset (paper, tracking, ...)")
-    p.add_argument("--reward-scale", type=float, default=None)
-    p.add_argument("--timesteps", type=int, default=DEFAULT_TIMESTEPS)
-    p.add_argument(
-        "--minutes", type=float, default=DEFAULT_MINUTES, help="wall-clock cap (0 = none)"
-    )
-    p.add_argument("--n-envs", type=int, default=4)
+    p.add_argument("--formulation", default=DEFAULT_FORMULATION,
+                   help=f"registered formulation to train on (default {DEFAULT_FORMULATION}; "
+                        "paper_mdp: the paper's raw task)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--gamma", type=float, default=0.99)
-    p.add_argument("--learning-starts", type=int, default=5_000)
-    p.add_argument("--eval-every", type=int, default=20_000, help="env steps")
-    p.add_argument("--out", default=None, help="result JSON (default results/sac[_REWARD].json)")
-    p.add_argument("--model", default=None, help="model zip (default models/sac_chaka[_R].zip)")
-    p.add_argument("--verbose", type=int, default=1)
-    p.add_argument(
-        "--readme-only",
-        action="store_true",
-        help="only re-render the README's tables from the results JSON",
-    )
-    p.add_argument(
-        "--replot", action="store_true", help="only redraw the learning curve from the JSON"
-    )
+    p.add_argument("--timesteps", type=int, default=DEFAULT_TIMESTEPS)
+    p.add_argument("--minutes", type=float, default=0.0, help="wall-clock cap (0 = none)")
+    p.add_argument("--device", default="auto", help="auto (GPU when present), cpu, cuda[:N]")
+    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--n-envs", type=int, default=4)
+    p.add_argument("--action-limit", type=_float_or_none, default=0.1,
+                   help="action half-width (rad); 'task': the formulation's")
+    p.add_argument("--gamma", type=float, default=None,
+                   help="discount (default 1 - dt / horizon)")
+    p.add_argument("--horizon-s", type=float, default=2.0)
+    p.add_argument("--net-arch", type=int, nargs="+", default=[64, 64])
+    p.add_argument("--learning-rate", type=float, default=7.3e-4)
+    p.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="linear")
+    p.add_argument("--learning-starts", type=int, default=10_000)
+    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--train-freq", type=int, default=1)
+    p.add_argument("--gradient-steps", type=int, default=1)
+    p.add_argument("--use-sde", action="store_true")
+    p.add_argument("--eval-every", type=int, default=10_000, help="env steps between "
+                   "learning-curve points")
+    p.add_argument("--out", type=Path, default=None,
+                   help="result JSON (default results/sac_<formulation>_seed<k>.json)")
+    p.add_argument("--model", type=Path, default=None,
+                   help="model zip (default results/models/sac_<formulation>_seed<k>.zip)")
+    p.add_argument("--no-tensorboard", action="store_true")
+    p.add_argument("--verbose", type=int, default=0)
     a = p.parse_args(argv)
-    suffix = "" if a.reward == "paper" else f"_{a.reward}"
-    out = Path(a.out) if a.out else RESULTS_DIR / f"sac{suffix}.json"
-    model_path = Path(a.model) if a.model else MODELS_DIR / f"sac_chaka{suffix}.zip"
-    if a.readme_only:
-        refresh_pages()
-        return
-    if a.replot:
-        result = json.loads(out.read_text())
-        print(replot(result, out))
-        controller = load_sac_controller(model_path)
-        if controller is not None:
-            result["response_pngs"] = plot_responses(controller, out)
-        out.write_text(json.dumps(result, indent=2))
-        return
-    cfg = SACConfig(
-        reward=a.reward,
-        reward_scale=a.reward_scale,
-        timesteps=a.timesteps,
-        minutes=a.minutes or None,
-        n_envs=a.n_envs,
-        seed=a.seed,
-        gamma=a.gamma,
-        learning_starts=a.learning_starts,
-        eval_every_steps=a.eval_every,
-    )
-    run(cfg, out, model_path, verbose=a.verbose)
-    if a.out is None:
-        refresh_pages()
-    print(out)
+    if a.minutes < 0:
+        p.error(f"--minutes must be >= 0, got {a.minutes}")
+    try:
+        cfg = SACConfig(
+            formulation=a.formulation, action_limit_rad=a.action_limit, timesteps=a.timesteps,
+            minutes=a.minutes or None, n_envs=a.n_envs, seed=a.seed, device=a.device,
+            torch_threads=a.torch_threads, net_arch=tuple(a.net_arch),
+            learning_rate=a.learning_rate, lr_schedule=a.lr_schedule,
+            learning_starts=a.learning_starts, batch_size=a.batch_size, horizon_s=a.horizon_s,
+            gamma=a.gamma, train_freq=a.train_freq, gradient_steps=a.gradient_steps,
+            use_sde=a.use_sde, eval_every_steps=a.eval_every)
+        resolve_device(cfg.device)
+    except ValueError as exc:
+        p.error(str(exc))
+    return a, cfg
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    a, cfg = parse_args(argv)
+    command = " ".join(["python", "benchmarks/sac/sac_baseline.py",
+                        *(sys.argv[1:] if argv is None else argv)])
+    return run(cfg, a.out, a.model, tensorboard=not a.no_tensorboard, verbose=a.verbose,
+               command=command)
 
 
 if __name__ == "__main__":

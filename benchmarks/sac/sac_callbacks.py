@@ -1,51 +1,99 @@
-"""Callbacks and the learning-curve plot of the SAC baseline.
+"""Callbacks of the SAC baseline: the learning curve and a wall-clock budget.
 
-- :class:`NominalMetricsCallback` runs after each EvalCallback evaluation: it rolls the
-  current policy out on the shared ``nominal`` evaluation set and logs reward-independent
-  numbers (IAE, ITAE, control effort), because the paper reward pays for sitting still
-  (it pays for sitting still) and its value alone says little about tracking.
+- :class:`LearningCurveCallback` flies the policy being trained, every ``every_steps`` env
+  steps, on some of the shared evaluation sets (:func:`envs.evaluation.evaluate`, flown as the
+  final policy will be: at 100 Hz, with the formulation's flight-time settings) and records
+  reward-independent numbers (ITAE, control effort, RMS error, envelope exits) against env
+  steps, gradient steps and training wall time. The time its evaluations take is kept apart,
+  so that the wall time on the curve is the training's own.
 - :class:`WallClockBudget` stops training after a wall-clock budget.
 """
 
 from __future__ import annotations
 
 import time
-from pathlib import Path
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+__all__ = ["CURVE_METRICS", "LearningCurveCallback", "WallClockBudget"]
 
-class NominalMetricsCallback(BaseCallback):
-    """Evaluate on the shared ``nominal`` set; log ``eval/nominal_*`` to TensorBoard.
+#: aggregate metrics recorded on the learning curve (means over the set's initial conditions)
+CURVE_METRICS = ("itae_deg_s2", "control_effort_rad", "rms_error_deg")
 
-    :param controller: raw-observation controller wrapping the model being trained.
-    :param set_name: evaluation set to roll out.
+
+class LearningCurveCallback(BaseCallback):
+    """Evaluate the current policy on fixed sets every ``every_steps`` env steps.
+
+    :param make_controller: ``model -> controller`` (raw observation in, raw action out, as
+        flown); called at every evaluation so that no filter state carries over.
+    :param sets: evaluation set names (or sets).
+    :param every_steps: env steps (summed over the envs) between evaluations.
+    :param task_overrides: the controller-interface task keywords of the evaluation.
     """
 
-    def __init__(self, controller: Any, set_name: str = "nominal", verbose: int = 0):
+    def __init__(
+        self,
+        make_controller: Callable[[Any], Any],
+        sets: Sequence[Any],
+        every_steps: int,
+        task_overrides: Mapping[str, Any] | None = None,
+        verbose: int = 0,
+    ):
         super().__init__(verbose)
-        self.controller = controller
-        self.set_name = set_name
-        self.iae_deg_s: list[float] = []
-        self.itae_deg_s2: list[float] = []
-        self.control_effort_rad: list[float] = []
+        if int(every_steps) < 1:
+            raise ValueError(f"every_steps must be >= 1, got {every_steps}")
+        self.make_controller = make_controller
+        self.sets = tuple(sets)
+        self.every_steps = int(every_steps)
+        self.task_overrides = dict(task_overrides or {})
+        self.history: list[dict[str, Any]] = []
+        self.eval_wall_time_s = 0.0
+        self._t0 = 0.0
+        self._next = self.every_steps
+
+    def _on_training_start(self) -> None:
+        self._t0 = time.perf_counter()
+        self._next = self.num_timesteps + self.every_steps
+
+    def training_wall_time_s(self) -> float:
+        """Wall time since training started, without the time of these evaluations."""
+        return time.perf_counter() - self._t0 - self.eval_wall_time_s
+
+    def evaluate(self) -> dict[str, Any]:
+        """One point of the curve (also logged as ``curve/<set>_<metric>``)."""
+        from envs.evaluation import evaluate
+
+        t0 = time.perf_counter()
+        point: dict[str, Any] = {
+            "env_steps": int(self.num_timesteps),
+            "gradient_steps": int(getattr(self.model, "_n_updates", 0)),
+            "training_wall_time_s": round(self.training_wall_time_s(), 3),
+        }
+        result = evaluate(self.make_controller(self.model), self.sets, self.task_overrides)
+        for name, res in result.items():
+            entry = {m: res["aggregate"][m]["mean"] for m in CURVE_METRICS}
+            entry["n_terminated"] = int(res["n_terminated"])
+            point[name] = entry
+            for m, value in entry.items():
+                if value is not None and np.isfinite(value):
+                    self.logger.record(f"curve/{name}_{m}", float(value))
+        self.history.append(point)
+        self.eval_wall_time_s += time.perf_counter() - t0
+        return point
 
     def _on_step(self) -> bool:
-        from benchmarks.sac.sac_scaling import EVAL_TASK_OVERRIDES
-        from envs.evaluation import batch_metrics, rollout
-
-        m = batch_metrics(rollout(self.controller, self.set_name, EVAL_TASK_OVERRIDES))
-        for key, store in (
-            ("iae_deg_s", self.iae_deg_s),
-            ("itae_deg_s2", self.itae_deg_s2),
-            ("control_effort_rad", self.control_effort_rad),
-        ):
-            value = float(np.mean(m[key]))
-            store.append(value)
-            self.logger.record(f"eval/{self.set_name}_{key}", value)
+        if self.num_timesteps >= self._next:
+            self.evaluate()
+            while self._next <= self.num_timesteps:
+                self._next += self.every_steps
         return True
+
+    def _on_training_end(self) -> None:
+        if not self.history or self.history[-1]["env_steps"] != self.num_timesteps:
+            self.evaluate()
 
 
 class WallClockBudget(BaseCallback):
@@ -60,67 +108,13 @@ class WallClockBudget(BaseCallback):
             raise ValueError(f"seconds must be > 0, got {seconds}")
         self.seconds = float(seconds)
         self._t0 = 0.0
+        self.stopped = False
 
     def _on_training_start(self) -> None:
         self._t0 = time.perf_counter()
 
     def _on_step(self) -> bool:
-        return time.perf_counter() - self._t0 < self.seconds
-
-
-def reference_iae_deg_s(set_name: str = "nominal") -> dict[str, float]:
-    """Mean IAE of the no-control (trim) baseline and the tuned PID on one set."""
-    from envs.evaluation import NoControl, batch_metrics, rollout
-    from envs.pid import PIDController
-
-    out = {}
-    for label, controller in (
-        ("no control (trim)", NoControl()),
-        ("tuned PID", PIDController.tuned()),
-    ):
-        out[label] = float(np.mean(batch_metrics(rollout(controller, set_name))["iae_deg_s"]))
-    return out
-
-
-def plot_learning_curve(
-    curve: dict[str, list[float]],
-    path: str | Path,
-    title: str = "",
-    reference_iae: dict[str, float] | None = None,
-) -> Path:
-    """Plot the EvalCallback reward and the nominal IAE against env steps.
-
-    :param curve: ``timesteps``, ``eval_reward_mean``, ``eval_reward_std``,
-        ``nominal_iae_deg_s`` lists (the ``learning_curve`` of the result JSON).
-    :param path: PNG to write.
-    :param title: figure title.
-    :param reference_iae: label -> IAE, drawn as horizontal lines (e.g. no control, PID).
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = np.asarray(curve["timesteps"], dtype=np.float64)
-    fig, (ax_r, ax_e) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    if t.size:
-        mean = np.asarray(curve["eval_reward_mean"])
-        std = np.asarray(curve["eval_reward_std"])
-        ax_r.plot(t, mean, "o-", ms=3)
-        ax_r.fill_between(t, mean - std, mean + std, alpha=0.25)
-        iae = np.asarray(curve["nominal_iae_deg_s"], dtype=np.float64)
-        ax_e.semilogy(t[: iae.size], iae, "o-", ms=3, color="C1", label="SAC")
-    for k, (label, value) in enumerate((reference_iae or {}).items()):
-        ax_e.axhline(value, ls="--", lw=1, color=f"C{k + 2}", label=label)
-    if reference_iae:
-        ax_e.legend(loc="best", fontsize=8)
-    ax_r.set_ylabel("eval episode reward\n(mean +- std, 10 episodes)")
-    ax_e.set_ylabel("nominal set IAE (deg s)\n(mean over 20 ICs)")
-    ax_e.set_xlabel("env steps")
-    for ax in (ax_r, ax_e):
-        ax.grid(True, alpha=0.3)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+        if time.perf_counter() - self._t0 < self.seconds:
+            return True
+        self.stopped = True
+        return False

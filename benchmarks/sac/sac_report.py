@@ -1,20 +1,37 @@
-"""README table of the SAC baseline, rendered from its result JSON (no number typed by hand).
+"""The SAC seeds together: per-set table against the PID, targets, learning curves.
 
-``sac_table_markdown(json_path)`` renders one row per evaluation set;
-``update_readme_section(md_path, json_path)`` replaces the table between the markers
-``<!-- sac-table:start (<json name>) -->`` and ``<!-- sac-table:end (<json name>) -->``.
-``replot`` and ``plot_responses`` draw the PNGs beside the JSON.
+Reads the per-seed results of ``sac_baseline.py`` (``sac_<formulation>_seed<k>.json``),
+flies the tuned PID on the same sets with the same shared evaluator, and writes
+``sac_<formulation>.json`` (every seed's headline numbers per set, the PID's, the targets
+per seed, the training cost), ``sac_<formulation>_learning_curves.png`` (ITAE and effort on
+the nominal and turbulence + noise sets against env steps and training wall time, one
+line per seed, the PID as a dashed line) and, when seed 0's model is saved, its responses
+beside the PID's (``sac_<formulation>_response_<set>.png``)::
+
+    python benchmarks/sac/sac_report.py [--formulation flyable] [--seeds 0 1 2]
+
+``sac_table_markdown`` renders the one-row-per-set table of a single result file (the
+earlier paper-task runs, ``sac.json`` and ``sac_tracking*.json``).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS_DIR
-from benchmarks.sac.sac_scaling import EVAL_TASK_OVERRIDES
+from benchmarks.common import RESULTS_DIR, fmt, load_json, write_json
+
+__all__ = ["SUMMARY_METRICS", "plot_learning_curves", "sac_seeds_markdown", "sac_table_markdown",
+           "summarize", "summary_path", "targets"]
+
+#: per-set numbers kept in the summary (means over the set's initial conditions)
+SUMMARY_METRICS = ("itae_deg_s2", "rms_error_deg", "control_effort_rad", "command_effort_rad",
+                   "steady_state_error_deg", "overshoot_pct", "reversals_per_s")
+#: the disturbed set of the headline and of the targets
+DISTURBED = "turbulence_noise"
 
 TABLE_METRICS = (
     ("rise_time_s", "rise (s)", "{:.2f}"),
@@ -29,8 +46,204 @@ TABLE_METRICS = (
 )
 
 
+def summary_path(formulation: str, results_dir: Path = RESULTS_DIR) -> Path:
+    """``<results>/sac_<formulation>.json``."""
+    return Path(results_dir) / f"sac_{formulation}.json"
+
+
+def set_summary(result: Mapping[str, Any]) -> dict[str, Any]:
+    """Headline numbers of one set of an ``evaluate`` result."""
+    agg = result["aggregate"]
+    out = {m: agg[m]["mean"] for m in SUMMARY_METRICS if m in agg}
+    out["n_terminated"] = int(result["n_terminated"])
+    out["n_envs"] = int(result["n_envs"])
+    return out
+
+
+def targets(sac: Mapping[str, Any], pid: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """One seed's checks: no envelope exit on any set, nominal ITAE <= the PID's, RMS error
+    under turbulence + noise <= the PID's. Each ``{"pass", "value", "bound"}``."""
+    exits = sum(s["n_terminated"] for s in sac.values())
+    checks = {"no_envelope_exit_any_set": {"pass": exits == 0, "value": exits, "bound": 0}}
+    for name, set_name, metric in (("nominal_itae_le_pid", "nominal", "itae_deg_s2"),
+                                   (f"{DISTURBED}_rms_le_pid", DISTURBED, "rms_error_deg")):
+        if set_name in sac and set_name in pid:
+            value, bound = sac[set_name][metric], pid[set_name][metric]
+            ok = value is not None and bound is not None and value <= bound
+            checks[name] = {"pass": bool(ok), "value": value, "bound": bound}
+    return checks
+
+
+def _pid_summary(set_names: Sequence[str]) -> dict[str, Any]:
+    from benchmarks.common import evaluate_controller, pid_controller
+
+    metrics, _ = evaluate_controller(pid_controller(), list(set_names))
+    return {name: set_summary(res) for name, res in metrics.items()}
+
+
+def summarize(formulation: str, seeds: Sequence[int], results_dir: Path = RESULTS_DIR,
+              pid: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The seeds' result files together, beside the PID (flown here unless given).
+
+    :raises FileNotFoundError: naming a seed whose result file is missing.
+    """
+    from benchmarks.sac.sac_baseline import result_path
+
+    per_seed: dict[str, Any] = {}
+    for seed in seeds:
+        path = result_path(formulation, seed, results_dir)
+        if not path.exists():
+            raise FileNotFoundError(f"no SAC result for seed {seed}: {path} (train it with "
+                                    f"benchmarks/sac/sac_baseline.py --formulation "
+                                    f"{formulation} --seed {seed})")
+        data = load_json(path)
+        t = data["training"]
+        per_seed[str(seed)] = {
+            "file": path.name,
+            "training": {k: t[k] for k in ("env_steps", "gradient_steps", "wall_time_s",
+                                            "env_steps_per_s", "gradient_steps_per_s",
+                                            "device", "gpu", "torch_threads",
+                                            "stopped_by_wall_clock", "load_before",
+                                            "load_after") if k in t},
+            "learning_curve": t["learning_curve"],
+            "sets": {name: set_summary(res) for name, res in data["evaluation"].items()},
+            "command": data.get("command"),
+        }
+    first = load_json(result_path(formulation, seeds[0], results_dir))
+    set_names = list(per_seed[str(seeds[0])]["sets"])
+    pid = dict(pid) if pid is not None else _pid_summary(set_names)
+    checks = {s: targets(per_seed[s]["sets"], pid) for s in per_seed}
+    return {
+        "formulation": formulation,
+        "formulation_label": first.get("formulation_label", formulation),
+        "seeds": [int(s) for s in seeds],
+        "task_kwargs": first["task_kwargs"],
+        "flight": first.get("flight", {}),
+        "config": first["config"],
+        "scaling": first["scaling"],
+        "sets": set_names,
+        "per_seed": per_seed,
+        "pid": pid,
+        "targets": checks,
+        "seeds_meeting_all_targets": sum(all(c["pass"] for c in v.values())
+                                         for v in checks.values()),
+    }
+
+
+def plot_learning_curves(data: Mapping[str, Any], path: Path) -> Path:
+    """ITAE and effort on the curve sets against env steps and training wall time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    seeds = list(data["per_seed"])
+    first_curve = data["per_seed"][seeds[0]]["learning_curve"]
+    curve_sets = [k for k in (first_curve[0] if first_curve else {})
+                  if isinstance(first_curve[0][k], dict)]
+    rows = [(s, m) for s in curve_sets for m in ("itae_deg_s2", "control_effort_rad")]
+    fig, axes = plt.subplots(len(rows), 2, figsize=(11, 2.6 * max(1, len(rows))),
+                             squeeze=False)
+    labels = {"itae_deg_s2": "ITAE (deg s²)", "control_effort_rad": "effort Σ|ΔδE| (rad)"}
+    for r, (set_name, metric) in enumerate(rows):
+        for c, (xkey, xlabel) in enumerate((("env_steps", "env steps"),
+                                            ("training_wall_time_s",
+                                             "training wall time (s)"))):
+            ax = axes[r][c]
+            for k, seed in enumerate(seeds):
+                curve = data["per_seed"][seed]["learning_curve"]
+                xs = [p[xkey] for p in curve]
+                ys = [p[set_name][metric] for p in curve]
+                ax.plot(xs, ys, "o-", ms=2.5, lw=1, color=f"C{k}", label=f"SAC seed {seed}")
+            pid_value = data["pid"].get(set_name, {}).get(metric)
+            if pid_value is not None:
+                ax.axhline(pid_value, color="k", ls="--", lw=1, label="tuned PID")
+            ax.set_yscale("log")
+            ax.grid(alpha=0.3, which="both")
+            ax.set_ylabel(f"{set_name}\n{labels[metric]}", fontsize=8)
+            if r == len(rows) - 1:
+                ax.set_xlabel(xlabel)
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(f"SAC on the {data['formulation_label']} formulation: learning curves "
+                 "(flown at 100 Hz as evaluated)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_responses(data: Mapping[str, Any], results_dir: Path,
+                   sets: Sequence[str] = ("nominal", "servo_tracking_disturbed")) -> list[str]:
+    """Seed ``data['seeds'][0]``'s saved model beside the tuned PID and no control."""
+    from benchmarks.common import trim_delta_e_rad
+    from benchmarks.sac.sac_baseline import load_sac, model_path
+    from envs.evaluation import NoControl, get_evaluation_set, rollout
+    from envs.pid import PIDController
+    from envs.plots import plot_rollouts
+
+    seed = data["seeds"][0]
+    got = load_sac(model_path(data["formulation"], seed, Path(results_dir) / "models"))
+    if got is None:
+        return []
+    controller, overrides, _ = got
+    names = []
+    for set_name in sets:
+        phase = get_evaluation_set(set_name).task_kwargs.get("phase", "cruise")
+        trim = trim_delta_e_rad(phase)
+        trajs = {f"SAC seed {seed}": rollout(controller, set_name, overrides),
+                 "tuned PID": rollout(PIDController.tuned(trim_delta_e_rad=trim), set_name),
+                 "no control": rollout(NoControl(trim), set_name)}
+        png = Path(results_dir) / f"sac_{data['formulation']}_response_{set_name}.png"
+        plot_rollouts(trajs, str(png), title=f"{set_name}: SAC vs tuned PID", max_ics=3)
+        names.append(png.name)
+    return names
+
+
+def _per_seed(data: Mapping[str, Any], set_name: str, metric: str) -> str:
+    vals = [data["per_seed"][s]["sets"][set_name].get(metric) for s in data["per_seed"]]
+    return " / ".join(fmt(v) for v in vals)
+
+
+def sac_seeds_markdown(data: Mapping[str, Any]) -> str:
+    """The docs' table of ``sac_<formulation>.json``: every set, every seed, beside the PID."""
+    seeds = list(data["per_seed"])
+    lines = ["| set | ITAE (deg s²), seeds | PID | RMS error (deg), seeds | PID "
+             "| effort (rad), seeds | PID | left the envelope, seeds |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name in data["sets"]:
+        pid = data["pid"].get(name, {})
+        exits = " / ".join(f"{data['per_seed'][s]['sets'][name]['n_terminated']}/"
+                           f"{data['per_seed'][s]['sets'][name]['n_envs']}" for s in seeds)
+        lines.append(f"| {name} | {_per_seed(data, name, 'itae_deg_s2')} "
+                     f"| {fmt(pid.get('itae_deg_s2'))} | {_per_seed(data, name, 'rms_error_deg')} "
+                     f"| {fmt(pid.get('rms_error_deg'))} "
+                     f"| {_per_seed(data, name, 'control_effort_rad')} "
+                     f"| {fmt(pid.get('control_effort_rad'))} | {exits} |")
+    lines += ["", f"Seeds {', '.join(seeds)} in that order; means over each set's initial "
+              "conditions; every set flown at 100 Hz with the formulation's flight-time "
+              "settings.", "", "| target | " + " | ".join(f"seed {s}" for s in seeds) + " |",
+              "|---|" + "---|" * len(seeds)]
+    for name in next(iter(data["targets"].values())):
+        cells = []
+        for s in seeds:
+            t = data["targets"][s][name]
+            cells.append(f"{'yes' if t['pass'] else '**no**'} ({fmt(t['value'])} vs "
+                         f"{fmt(t['bound'])})")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines.append("")
+    cost = []
+    for s in seeds:
+        t = data["per_seed"][s]["training"]
+        cost.append(f"seed {s}: {t['env_steps']:,} env steps, {t['gradient_steps']:,} gradient "
+                    f"steps in {t['wall_time_s'] / 60:.1f} min ({t['env_steps_per_s']:.0f} env "
+                    f"steps/s, {t['device']}, {t['torch_threads']} torch thread(s), 1-min load "
+                    f"{t['load_before']['loadavg'][0]:.1f} at the start)")
+    lines.append("Training cost: " + "; ".join(cost) + ".")
+    return "\n".join(lines)
+
+
 def sac_table_markdown(source: str | Path | Mapping[str, Any] = RESULTS_DIR / "sac.json") -> str:
-    """The README table of a SAC result: one row per evaluation set, means over ICs.
+    """The table of one SAC result file: one row per evaluation set, means over ICs.
 
     A settling time that is undefined for some ICs shows as ``mean (k/n)``.
 
@@ -44,10 +257,10 @@ def sac_table_markdown(source: str | Path | Mapping[str, Any] = RESULTS_DIR / "s
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, res in data["evaluation"].items():
         cells = [name]
-        for key, _, fmt in TABLE_METRICS:
+        for key, _, fmt_ in TABLE_METRICS:
             agg = res["aggregate"].get(key, {})
             mean, k = agg.get("mean"), agg.get("n_finite", 0)
-            cell = "n/a" if mean is None else fmt.format(mean)
+            cell = "n/a" if mean is None else fmt_.format(mean)
             if mean is not None and k < res["n_envs"]:
                 cell += f" ({k}/{res['n_envs']})"
             cells.append(cell)
@@ -64,51 +277,38 @@ def sac_table_markdown(source: str | Path | Mapping[str, Any] = RESULTS_DIR / "s
     return "\n".join(lines)
 
 
-def replot(result: dict[str, Any], out_json: Path) -> Path:
-    """(Re)draw the learning-curve PNG beside ``out_json``; store references in ``result``.
+def main(argv: list[str] | None = None) -> Path:
+    from experiments.formulations import DEFAULT_FORMULATION, get_formulation
 
-    ``result["reference_iae_deg_s"][set]`` holds the mean IAE of no control and of the
-    tuned PID on the standard set of that name.
-    """
-    from benchmarks.sac.sac_callbacks import plot_learning_curve, reference_iae_deg_s
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--formulation", default=DEFAULT_FORMULATION)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--results-dir", type=Path, default=RESULTS_DIR)
+    p.add_argument("--no-responses", action="store_true", help="skip the response plots")
+    a = p.parse_args(argv)
+    try:
+        get_formulation(a.formulation)
+    except ValueError as exc:
+        p.error(str(exc))
+    if len(set(a.seeds)) != len(a.seeds):
+        p.error(f"--seeds must be distinct, got {a.seeds}")
+    try:
+        data = summarize(a.formulation, a.seeds, a.results_dir)
+    except FileNotFoundError as exc:
+        p.error(str(exc))
+    out = summary_path(a.formulation, a.results_dir)
+    png = out.with_name(f"{out.stem}_learning_curves.png")
+    plot_learning_curves(data, png)
+    data["learning_curves_png"] = png.name
+    if not a.no_responses:
+        data["response_pngs"] = plot_responses(data, a.results_dir)
+    path = write_json(out, data)
+    if a.results_dir == RESULTS_DIR:
+        from benchmarks.tables import refresh_pages
 
-    png = Path(out_json).with_name(Path(out_json).stem + "_learning_curve.png")
-    result["learning_curve_png"] = png.name
-    names = list(dict.fromkeys(["nominal", *result["evaluation"]]))
-    result["reference_iae_deg_s"] = {name: reference_iae_deg_s(name) for name in names}
-    result.pop("reference_nominal_iae_deg_s", None)  # older key
-    plot_learning_curve(
-        result["training"]["learning_curve"],
-        png,
-        title=f"SAC, reward {result['reward']}",
-        reference_iae=result["reference_iae_deg_s"]["nominal"],
-    )
-    return png
+        refresh_pages()
+    return path
 
 
-def plot_responses(
-    controller: Any, out_json: Path, sets: tuple[Any, ...] = ("nominal", "tracking")
-) -> list[str]:
-    """SAC beside the tuned PID and no control on some sets: ``<stem>_response_<set>.png``.
-
-    :param controller: the raw-observation SAC controller.
-    :param out_json: the result JSON the PNGs go beside.
-    :param sets: evaluation set names or sets.
-    :return: the PNG file names.
-    """
-    from envs.evaluation import NoControl, get_evaluation_set, rollout
-    from envs.pid import PIDController
-    from envs.plots import plot_rollouts
-
-    names = []
-    for spec in sets:
-        set_name = get_evaluation_set(spec).name
-        trajs = {
-            "SAC": rollout(controller, spec, EVAL_TASK_OVERRIDES),
-            "tuned PID": rollout(PIDController.tuned(), spec),
-            "no control": rollout(NoControl(), spec),
-        }
-        png = Path(out_json).with_name(f"{Path(out_json).stem}_response_{set_name}.png")
-        plot_rollouts(trajs, str(png), title=f"{set_name}: SAC vs tuned PID", max_ics=3)
-        names.append(png.name)
-    return names
+if __name__ == "__main__":
+    main()

@@ -1,11 +1,12 @@
 """Observation/action scaling between the pitch task and SAC, and the SAC controller.
 
-The task speaks physical units: observation [theta - theta_des (rad), q (rad/s)], action
-the absolute elevator in [-0.25, 0.25] rad. SB3's SAC wants actions in [-1, 1] (tanh
-squashing) and works best on O(1) inputs. :class:`PitchScaling` holds the two fixed maps,
-written once and used by the training wrappers (:class:`ScaledVecEnv` for
-``ChakaPitchVecEnv``, :func:`make_scaled_env` for the gymnasium env, built on
-``gymnasium.wrappers.RescaleAction``) and by :class:`SACController`, so that training and
+The task speaks physical units: observation [theta - theta_des (rad), q (rad/s), ...], action
+the elevator (absolute or an offset from trim) in [-limit, limit] rad. SB3's SAC wants
+actions in [-1, 1] (tanh squashing) and works best on O(1) inputs. :class:`PitchScaling`
+holds the two fixed maps (:func:`scaling_for_task` builds the one of a task), used by the
+training wrappers (:class:`ScaledVecEnv` for ``ChakaPitchVecEnv``, :func:`make_scaled_env`
+for the gymnasium env, built on ``gymnasium.wrappers.RescaleAction``) and by
+:class:`SACController`, so that training and
 evaluation see exactly the same numbers.
 """
 
@@ -20,8 +21,48 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 # Factor on the training reward by preset (see benchmarks/sac/sac_baseline.py).
 DEFAULT_REWARD_SCALES = {"paper": 1e-3, "paper_absolute_rate": 1e-3, "tracking": 1.0}
-# What SACController expects of the evaluation task.
+# What a SACController saved by the earlier paper-task runs expects of the evaluation task.
 EVAL_TASK_OVERRIDES = {"observation": "mdp", "action_mode": "absolute"}
+#: Physical size of one model unit per observed field: 0.02 rad (1.15 deg) of pitch error,
+#: 0.05 rad/s of pitch rate, 0.01 rad s of error integral, 0.1 rad of previous elevator.
+FIELD_SCALES: dict[str, float] = {"error": 0.02, "q": 0.05, "error_integral": 0.01,
+                                  "previous_action": 0.1}
+_FIELD_UNITS = {"error": "rad (theta - theta_des)", "q": "rad/s (q)",
+                "error_integral": "rad s (error integral)",
+                "previous_action": "rad (previous elevator)"}
+
+
+def observed_fields(config: Any) -> tuple[str, ...]:
+    """The observation's columns of a task configuration, in the task's order.
+
+    :param config: an ``envs.task.TaskConfig``.
+    """
+    fields = ["error"]
+    if config.observation == "mdp":
+        fields.append("q")
+    if config.observe_error_integral:
+        fields.append("error_integral")
+    if config.observe_previous_action:
+        fields.append("previous_action")
+    return tuple(fields)
+
+
+def scaling_for_task(config: Any, obs_scales: tuple[float, ...] | None = None) -> PitchScaling:
+    """The fixed scaling of a task: :data:`FIELD_SCALES` per observed field (or
+    ``obs_scales``) and the task's action range onto [-1, 1].
+
+    :param config: an ``envs.task.TaskConfig``.
+    :param obs_scales: one scale per observed field; ``None``: :data:`FIELD_SCALES`.
+    :raises ValueError: if ``obs_scales`` does not have one entry per observed field.
+    """
+    fields = observed_fields(config)
+    if obs_scales is None:
+        obs_scales = tuple(FIELD_SCALES[f] for f in fields)
+    elif len(obs_scales) != len(fields):
+        raise ValueError(f"obs_scales has {len(obs_scales)} entries, the task observes "
+                         f"{len(fields)} ({', '.join(fields)})")
+    limit = float(config.resolved_action_limit_rad)
+    return PitchScaling(tuple(obs_scales), -limit, limit, fields)
 
 
 @dataclass(frozen=True)
@@ -32,17 +73,25 @@ class PitchScaling:
         (default 0.02 rad of pitch error, 0.05 rad/s of pitch rate).
     :param action_low_rad: physical action at model action -1.
     :param action_high_rad: physical action at model action +1.
+    :param fields: the observed field of each entry (for the record); ``None``: error, q.
     """
 
     obs_scales: tuple[float, ...] = (0.02, 0.05)
     action_low_rad: float = -0.25
     action_high_rad: float = 0.25
+    fields: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         scales = tuple(float(s) for s in self.obs_scales)
         if not scales or not all(np.isfinite(s) and s > 0 for s in scales):
             raise ValueError(f"obs_scales must be finite and > 0, got {self.obs_scales}")
         object.__setattr__(self, "obs_scales", scales)
+        fields = self.fields
+        if fields is None:
+            fields = ("error", "q", *(f"obs{i}" for i in range(2, len(scales))))[: len(scales)]
+        if len(tuple(fields)) != len(scales):
+            raise ValueError(f"fields {fields} do not match the {len(scales)} obs_scales")
+        object.__setattr__(self, "fields", tuple(fields))
         if not (
             np.isfinite(self.action_low_rad)
             and np.isfinite(self.action_high_rad)
@@ -84,12 +133,15 @@ class PitchScaling:
             "obs_scales": list(self.obs_scales),
             "action_low_rad": self.action_low_rad,
             "action_high_rad": self.action_high_rad,
-            "obs_units": ["rad (theta - theta_des)", "rad/s (q)"][: len(self.obs_scales)],
+            "fields": list(self.fields),
+            "obs_units": [_FIELD_UNITS.get(f, f) for f in self.fields],
         }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> PitchScaling:
-        return cls(tuple(d["obs_scales"]), float(d["action_low_rad"]), float(d["action_high_rad"]))
+        fields = d.get("fields")
+        return cls(tuple(d["obs_scales"]), float(d["action_low_rad"]), float(d["action_high_rad"]),
+                   None if fields is None else tuple(fields))
 
 
 class ScaledVecEnv(VecEnvWrapper):
