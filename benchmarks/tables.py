@@ -33,11 +33,12 @@ from benchmarks import common
 from benchmarks.formulation.formulation_study import formulation_markdown
 from benchmarks.pid.pid_front import front_markdown
 from benchmarks.pid.tune_pid import pid_markdown
-from benchmarks.quality_vs_cost.quality_vs_cost import quality_markdown
+from benchmarks.quality_vs_cost.quality_vs_cost import headline_markdown, quality_markdown
 from benchmarks.reproduction import reproduction_report as report
-from benchmarks.sac.sac_report import sac_table_markdown
+from benchmarks.sac.sac_report import sac_seeds_markdown, sac_table_markdown
 from benchmarks.throughput.throughput_report import throughput_markdown
 from benchmarks.trim.trim_report import trim_markdown
+from experiments.formulations import DEFAULT_FORMULATION
 from tuning.report import render_markdown as render_tuning_markdown
 
 Renderer = Callable[[Mapping[str, Any]], str]
@@ -72,7 +73,9 @@ TABLES.update({
     "sac": ("sac.json", sac_table_markdown),
     "sac-tracking": ("sac_tracking.json", sac_table_markdown),
     "sac-tracking-gamma0995": ("sac_tracking_gamma0995.json", sac_table_markdown),
+    "sac-default": (f"sac_{DEFAULT_FORMULATION}.json", sac_seeds_markdown),
     "quality-vs-cost": ("quality_vs_cost.json", quality_markdown),
+    "quality-headline": ("quality_vs_cost.json", headline_markdown),
     "tuning": ("tuning.json", render_tuning_markdown),
     "throughput": ("throughput.json", throughput_markdown),
 })

@@ -1,35 +1,64 @@
-"""The quality-vs-cost chart reads the other benchmarks' JSON and plots every run."""
+"""The quality-vs-cost chart reads the learners' result files and shows every seed."""
 
 import json
+
+import pytest
 
 from benchmarks.quality_vs_cost import quality_vs_cost as qvc
 
 
-def _agg(itae):
-    return {"nominal": {"aggregate": {"itae_deg_s2": {"mean": itae}}}}
+def _sets(itae, effort, rms, exits=0):
+    return {"nominal": {"itae_deg_s2": itae, "control_effort_rad": effort,
+                        "rms_error_deg": rms, "n_terminated": exits},
+            "turbulence_noise": {"itae_deg_s2": 10 * itae, "control_effort_rad": 10 * effort,
+                                 "rms_error_deg": 2 * rms, "n_terminated": 0}}
 
 
-def test_points_table_and_plot_from_results(tmp_path):
-    rep = {
-        "formulations": {"paper_mdp": {"label": "MDP"}, "tracking": {"label": "tracking"}},
-        "training": {"paper_mdp": {"wall_time_s": 40.0, "env_steps": 10_000_000},
-                     "tracking": {"wall_time_s": 60.0, "env_steps": 16_000_000}},
-        "metrics": {"MDP": _agg(7.0), "MDP+FAA": _agg(6.0), "tracking": _agg(0.2),
-                    "tracking+FAA": _agg(0.1), "PID": _agg(0.3)},
-    }
-    (tmp_path / "reproduction.json").write_text(json.dumps(rep))
-    sac = {"name": "SAC", "reward": "paper", "evaluation": _agg(6.5),
-           "training": {"wall_time_s": 900.0, "env_steps": 260_000}}
-    (tmp_path / "sac.json").write_text(json.dumps(sac))
-    path = qvc.main(["--results-dir", str(tmp_path)])
+def _write_inputs(tmp_path):
+    tab = {"runs": {str(s): {"training": {"wall_time_s": 30.0 + s, "env_steps": 16_000_000},
+                             "greedy": _sets(0.2, 5.0, 0.1), "faa": _sets(0.1 + s, 0.5, 0.05)}
+                    for s in (0, 1)}}
+    (tmp_path / "tabular_flyable.json").write_text(json.dumps(tab))
+    curve = [{"env_steps": 10, "training_wall_time_s": 1.0, **_sets(9.0, 0.1, 1.0)}]
+    sac = {"per_seed": {str(s): {"training": {"wall_time_s": 600.0, "env_steps": 300_000,
+                                              "device": "cpu"},
+                                 "sets": _sets(0.5, 0.2, 0.15, exits=s), "learning_curve": curve}
+                        for s in (0, 1)},
+           "pid": _sets(0.3, 0.09, 0.18)}
+    (tmp_path / "sac_flyable.json").write_text(json.dumps(sac))
+
+
+def test_points_tables_and_plot_from_results(tmp_path):
+    _write_inputs(tmp_path)
+    path = qvc.main(["--results-dir", str(tmp_path), "--formulation", "flyable"])
     data = json.loads(path.read_text())
-    runs = {(p["algorithm"], p["run"]): p["itae_deg_s2"] for p in data["points"]}
-    assert runs == {("TabularQ greedy", "paper_mdp"): 7.0, ("TabularQ FAA", "paper_mdp"): 6.0,
-                    ("TabularQ greedy", "tracking"): 0.2, ("TabularQ FAA", "tracking"): 0.1,
-                    ("SAC", "sac"): 6.5}
-    assert data["pid_itae_deg_s2"] == 0.3
+    got = {(p["algorithm"], p["seed"]): (p["nominal"]["itae_deg_s2"], p["envelope_exits"])
+           for p in data["points"]}
+    assert got == {("TabularQ greedy", 0): (0.2, 0), ("TabularQ greedy", 1): (0.2, 0),
+                   ("TabularQ FAA", 0): (0.1, 0), ("TabularQ FAA", 1): (1.1, 0),
+                   ("SAC", 0): (0.5, 0), ("SAC", 1): (0.5, 1)}
+    assert data["pid"]["nominal"]["itae_deg_s2"] == 0.3
+    assert data["sources"] == ["tabular_flyable.json", "sac_flyable.json"]
     assert (tmp_path / "quality_vs_cost.png").stat().st_size > 0
-    table = qvc.quality_markdown(data)
-    # sorted by quality, best first; the PID closes the table
-    rows = [line for line in table.splitlines()[2:]]
-    assert rows[0].startswith("| TabularQ FAA | tracking |") and rows[-1].startswith("| tuned PID")
+    rows = qvc.quality_markdown(data).splitlines()
+    assert sum(r.startswith("| SAC | ") for r in rows) == 2 and rows[-3].startswith("| tuned PID")
+    head = qvc.headline_markdown(data)
+    assert "| TabularQ FAA | 0.1 / 1.1 |" in head
+    assert "| SAC | 0.5 / 0.5 |" in head and "600–600 s, 300,000 env steps" in head
+
+
+def test_formulation_study_is_the_fallback_and_missing_inputs_fail(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        qvc.main(["--results-dir", str(tmp_path)])
+    assert "sac_report.py" in capsys.readouterr().err
+    _write_inputs(tmp_path)
+    (tmp_path / "tabular_flyable.json").unlink()
+    with pytest.raises(SystemExit):
+        qvc.main(["--results-dir", str(tmp_path), "--formulation", "flyable"])
+    assert "--train-tabular" in capsys.readouterr().err
+    study = {"rungs": {"flyable": json.loads(json.dumps(
+        {"0": {"training": {"wall_time_s": 9.0, "env_steps": 5}, "faa": _sets(0.1, 0.5, 0.05)}}))}}
+    (tmp_path / "formulation.json").write_text(json.dumps(study))
+    data = qvc.build("flyable", tmp_path)
+    assert data["sources"][0] == "formulation.json"
+    assert [p["algorithm"] for p in data["points"]] == ["TabularQ FAA", "SAC", "SAC"]

@@ -139,14 +139,14 @@ def sac_controller() -> common.Controller | None:
     from benchmarks.sac import sac_baseline
 
     try:
-        got = sac_baseline.load_sac_controller()
+        got = sac_baseline.load_sac()
     except (FileNotFoundError, OSError) as exc:
         print(f"SAC skipped: {type(exc).__name__}: {exc}")
         return None
     if got is None:
         return None
-    overrides = dict(sac_baseline.EVAL_TASK_OVERRIDES)
-    return common.Controller("SAC", got, common.controller_overrides(overrides))
+    controller, overrides, _ = got  # flown as trained: its action mode and flight settings
+    return common.Controller("SAC", controller, overrides)
 
 
 def shown(path: Path) -> Path:
