@@ -35,9 +35,11 @@ def tabular_points(formulation: dict[str, Any], set_name: str) -> list[dict[str,
 
 def sac_points(results_dir: Path, set_name: str) -> list[dict[str, Any]]:
     from benchmarks.common import load_json
+    from experiments.formulations import DEFAULT_FORMULATION
 
     out = []
-    for name in SAC_FILES:
+    seeds = sorted(p.name for p in results_dir.glob(f"sac_{DEFAULT_FORMULATION}_seed*.json"))
+    for name in (*SAC_FILES, *seeds):  # the earlier paper-task runs, the default's seeds
         path = results_dir / name
         if not path.exists():
             continue

@@ -324,6 +324,7 @@ def train_sac(
     model_file: Path | None = None,
     tensorboard: bool = True,
     verbose: int = 0,
+    progress: bool = False,
 ) -> tuple[Any, dict[str, Any]]:
     """Train SAC; save the model and its side file; return the model and a training record.
 
@@ -331,6 +332,7 @@ def train_sac(
     :param model_file: where the final model goes (``.zip``; ``None``: not saved).
     :param tensorboard: log to ``benchmarks/results/tb``.
     :param verbose: SB3 verbosity.
+    :param progress: print a line per learning-curve point.
     :return: ``(model, record)``: env and gradient steps, the training wall time (without
         the learning-curve evaluations, whose time is recorded apart), the device and the
         learning curve.
@@ -351,7 +353,7 @@ def train_sac(
                 verbose=verbose, **_sac_kwargs(cfg, device))
     curve = LearningCurveCallback(
         lambda m: flown_controller(m, scaling, flight), cfg.curve_sets, cfg.eval_every_steps,
-        controller_interface(cfg.task_kwargs()))
+        controller_interface(cfg.task_kwargs()), verbose=int(progress))
     callbacks: list[Any] = [curve]
     budget = WallClockBudget(cfg.minutes * 60.0) if cfg.minutes is not None else None
     if budget is not None:
@@ -468,6 +470,7 @@ def run(
     tensorboard: bool = True,
     verbose: int = 0,
     command: str | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Train one seed, save it, evaluate it on every set and write its result JSON.
 
@@ -478,6 +481,7 @@ def run(
     :param tensorboard: log to ``benchmarks/results/tb``.
     :param verbose: SB3 verbosity.
     :param command: the command line recorded in the JSON.
+    :param progress: print a line per learning-curve point.
     :return: the result written.
     """
     from envs.evaluation import controller_interface
@@ -485,7 +489,8 @@ def run(
     out_json = Path(out_json) if out_json is not None else result_path(cfg.formulation, cfg.seed)
     model_file = (Path(model_file) if model_file is not None
                   else model_path(cfg.formulation, cfg.seed))
-    model, record = train_sac(cfg, model_file, tensorboard=tensorboard, verbose=verbose)
+    model, record = train_sac(cfg, model_file, tensorboard=tensorboard, verbose=verbose,
+                              progress=progress)
     t0 = time.perf_counter()
     evaluation = evaluate_sac(model, cfg, sets)
     form = get_formulation(cfg.formulation)
@@ -581,7 +586,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     command = " ".join(["python", "benchmarks/sac/sac_baseline.py",
                         *(sys.argv[1:] if argv is None else argv)])
     return run(cfg, a.out, a.model, tensorboard=not a.no_tensorboard, verbose=a.verbose,
-               command=command)
+               command=command, progress=True)
 
 
 if __name__ == "__main__":

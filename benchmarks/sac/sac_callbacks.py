@@ -82,6 +82,12 @@ class LearningCurveCallback(BaseCallback):
                     self.logger.record(f"curve/{name}_{m}", float(value))
         self.history.append(point)
         self.eval_wall_time_s += time.perf_counter() - t0
+        if self.verbose:
+            parts = [f"{name} ITAE {res['itae_deg_s2']:.3g} effort "
+                     f"{res['control_effort_rad']:.3g} exits {res['n_terminated']}"
+                     for name, res in point.items() if isinstance(res, dict)]
+            print(f"[curve] {point['env_steps']:,} env steps, "
+                  f"{point['training_wall_time_s']:.0f} s: " + "; ".join(parts), flush=True)
         return point
 
     def _on_step(self) -> bool:
