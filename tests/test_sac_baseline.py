@@ -126,15 +126,19 @@ def test_task_keywords_follow_the_registry(monkeypatch):
             "servo_time_constant_s": 0.1, "servo_rate_limit_dps": 20.0}
     monkeypatch.setitem(FORMULATIONS, "probe", Formulation(task, {}, 10, "probe",
                                                            flight={"hold_steps": 5}))
-    cfg = SACConfig(formulation="probe", action_limit_rad=None)
-    assert cfg.task_kwargs() == task and cfg.flight() == {"hold_steps": 5}
+    cfg = SACConfig(formulation="probe")
+    assert cfg.task_kwargs() == {**task, "action_limit_rad": 0.1}
+    assert cfg.flight() == {"hold_steps": 5}
+    assert SACConfig(formulation="probe", action_limit_rad=0.2).task_kwargs() == {
+        **task, "action_limit_rad": 0.2}
     assert cfg.gamma == pytest.approx(1.0 - 0.05 / 2.0) and cfg.reward_scale == 1.0
     env = make_training_env(cfg, cfg.scaling(), seed=0, n_envs=2)
     raw = env.venv.venv  # ScaledVecEnv(VecMonitor(ChakaPitchVecEnv))
-    assert raw.task.config == make_task_config(**task)
-    assert env.action_space.low[0] == -1.0 and cfg.scaling().action_high_rad == 0.25
-    # the paper's raw task: 100 Hz, absolute elevator, the paper reward scaled down
-    paper = SACConfig(formulation="paper_mdp", action_limit_rad=None)
+    assert raw.task.config == make_task_config(**task, action_limit_rad=0.1)
+    assert env.action_space.low[0] == -1.0 and cfg.scaling().action_high_rad == 0.1
+    # the paper's raw task: 100 Hz, absolute elevator in +-0.25 rad, the paper reward scaled
+    paper = SACConfig(formulation="paper_mdp")
+    assert paper.scaling().action_high_rad == 0.25
     assert paper.task_kwargs() == dict(get_formulation("paper_mdp").task_kwargs)
     assert paper.gamma == pytest.approx(0.995) and paper.reward_scale == 1e-3
 

@@ -61,6 +61,8 @@ DEFAULT_TIMESTEPS = 300_000
 #: sets on the learning curve: the nominal step, and turbulence + sensor noise
 CURVE_SETS = ("nominal", "turbulence_noise")
 DEVICES = ("auto", "cpu", "cuda")
+#: SAC's action half-width for trim-offset actions (rad), unless told otherwise
+TRIM_OFFSET_LIMIT_RAD = 0.1
 LR_SCHEDULES = ("linear", "constant")
 
 __all__ = [
@@ -95,13 +97,14 @@ class SACConfig:
       wall-clock budget; the replay ratio is the lever ``gradient_steps`` sets.
     - no gSDE (zoo uses it only for some envs): each action is held for 0.1 s at 10 Hz, so
       white exploration noise does not average out as it does at 100 Hz.
-    - ``action_limit_rad`` 0.1 rad of trim offset (the task's default is 0.25 rad): tanh
-      squashing spends most of the exploration near the limits otherwise.
+    - ``action_limit_rad`` 0.1 rad for trim-offset actions (the task's default is 0.25 rad):
+      tanh squashing spends much of the exploration near the limits otherwise.
     - fixed observation scaling (not ``VecNormalize``).
 
     :param formulation: registered formulation whose task keywords SAC trains on.
     :param action_limit_rad: half-width of the action range (rad); ``None``: the
-        formulation's (the task default, 0.25 rad).
+        formulation's when it sets one, else :data:`TRIM_OFFSET_LIMIT_RAD` for trim-offset
+        actions and the task's default (0.25 rad absolute) otherwise.
     :param timesteps: env-step budget (summed over the envs).
     :param minutes: wall-clock budget; training stops at whichever comes first.
     :param n_envs: aircraft per vectorised step (``ChakaPitchVecEnv``).
@@ -130,7 +133,7 @@ class SACConfig:
     """
 
     formulation: str = DEFAULT_FORMULATION
-    action_limit_rad: float | None = 0.1
+    action_limit_rad: float | None = None
     timesteps: int = DEFAULT_TIMESTEPS
     minutes: float | None = None
     n_envs: int = 4
@@ -211,6 +214,9 @@ class SACConfig:
         kwargs = dict(get_formulation(self.formulation).task_kwargs)
         if self.action_limit_rad is not None:
             kwargs["action_limit_rad"] = float(self.action_limit_rad)
+        elif (kwargs.get("action_limit_rad") is None
+              and kwargs.get("action_mode") == "trim_offset"):
+            kwargs["action_limit_rad"] = TRIM_OFFSET_LIMIT_RAD
         return kwargs
 
     def flight(self) -> dict[str, Any]:
@@ -526,10 +532,6 @@ def _shown(path: Path) -> str:
         return str(path)
 
 
-def _float_or_none(text: str) -> float | None:
-    return None if text.lower() in ("none", "task") else float(text)
-
-
 def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, SACConfig]:
     """The command line and the configuration it makes; bad values stop here (exit 2)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -542,8 +544,9 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, SACCo
     p.add_argument("--device", default="auto", help="auto (GPU when present), cpu, cuda[:N]")
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--n-envs", type=int, default=4)
-    p.add_argument("--action-limit", type=_float_or_none, default=0.1,
-                   help="action half-width (rad); 'task': the formulation's")
+    p.add_argument("--action-limit", type=float, default=None,
+                   help=f"action half-width (rad); default {TRIM_OFFSET_LIMIT_RAD} for "
+                        "trim-offset actions, the formulation's otherwise")
     p.add_argument("--gamma", type=float, default=None,
                    help="discount (default 1 - dt / horizon)")
     p.add_argument("--horizon-s", type=float, default=2.0)
