@@ -48,8 +48,9 @@ import numpy as np
 
 from envs.dynamics import THETA
 from envs.task import PitchTrackingTask, make_task_config
+from envs.task_config import RESET_OPTIONS, check_reset_options
 
-RESET_OPTIONS = ("theta0_deg",)
+__all__ = ["RESET_OPTIONS", "ChakaPitchEnv"]
 
 
 class ChakaPitchEnv(gym.Env):
@@ -78,19 +79,17 @@ class ChakaPitchEnv(gym.Env):
         """Start an episode.
 
         :param seed: seeds the env's generator (gymnasium's rules: ``None`` continues it).
-        :param options: ``{"theta0_deg": x}`` fixes the initial pitch angle (deg); the
-            random draw still happens, so the generator stays on the same stream.
+        :param options: ``{"theta0_deg": x}`` fixes the initial pitch angle (deg, inside the
+            envelope's +-60 deg); the random draw still happens, so the generator stays on
+            the same stream. Unknown keys raise ``ValueError``.
         """
         super().reset(seed=seed)
         # The task draws from the env's own generator, so seeding follows gymnasium's rules.
         self.task.generators[0] = self.np_random
         theta0 = None
-        if options:
-            unknown = sorted(set(options) - set(RESET_OPTIONS))
-            if unknown:
-                raise ValueError(f"unknown reset option(s) {unknown}; valid: {RESET_OPTIONS}")
-            if options.get("theta0_deg") is not None:
-                theta0 = math.radians(float(options["theta0_deg"]))
+        check_reset_options(options)
+        if options and options.get("theta0_deg") is not None:
+            theta0 = math.radians(float(options["theta0_deg"]))
         obs = self.task.reset(theta0_rad=theta0)
         self._history = []
         self._record()

@@ -49,6 +49,7 @@ core) and the tests check both paths against each other; they agree to rounding
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
@@ -67,11 +68,14 @@ from envs.reward import (
 )
 from envs.task_config import (
     ACTION_MODES,
+    AIRSPEED_RANGE_MPS,
+    ALTITUDE_LIMIT_M,
     DEFAULT_SENSOR_NOISE,
     DEFAULT_TURBULENCE_SIGMA_MPS,
     ERROR_LIMIT_RAD,
     OBSERVATIONS,
     Q_LIMIT_RADPS,
+    THETA_LIMIT_DEG,
     TaskConfig,
     make_task_config,
 )
@@ -91,9 +95,50 @@ __all__ = [
 
 ALPHA_LIMIT_RAD = math.radians(30.0)
 _TAN_ALPHA_LIMIT = math.tan(ALPHA_LIMIT_RAD)
-THETA_LIMIT_RAD = math.radians(60.0)
-AIRSPEED_RANGE_MPS = (40.0, 400.0)
-ALTITUDE_LIMIT_M = 20000.0
+THETA_LIMIT_RAD = math.radians(THETA_LIMIT_DEG)
+#: memory of one aircraft besides its noise blocks (bytes): its numpy Generator (~0.9 kB) and
+#: its rows of the batch arrays and of a step's temporaries (~1.2 kB, VecEnv infos included)
+GENERATOR_BYTES = 900
+STATE_AND_STEP_BYTES = 1200
+
+
+def estimated_bytes(num_envs: int, config: TaskConfig, block_steps: int = 128) -> int:
+    """Memory a batch of ``num_envs`` aircraft takes (within a factor 2; tests check it).
+
+    :param num_envs: batch size N
+    :param config: the task configuration (turbulence and sensor noise add noise blocks)
+    :param block_steps: steps per white-noise block (see :class:`NoiseBlocks`)
+    """
+    channels = (2 if config.turbulence_sigma_mps > 0.0 else 0) + (2 if config.sensor_noise else 0)
+    per_env = GENERATOR_BYTES + STATE_AND_STEP_BYTES + 8 * block_steps * channels
+    return int(num_envs) * per_env
+
+
+def available_memory_bytes() -> int | None:
+    """Memory the system can give this process now (Linux ``MemAvailable``; else the free
+    physical pages; ``None`` if unknown). Also in ``sb3_tabq``, which must not import envs."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def check_batch_fits(num_envs: int, config: TaskConfig) -> None:
+    """Refuse, before allocating anything, a batch the available memory cannot hold."""
+    needed = estimated_bytes(num_envs, config)
+    available = available_memory_bytes()
+    if available is not None and needed > available:
+        raise ValueError(
+            f"{num_envs:,} envs need about {needed / 1e9:.1f} GB ({needed // num_envs:,} bytes "
+            f"each), but only {available / 1e9:.1f} GB are available: use fewer envs"
+        )
 
 
 def inside_envelope(u, w, q, theta, z):
@@ -134,6 +179,7 @@ class PitchTrackingTask:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = n = int(num_envs)
         self.config = cfg = config or TaskConfig()
+        check_batch_fits(n, cfg)
         self.dt_s = cfg.dt_s
         self.model = make_flight_model(cfg.phase)
         self.trim_point = trim(cfg.phase, cfg.airspeed_mps, cfg.altitude_m)
@@ -216,6 +262,8 @@ class PitchTrackingTask:
         ids = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
         fixed = None if theta0_rad is None else np.broadcast_to(
             np.asarray(theta0_rad, dtype=np.float64), ids.shape)
+        # only finite here: the faces refuse starts outside the envelope (check_theta0_deg),
+        # while tests of the diverged path may start the task outside on purpose
         if fixed is not None and not np.all(np.isfinite(fixed)):
             raise ValueError(f"theta0_rad must be finite, got {theta0_rad}")
         low, high = np.deg2rad(self.config.theta0_range_deg)

@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from typing import Any
+
+import numpy as np
 
 from envs.aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
 
@@ -20,6 +23,42 @@ DEFAULT_SENSOR_NOISE = 0.1
 # Observation-space limits (sensor ranges); the envelope terminates well inside them.
 ERROR_LIMIT_RAD = math.pi
 Q_LIMIT_RADPS = 5.0
+# The physical envelope (see envs.task): an aircraft outside it terminates its episode, so a
+# start or a trim condition outside it is refused.
+THETA_LIMIT_DEG = 60.0
+AIRSPEED_RANGE_MPS = (40.0, 400.0)
+ALTITUDE_LIMIT_M = 20000.0
+RESET_OPTIONS = ("theta0_deg",)
+
+
+def check_theta0_deg(theta0_deg: Any, name: str = "theta0_deg") -> None:
+    """Raise ``ValueError`` unless every initial pitch angle lies inside the envelope.
+
+    :param theta0_deg: one angle or several (deg)
+    :param name: the option or field named in the message
+    """
+    values = np.asarray(theta0_deg, dtype=np.float64)
+    inside = np.isfinite(values) & (np.abs(values) < THETA_LIMIT_DEG)
+    if not inside.all():
+        bad = values[~inside] if values.ndim else values
+        raise ValueError(
+            f"{name} must lie inside the envelope, (-{THETA_LIMIT_DEG:g}, {THETA_LIMIT_DEG:g}) "
+            f"deg (an aircraft starting outside terminates at once), got {bad.tolist()}"
+        )
+
+
+def check_reset_options(options: Mapping[str, Any] | None) -> None:
+    """Raise ``ValueError`` for unknown reset options or a ``theta0_deg`` outside the envelope.
+
+    :param options: the options of one env's next reset (``None``: none)
+    """
+    if not options:
+        return
+    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; valid: {RESET_OPTIONS}")
+    if options.get("theta0_deg") is not None:
+        check_theta0_deg(options["theta0_deg"])
 
 
 @dataclass(frozen=True)
@@ -73,6 +112,11 @@ class TaskConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise ValueError(f"{name} must be a number, got {value!r}")
+        for name in ("observe_error_integral", "observe_previous_action"):
+            value = getattr(self, name)
+            if not isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"{name} must be True or False, got {value!r}")
+        self._check_trim_condition()
         if self.observation not in OBSERVATIONS:
             raise ValueError(f"unknown observation {self.observation!r}; valid: {OBSERVATIONS}")
         if self.action_mode not in ACTION_MODES:
@@ -92,6 +136,21 @@ class TaskConfig:
         if not (math.isfinite(low) and math.isfinite(high) and low <= high):
             raise ValueError(f"theta0_range_deg must be finite with low <= high, got "
                              f"{self.theta0_range_deg}")
+        check_theta0_deg(self.theta0_range_deg, "theta0_range_deg")
+
+    def _check_trim_condition(self) -> None:
+        """The trim airspeed and altitude must lie inside the envelope (open intervals)."""
+        v_low, v_high = AIRSPEED_RANGE_MPS
+        if not v_low < self.airspeed_mps < v_high:
+            raise ValueError(f"airspeed_mps must lie in ({v_low:g}, {v_high:g}) m/s (the "
+                             f"envelope), got {self.airspeed_mps}")
+        altitude = self.altitude_m
+        if altitude is None:
+            return
+        if isinstance(altitude, bool) or not isinstance(altitude, numbers.Real) or not (
+                0.0 < altitude < ALTITUDE_LIMIT_M):
+            raise ValueError(f"altitude_m must be None or lie in (0, {ALTITUDE_LIMIT_M:g}) m "
+                             f"(the envelope), got {altitude!r}")
 
     @property
     def episode_steps(self) -> int:

@@ -16,6 +16,9 @@ sin/cos/atan2 and the single env's ``math`` functions may differ in the last bit
 ``num_envs=1``, takes the single env's path and is bit-identical). Rewards are float32,
 as in ``DummyVecEnv``. ``set_options([{"theta0_deg": x}, ...])`` (or one dict for all
 envs) fixes the initial pitch angle of the next ``reset()`` only; auto-resets draw theta0.
+Options are checked when set, as the single env checks them at ``reset``: unknown keys and
+angles outside the envelope raise ``ValueError``. A batch that cannot fit in the available
+memory is refused at construction, naming the memory it would need.
 
 The per-step infos of the single env (true state etc.) are not copied into N dicts: they
 are the arrays of :attr:`last_info`, one row per env.
@@ -37,6 +40,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from envs.task import PitchTrackingTask, make_task_config
+from envs.task_config import check_reset_options
 
 
 class ChakaPitchVecEnv(VecEnv):
@@ -68,6 +72,18 @@ class ChakaPitchVecEnv(VecEnv):
         self._reset_seeds()
         self._reset_options()
         return obs.astype(np.float32)
+
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        """SB3 ``set_options`` after checking every env's options (see the module docstring).
+
+        :param options: one dict for every env, one dict per env, or ``None``
+        """
+        per_env = [options] if options is None or isinstance(options, dict) else list(options)
+        if len(per_env) not in (1, self.num_envs):
+            raise ValueError(f"set_options needs one dict or {self.num_envs}, got {len(per_env)}")
+        for opts in per_env:
+            check_reset_options(opts)
+        super().set_options(options)
 
     def _option_theta0(self) -> np.ndarray | None:
         given = [opts.get("theta0_deg") for opts in self._options]

@@ -17,6 +17,8 @@ action space (and back, to the nearest level).
 
 from __future__ import annotations
 
+import math
+import numbers
 from bisect import bisect_right
 from collections.abc import Sequence
 from typing import Any
@@ -25,6 +27,27 @@ import numpy as np
 from gymnasium import spaces
 
 ArrayLike = Sequence[float] | np.ndarray
+
+
+def check_count(value: Any, name: str, minimum: int = 1) -> int:
+    """``value`` as an int after checking it is an integer (not a bool) of at least ``minimum``.
+
+    :raises ValueError: for 2.7, True, "3", or a value below ``minimum``
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)
+
+
+def check_bin_counts(n_bins: int | Sequence[int], n_dims: int) -> np.ndarray:
+    """``n_bins`` (one integer, or one per dimension) as ``(n_dims,)`` int64, each >= 1."""
+    values = list(n_bins) if isinstance(n_bins, (Sequence, np.ndarray)) else [n_bins]
+    if len(values) not in (1, n_dims):
+        raise ValueError(f"n_bins needs 1 or {n_dims} values, got {len(values)}: {n_bins!r}")
+    counts = [check_count(v, "n_bins") for v in values]
+    return np.broadcast_to(np.asarray(counts, dtype=np.int64), (n_dims,))
 
 
 def _check_edges(edges: ArrayLike, dim: int) -> np.ndarray:
@@ -123,7 +146,7 @@ class MultiDiscreteIndexer:
         self.nvec = np.asarray(nvec, dtype=np.int64).reshape(-1)
         self.start = np.zeros_like(self.nvec) if start is None else np.asarray(start).reshape(-1)
         self.shape = tuple(int(n) for n in self.nvec)
-        self.n_cells = int(np.prod(self.nvec))
+        self.n_cells = math.prod(self.shape)  # Python ints: no int64 overflow
         self.obs_dim = len(self.shape)
         # strides of a C-order table: last dim varies fastest
         self._strides = np.array(
@@ -154,7 +177,7 @@ class BoxDiscretizer:
         self._inner_lists = [e.tolist() for e in self._inner]
         self._lookups = [_BinLookup.maybe(e) for e in self._inner]
         self.shape = tuple(len(e) - 1 for e in self.edges)
-        self.n_cells = int(np.prod(self.shape))
+        self.n_cells = math.prod(self.shape)
         self.obs_dim = len(self.shape)
 
     @classmethod
@@ -174,9 +197,7 @@ class BoxDiscretizer:
                 f"uniform bins need finite bounds, got low={low.tolist()}, high={high.tolist()}; "
                 "pass explicit obs_edges for unbounded dimensions"
             )
-        bins = np.broadcast_to(np.asarray(n_bins, dtype=np.int64), low.shape)
-        if np.any(bins < 1):
-            raise ValueError(f"n_bins must be >= 1 in every dimension, got {bins.tolist()}")
+        bins = check_bin_counts(n_bins, len(low))
         triples = zip(low, high, bins, strict=True)
         return cls([np.linspace(lo, hi, int(n) + 1) for lo, hi, n in triples])
 
@@ -265,7 +286,7 @@ def _fill_uniform(
     """Replace ``None`` entries of ``obs_edges`` with uniform edges between the space bounds."""
     if isinstance(obs_edges, np.ndarray):
         return [obs_edges] if obs_edges.ndim == 1 else list(obs_edges)
-    bins = np.broadcast_to(np.asarray(n_bins), space.shape)
+    bins = check_bin_counts(n_bins, space.shape[0])
     out = []
     for d, e in enumerate(obs_edges):
         if e is None:
@@ -351,8 +372,7 @@ class ActionGrid:
         """
         low = np.atleast_1d(np.asarray(low, dtype=np.float64)).reshape(-1)
         high = np.atleast_1d(np.asarray(high, dtype=np.float64)).reshape(-1)
-        if n_levels < 1:
-            raise ValueError(f"n_action_levels must be >= 1, got {n_levels}")
+        n_levels = check_count(n_levels, "n_action_levels")
         if n_levels == 1:
             axes = [np.array([0.5 * (lo + hi)]) for lo, hi in zip(low, high, strict=True)]
         else:

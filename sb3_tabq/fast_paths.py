@@ -1,4 +1,4 @@
-"""Hot paths of ``TabularQ.learn``: per-row greedy tables, the batched TD update, one-env loop.
+"""Hot paths of ``TabularQ.learn``: per-row greedy tables, random tie-breaking, the batched update.
 
 Each computes exactly what the plain numpy expression in its docstring does (up to float
 summation order in :func:`batched_update`), only cheaper where ``TabularQ`` spends its time:
@@ -8,21 +8,23 @@ summation order in :func:`batched_update`), only cheaper where ``TabularQ`` spen
   ``(n_envs, n_actions)`` block (numpy reduces short rows slowly: ~0.2 us per row);
 * :func:`batched_update`: ``np.bincount`` over the table instead of ``np.add.at`` when the
   batch is about as large as the table;
-* :func:`learn_one_env`: the one-env loop on Python scalars (``bisect`` for the cell, no
-  length-1 arrays), where numpy's per-call overhead, not arithmetic, is the cost.
+* :func:`count_max` and :func:`break_ties`: uniform random tie-breaking among a row's maximal
+  entries, with work only for the rows that do have a tie;
+* :func:`greedy_one` and :func:`row_max`: the same on one Python-list row, for the one-env
+  loop (``TabularQ._learn_one_env``), where numpy's per-call overhead is the cost.
+
+Tie-breaking draws nothing of its own: the caller passes ``v``, uniform on [0, 1), and the
+tie is resolved to the ``j``-th maximal entry (in index order) with
+``j = min(floor(v * n_ties), n_ties - 1)``, the same float64 arithmetic in both versions.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_tabq.discretize import BoxDiscretizer
-
-if TYPE_CHECKING:
-    from sb3_tabq.tabular_q import TabularQ
 
 #: dense (bincount over the whole table) update when ``table size <= DENSE_RATIO * batch``
 DENSE_RATIO = 4
@@ -41,6 +43,58 @@ def row_greedy(q: np.ndarray, row_offsets: np.ndarray) -> tuple[np.ndarray, np.n
     """
     greedy = q.argmax(axis=1)
     return greedy, q.reshape(-1).take(row_offsets + greedy)
+
+
+def count_max(block: np.ndarray, vmax: np.ndarray) -> np.ndarray:
+    """Per row of ``block`` ``(M, k)``, how many entries equal its maximum ``vmax`` ``(M,)``,
+    as float64 (a matrix-vector product: numpy reduces short rows slowly)."""
+    return (block == vmax[:, None]) @ np.ones(block.shape[1])
+
+
+def break_ties(
+    q: np.ndarray,
+    cells: np.ndarray,
+    greedy: np.ndarray,
+    vmax: np.ndarray,
+    n_ties: np.ndarray,
+    v: np.ndarray,
+) -> np.ndarray:
+    """The greedy actions with each tie resolved at random: row ``cells[i]`` of ``q`` with
+    ``n_ties[i] > 1`` maximal entries takes its ``j``-th maximal action (index order),
+    ``j = min(floor(v[i] * n_ties[i]), n_ties[i] - 1)``; other rows keep ``greedy[i]``.
+
+    :param q: the ``(n_cells, k)`` table
+    :param cells: ``(M,)`` rows
+    :param greedy: ``(M,)`` lowest-index argmax of each row (returned as is without ties)
+    :param vmax: ``(M,)`` maximum of each row
+    :param n_ties: ``(M,)`` number of maximal entries of each row (see :func:`count_max`)
+    :param v: ``(M,)`` uniforms on [0, 1)
+    :return: ``(M,)`` action indices
+    """
+    tied = np.flatnonzero(n_ties > 1)
+    if len(tied) == 0:
+        return greedy
+    k = q.shape[1]
+    is_max = q[cells[tied]] == vmax[tied, None]  # (m, k)
+    running = is_max.ravel().cumsum()  # non-decreasing across rows
+    t = n_ties[tied].astype(np.int64)
+    j = np.minimum((v[tied] * t).astype(np.int64), t - 1)
+    start = np.arange(len(tied)) * k
+    before = running[start + k - 1] - t  # maximal entries in the rows before this one
+    pos = running.searchsorted(before + j + 1)  # where the (j+1)-th maximum of the row sits
+    out = greedy.copy()
+    out[tied] = pos - start
+    return out
+
+
+def greedy_one(row: list[float], v: float) -> int:
+    """:func:`break_ties` for one row given as a Python list (``v`` uniform on [0, 1))."""
+    vmax = max(row)
+    n = row.count(vmax)
+    if n == 1:
+        return row.index(vmax)
+    j = min(int(v * n), n - 1)
+    return [i for i, x in enumerate(row) if x == vmax][j]
 
 
 def batched_update(
@@ -95,60 +149,3 @@ def scalar_cell_function(indexer: Any) -> Any:
     if isinstance(indexer, BoxDiscretizer):
         return indexer.index_one
     return lambda obs: int(indexer.index(np.asarray(obs))[0])
-
-
-def learn_one_env(
-    model: TabularQ, total_timesteps: int, callback: BaseCallback, log_interval: int | None
-) -> None:
-    """The ``learn`` loop for one env and the greedy behaviour policy, on Python scalars.
-
-    Same draws, same arithmetic (float64) and same order as the batched loop with
-    ``n_envs=1``, so the same seed gives the same table bit for bit; about 10x cheaper.
-
-    :param model: the model (its env has ``num_envs == 1``)
-    :param total_timesteps: stop once ``model.num_timesteps`` reaches this
-    :param callback: called after every step (``False`` stops)
-    :param log_interval: dump the logs every this many episodes (None: never)
-    """
-    pol = model.policy
-    env, gamma, k = model.env, model.gamma, pol.n_actions
-    q = pol.q_np
-    q_flat, visited = q.reshape(-1), pol.visited_np
-    cell_of = scalar_cell_function(pol.indexer)
-    action_table = pol.index_to_action(np.arange(k))
-    rng, eps_schedule, lr_schedule = model._rng, model.exploration_schedule, model.lr_schedule
-    obs = model._last_obs
-    cell = cell_of(obs[0])
-    while model.num_timesteps < total_timesteps:
-        progress = 1.0 - model.num_timesteps / total_timesteps
-        model._current_progress_remaining = progress
-        eps = model.exploration_rate = eps_schedule(progress)
-        lr = lr_schedule(progress)
-        u = rng.random()  # one draw decides explore and, scaled, the random action
-        a_idx = min(int(u * (k / eps)), k - 1) if u < eps else int(q[cell].argmax())
-        actions = action_table[a_idx : a_idx + 1].copy()
-        new_obs, rewards, dones, infos = env.step(actions)
-        next_cell = cell_of(new_obs[0])
-        if dones[0]:
-            next_v = 0.0
-            if infos[0].get("TimeLimit.truncated", False):
-                next_v = row_max(q, cell_of(infos[0]["terminal_observation"]))
-            model._episode_num += 1
-            model._update_info_buffer(infos, dones)
-        else:
-            next_v = row_max(q, next_cell)
-        flat = cell * k + a_idx
-        q_sa = q_flat.item(flat)
-        # Python floats are IEEE doubles: the same float64 arithmetic as the batched update
-        td = float(rewards[0]) + gamma * next_v - q_sa
-        q_flat[flat] = q_sa + lr * td
-        visited[flat] = True
-        model._td_abs_sum += abs(td)
-        model._td_count += 1
-        model._n_updates += 1
-        obs, cell = new_obs, next_cell
-        model._last_obs, model._last_episode_starts = new_obs, dones
-        model.num_timesteps += 1
-        callback.update_locals(locals())
-        if not model._end_step(callback, log_interval):
-            break

@@ -1,19 +1,67 @@
-"""Atomic saving: a model file is either the old one or the complete new one, never half."""
+"""Saving and loading safely: atomic writes, no stale temp files, no foreign zips.
+
+A model file is either the old one or the complete new one, never half: the zip is written
+to a hidden temp file beside the target, ``.<name>.tmp-<pid>-<token>``, then renamed over it.
+The temp file is created like any file ``open(path, "wb")`` creates (mode ``0o666`` less the
+umask, the mode SB3's own ``save`` gives), and a process killed mid-save (``kill -9``) leaves
+it behind: the next save to the same target removes the temp files of processes that no
+longer run.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 import pathlib
-import tempfile
+import re
+import secrets
+import zipfile
 from collections.abc import Callable
 from typing import Any
+
+#: keys of a TabularQ zip's ``data`` that no SB3 algorithm's holds (any one suffices)
+TABULAR_Q_KEYS = ("q_init", "duplicate_update", "n_bins")
+#: an SB3 algorithm recognised by a key only its saved ``data`` holds (policy class in common)
+_ALGORITHM_KEYS = (("clip_range", "PPO"), ("gae_lambda", "A2C"))
+
+
+def _temp_pattern(target: pathlib.Path) -> re.Pattern[str]:
+    return re.compile(rf"^\.{re.escape(target.name)}\.tmp-(\d+)-[0-9a-f]+$")
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it exists, owned by someone else
+        return True
+    return True
+
+
+def remove_stale_temps(target: pathlib.Path) -> list[pathlib.Path]:
+    """Remove the temp files of earlier saves to ``target`` whose process no longer runs.
+
+    :param target: the model file the temp files were meant to become
+    :return: the removed paths
+    """
+    pattern = _temp_pattern(target)
+    removed = []
+    for path in target.parent.iterdir():
+        match = pattern.match(path.name)
+        if match and not _process_alive(int(match.group(1))):
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+                removed.append(path)
+    return removed
 
 
 def atomic_save(save_fn: Callable[..., None], path: Any, *args: Any) -> None:
     """Call ``save_fn(file, *args)`` on a temp file beside ``path``, then ``os.replace`` it.
 
     ``.zip`` is appended to a path without suffix, as SB3 does. A file object (not a path)
-    is passed through unchanged.
+    is passed through unchanged. Stale temp files of ``path`` are removed first.
 
     :param save_fn: SB3's ``BaseAlgorithm.save`` bound to the model
     :param path: target path, or a writable binary file object
@@ -26,14 +74,62 @@ def atomic_save(save_fn: Callable[..., None], path: Any, *args: Any) -> None:
     if target.suffix == "":
         target = target.with_suffix(".zip")
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    remove_stale_temps(target)
+    tmp = target.parent / f".{target.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
     try:
+        # O_EXCL: never write into someone else's file; 0o666 & ~umask, as open() does
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         with os.fdopen(fd, "wb") as fh:
             save_fn(fh, *args)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, target)
     except BaseException:
-        if os.path.exists(tmp):
+        with contextlib.suppress(FileNotFoundError):
             os.remove(tmp)
         raise
+
+
+def _saved_data(path: Any) -> dict[str, Any] | None:
+    """The ``data`` JSON of an SB3 zip (``None`` if it cannot be read: SB3 then reports)."""
+    try:
+        if isinstance(path, (str, pathlib.Path)):
+            target = pathlib.Path(path)
+            if not target.exists() and target.suffix == "":
+                target = target.with_suffix(".zip")
+            with zipfile.ZipFile(target) as archive:
+                return json.loads(archive.read("data"))
+        if hasattr(path, "seek") and hasattr(path, "tell"):
+            start = path.tell()
+            try:
+                with zipfile.ZipFile(path) as archive:
+                    return json.loads(archive.read("data"))
+            finally:
+                path.seek(start)
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    return None
+
+
+def check_is_tabular_q_zip(path: Any) -> None:
+    """Raise ``ValueError`` if ``path`` is an SB3 zip of another algorithm (DQN, PPO, ...).
+
+    :param path: the zip (path or readable, seekable file object)
+    """
+    data = _saved_data(path)
+    if data is None or any(key in data for key in TABULAR_Q_KEYS):
+        return
+    policy = data.get("policy_class", {})
+    module = policy.get("__module__", "?") if isinstance(policy, dict) else "?"
+    parts = module.split(".")
+    algorithm = None
+    if len(parts) >= 3 and parts[-1] == "policies" and parts[-2] != "common":
+        algorithm = parts[-2].upper()  # stable_baselines3.dqn.policies -> DQN
+    for key, name in _ALGORITHM_KEYS:
+        if algorithm is None and key in data:
+            algorithm = name
+    found = f"a {algorithm} model" if algorithm else "the model of another algorithm"
+    raise ValueError(
+        f"{path} is not a TabularQ model: it is {found} (policy from {module}); "
+        f"load it with that algorithm's load()"
+    )

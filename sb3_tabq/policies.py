@@ -2,24 +2,38 @@
 
 The Q-table is a float64 torch buffer ``q_table`` of shape ``(n_cells, n_actions)``, so SB3's
 own ``save``/``load`` carry it in the policy's state dict. ``q_np`` is a numpy view of the very
-same memory (``Tensor.numpy()`` on a CPU tensor shares storage): training and prediction work
-on numpy only, and ``load_state_dict`` copies into the buffer in place, so the view stays valid.
+same memory (``Tensor.numpy()`` on a CPU tensor shares storage), made afresh from the buffer at
+each access: training and prediction work on numpy only, and a copy (``copy.deepcopy``,
+pickle, cloudpickle) or a reloaded buffer can never leave a stale view behind. Tables whose
+entries would not fit in the available memory are refused at construction, and a saved table
+with non-finite entries is refused by ``load`` (here and in ``TabularQ.load``).
 
-``predict`` is pure numpy: observation -> cell -> action. For a ``Box`` action space the
-action is the action-grid level; for ``Discrete`` it is the index (plus ``start``).
+``predict`` is pure numpy: observation -> cell -> action. It checks the observation first
+(shape as SB3 does, numeric, finite for a ``Box``, integer and inside the space otherwise).
+For a ``Box`` action space the action is the action-grid level; for ``Discrete`` it is the
+index (plus ``start``), as an ``np.ndarray`` like DQN's (shape ``()`` for one observation).
+Greedy ties are broken by the lowest index here, so ``predict`` is a fixed function of the
+table; training breaks them at random (see ``sb3_tabq.tabular_q``).
 """
 
 from __future__ import annotations
 
-from typing import Any
+import warnings
+from typing import Any, TypeVar
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import Schedule
+from stable_baselines3.common.utils import is_vectorized_observation
 
 from sb3_tabq.discretize import ActionGrid, BoxDiscretizer, Indexer
+from sb3_tabq.memory import check_fits_in_memory
+
+SelfTabularQPolicy = TypeVar("SelfTabularQPolicy", bound="TabularQPolicy")
+#: bytes per table entry: the float64 value, the bool visited flag and the int64 update count
+BYTES_PER_ENTRY = 8 + 1 + 8
 
 
 class TabularQPolicy(BasePolicy):
@@ -35,6 +49,7 @@ class TabularQPolicy(BasePolicy):
         cell in each dimension (``None``: all cells)
     :param faa_sigma_scale: FAA only: membership sigma as a fraction of the cell width (the
         paper's 0.5, "half the cell width"; larger blends more neighbours, smoother output)
+    :param normalize_images: unused (SB3 signature: ``BasePolicy.save`` stores it)
     """
 
     q_table: th.Tensor
@@ -50,8 +65,9 @@ class TabularQPolicy(BasePolicy):
         q_init: float = 0.0,
         faa_window: int | None = None,
         faa_sigma_scale: float = 0.5,
+        normalize_images: bool = True,
     ) -> None:
-        super().__init__(observation_space, action_space)
+        super().__init__(observation_space, action_space, normalize_images=normalize_images)
         if not (np.isfinite(faa_sigma_scale) and faa_sigma_scale > 0):
             raise ValueError(f"faa_sigma_scale must be finite and > 0, got {faa_sigma_scale}")
         if indexer is None:
@@ -65,25 +81,38 @@ class TabularQPolicy(BasePolicy):
         self.faa_sigma_scale = float(faa_sigma_scale)
         self.n_actions = action_grid.n_actions if action_grid is not None else int(action_space.n)
         self._action_start = int(getattr(action_space, "start", 0))
+        check_fits_in_memory(indexer.n_cells * self.n_actions, BYTES_PER_ENTRY, "Q-table")
         self.register_buffer(
             "q_table", th.full((indexer.n_cells, self.n_actions), self.q_init, dtype=th.float64)
         )
         # which (cell, action) entries were ever updated: for the table-coverage statistic
         self.register_buffer("visited", th.zeros(indexer.n_cells * self.n_actions, dtype=th.bool))
-        self.bind_numpy()
         self._obs_ndim = len(observation_space.shape) if observation_space.shape else 0
 
-    def bind_numpy(self) -> None:
-        """(Re)create the numpy views ``q_np`` and ``visited_np`` of the torch buffers."""
-        self.q_np = self.q_table.numpy()
-        self.visited_np = self.visited.numpy()
+    @property
+    def q_np(self) -> np.ndarray:
+        """The Q-table ``(n_cells, n_actions)`` as a numpy view of the ``q_table`` buffer."""
+        return self.q_table.numpy()
 
-    def _apply(self, fn, *args, **kwargs):  # noqa: ANN001 - torch's signature
-        # .to()/.cpu() may replace the buffers: keep the numpy views pointing at them
-        out = super()._apply(fn, *args, **kwargs)
-        if self.q_table.device.type == "cpu":
-            self.bind_numpy()
-        return out
+    @property
+    def visited_np(self) -> np.ndarray:
+        """The flat ``visited`` flags as a numpy view of their buffer."""
+        return self.visited.numpy()
+
+    @classmethod
+    def load(
+        cls: type[SelfTabularQPolicy], path: str, device: th.device | str = "cpu"
+    ) -> SelfTabularQPolicy:
+        """SB3 ``BasePolicy.load``, always onto the CPU (the table is numpy's memory).
+
+        :param path: file written by ``BasePolicy.save``
+        :param device: ignored (a warning if neither ``"cpu"`` nor ``"auto"``)
+        :raises ValueError: if the saved table holds NaN or infinite entries
+        """
+        warn_if_not_cpu(device)
+        policy = super().load(path, device="cpu")
+        check_finite_table(policy.q_np)
+        return policy
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -115,12 +144,20 @@ class TabularQPolicy(BasePolicy):
             return np.asarray(actions, dtype=np.int64).reshape(-1) - self._action_start
         return self.action_grid.nearest(np.asarray(actions).reshape(len(actions), -1))
 
-    def _batch(self, observation: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Return ``(N, ...)`` observations and whether the input was already batched."""
+    def _batch(self, observation: Any) -> tuple[np.ndarray, bool]:
+        """Return checked ``(N, ...)`` observations and whether the input was already batched.
+
+        :raises ValueError: for a shape that is neither the space's nor a batch of it (SB3's
+            message), a non-numeric observation, NaN or inf, or a discrete value outside the
+            space
+        """
         obs = np.asarray(observation)
-        vectorized = obs.ndim > self._obs_ndim
+        if obs.dtype.kind not in "biuf":
+            raise ValueError(f"the observation must be numeric, got dtype {obs.dtype} ({obs!r})")
+        vectorized = is_vectorized_observation(obs, self.observation_space)
         if not vectorized:
             obs = obs[None]
+        check_observations(obs, self.observation_space)
         return obs, vectorized
 
     def act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -146,14 +183,15 @@ class TabularQPolicy(BasePolicy):
         :param deterministic: unused here
         :return: ``(action, state)``; the action has no batch dimension for one observation
         """
-        if isinstance(observation, tuple) and len(observation) == 2:
-            raise ValueError(
-                "predict() got a tuple: pass the observation, not the (obs, info) pair of reset()"
-            )
+        if isinstance(observation, tuple) and len(observation) == 2 and isinstance(
+            observation[1], dict
+        ):
+            super().predict(observation)  # SB3's own "mixing Gym API" ValueError
         obs, vectorized = self._batch(observation)
         actions, _ = self.act(obs)
+        actions = np.asarray(actions).reshape((-1, *self.action_space.shape))
         if not vectorized:
-            actions = actions[0]
+            actions = actions.squeeze(axis=0)  # as SB3: an array, () for a Discrete action
         return actions, state
 
     def _predict(self, observation: th.Tensor, deterministic: bool = False) -> th.Tensor:
@@ -175,6 +213,50 @@ class TabularQPolicy(BasePolicy):
     def value_table(self) -> np.ndarray:
         """``max_a Q`` per cell, shaped like the observation grid."""
         return self.q_np.max(axis=1).reshape(self.indexer.shape)
+
+
+def check_finite_table(q: np.ndarray) -> None:
+    """Raise ``ValueError`` naming the first non-finite entry of a ``(n_cells, k)`` table."""
+    if np.isfinite(q).all():
+        return
+    bad = np.argwhere(~np.isfinite(q))
+    cell, action = (int(v) for v in bad[0])
+    raise ValueError(
+        f"the Q-table holds {len(bad)} non-finite entries (first: {q[cell, action]} at cell "
+        f"{cell}, action {action}); the file is corrupt or was saved from a diverged run"
+    )
+
+
+def check_observations(obs: np.ndarray, space: spaces.Space) -> None:
+    """Raise ``ValueError`` unless a batch ``(N, ...)`` of observations lies in ``space``'s
+    domain: finite for a ``Box``, integers inside the space for ``Discrete``/``MultiDiscrete``.
+    """
+    if isinstance(space, spaces.Box):
+        if not np.isfinite(obs).all():
+            raise ValueError(f"the observation must be finite, got {obs.tolist()}")
+        return
+    if isinstance(space, spaces.Discrete):
+        low, high = int(space.start), int(space.start) + int(space.n) - 1
+    else:  # MultiDiscrete
+        low = np.asarray(space.start)
+        high = low + space.nvec - 1
+    if obs.dtype.kind == "f" and not (np.isfinite(obs).all() and (obs == np.round(obs)).all()):
+        raise ValueError(f"a discrete observation must be an integer, got {obs.tolist()}")
+    if ((obs < low) | (obs > high)).any():
+        raise ValueError(
+            f"observation {obs.tolist()} lies outside the observation space {space}"
+        )
+
+
+def warn_if_not_cpu(device: th.device | str) -> None:
+    """Warn that the tabular method ignores ``device`` unless it is ``"cpu"`` or ``"auto"``."""
+    name = device.type if isinstance(device, th.device) else str(device)
+    if name not in ("cpu", "auto"):
+        warnings.warn(
+            f"device={device!r} is ignored: the tabular method runs on the CPU (numpy)",
+            UserWarning,
+            stacklevel=3,
+        )
 
 
 class FAAPolicy(TabularQPolicy):

@@ -25,27 +25,56 @@ sequential Q-learning. It runs as ``np.add.at`` on flat ``cell * n_actions + act
 indices with a preallocated count array: no Python loop over envs.
 
 The training loop is a lean ``learn`` on ``BaseAlgorithm`` (as sb3-contrib's ARS does): numpy
-only, callbacks every vectorised step, episode statistics only for envs that are done.
+only, callbacks every vectorised step, episode statistics only for envs that are done. With one
+env and the greedy behaviour policy it runs on Python scalars instead (``_learn_one_env``): the
+same draws and arithmetic, so the same table bit for bit.
+
+Greedy ties are broken uniformly at random during training (an untried state otherwise always
+takes action 0, and with all-equal values, as in FrozenLake before the goal is first reached,
+nothing is learned). No extra random number is drawn: the one uniform ``u`` per env that decides
+exploration gives, when ``u >= epsilon``, ``(u - epsilon) / (1 - epsilon)``, itself uniform on
+[0, 1), which picks among the maximal actions. Runs stay reproducible from the seed and a
+resumed run continues bit for bit. ``predict`` breaks ties by the lowest index, so it is a
+fixed function of the table.
+
+Nothing non-finite enters the table: a NaN or infinite reward, a TD error that overflows, and
+a learning rate or epsilon outside [0, 1] (schedules are checked at each use, not only at the
+11 points probed at construction) raise ``ValueError`` naming the step and env. The checks are
+one ``np.isfinite(td).all()`` per vectorised step.
 """
 
 from __future__ import annotations
 
+import math
+import numbers
 import pathlib
 import sys
 import time
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
+import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm, maybe_make_env
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import FloatSchedule, safe_mean
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize, unwrap_vec_wrapper
 
-from sb3_tabq.discretize import check_spaces, make_action_grid, make_indexer
-from sb3_tabq.fast_paths import batched_update, learn_one_env, row_greedy, use_row_tables
-from sb3_tabq.persistence import atomic_save
-from sb3_tabq.policies import FAAPolicy, TabularQPolicy
+from sb3_tabq.discretize import check_count, check_spaces, make_action_grid, make_indexer
+from sb3_tabq.fast_paths import (
+    batched_update,
+    break_ties,
+    count_max,
+    greedy_one,
+    row_greedy,
+    row_max,
+    scalar_cell_function,
+    use_row_tables,
+)
+from sb3_tabq.persistence import atomic_save, check_is_tabular_q_zip
+from sb3_tabq.policies import FAAPolicy, TabularQPolicy, check_finite_table, warn_if_not_cpu
 from sb3_tabq.schedules import check_schedule
 
 SelfTabularQ = TypeVar("SelfTabularQ", bound="TabularQ")
@@ -78,7 +107,7 @@ class TabularQ(BaseAlgorithm):
     :param policy_kwargs: extra keyword arguments of the policy
     :param verbose: 0 silent, 1 training logs to stdout
     :param seed: seed of the exploration RNG, the env and the action space
-    :param device: ignored: the table always lives on the CPU
+    :param device: ignored: the table always lives on the CPU (a warning unless "cpu"/"auto")
     :param _init_setup_model: build the table at construction (False only when loading)
     """
 
@@ -112,6 +141,7 @@ class TabularQ(BaseAlgorithm):
         device: th.device | str = "cpu",
         _init_setup_model: bool = True,
     ) -> None:
+        warn_if_not_cpu(device)
         if _init_setup_model:
             if env is None:
                 raise ValueError("TabularQ needs an env (use TabularQ.load to restore a model)")
@@ -140,7 +170,7 @@ class TabularQ(BaseAlgorithm):
         self.obs_edges = obs_edges
         self.n_bins = n_bins
         self.action_levels = action_levels
-        self.n_action_levels = int(n_action_levels)
+        self.n_action_levels = check_count(n_action_levels, "n_action_levels")
         self.q_init = float(q_init)
         self.train_with_faa = bool(train_with_faa)
         self.faa_window = faa_window
@@ -196,6 +226,13 @@ class TabularQ(BaseAlgorithm):
         self._rng = np.random.default_rng(seed)
         self._predict_rng = np.random.default_rng(seed + 1)
 
+    @staticmethod
+    def _wrap_env(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
+        """SB3's wrapping, then a refusal of observation normalisation (see below)."""
+        vec_env = BaseAlgorithm._wrap_env(env, verbose, monitor_wrapper)
+        check_no_obs_normalization(vec_env)
+        return vec_env
+
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_faa_helper", "_counts", "_action_table"]
 
@@ -224,7 +261,6 @@ class TabularQ(BaseAlgorithm):
         helper = self._make_policy(FAAPolicy, faa_sigma_scale=scale)
         helper.q_table = self.policy.q_table
         helper.visited = self.policy.visited
-        helper.bind_numpy()
         return helper
 
     @property
@@ -238,10 +274,12 @@ class TabularQ(BaseAlgorithm):
     ) -> tuple[np.ndarray, np.ndarray]:
         """Epsilon-greedy over a batch: ``(env actions, action indices)``.
 
-        One uniform draw per env decides both: ``u < eps`` explores, and then ``u / eps`` is
-        itself uniform on [0, 1), which picks the random action.
+        One uniform draw per env decides all: ``u < eps`` explores, and then ``u / eps`` is
+        itself uniform on [0, 1), which picks the random action; otherwise
+        ``(u - eps) / (1 - eps)`` is, which breaks a tie among the maximal actions.
 
-        :param greedy: the greedy action of every table row, if already computed
+        :param greedy: ``(greedy action, max, number of maximal actions)`` of every table row,
+            if already computed (see :func:`sb3_tabq.fast_paths.row_greedy`)
         """
         pol = self.policy
         k = pol.n_actions
@@ -256,11 +294,39 @@ class TabularQ(BaseAlgorithm):
                 acts = acts.copy()
                 acts[explore] = pol.index_to_action(r)
             return acts, idx
-        idx = pol.q_np[cells].argmax(axis=1) if greedy is None else greedy.take(cells)
+        idx = self._greedy_tie_broken(cells, u, eps, explore, greedy)
         if eps > 0.0:
             rand = np.minimum((u * (k / eps)).astype(np.int64), k - 1)
             idx = np.where(explore, rand, idx)
         return self._action_table[idx], idx
+
+    def _greedy_tie_broken(
+        self,
+        cells: np.ndarray,
+        u: np.ndarray,
+        eps: float,
+        explore: np.ndarray,
+        greedy: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    ) -> np.ndarray:
+        """Greedy action per env, ties broken by ``(u - eps) / (1 - eps)`` (module docstring)."""
+        q = self.policy.q_np
+        if greedy is None:
+            block = q[cells]
+            idx = block.argmax(axis=1)
+            vmax = np.take_along_axis(block, idx[:, None], axis=1)[:, 0]
+            n_ties = count_max(block, vmax)
+        else:
+            row_idx, row_vmax, row_ties = greedy
+            idx, n_ties = row_idx.take(cells), row_ties.take(cells)
+            vmax = None
+        if eps >= 1.0:
+            return idx
+        n_ties = np.where(explore, 1.0, n_ties)  # explored envs need no tie-break
+        if not (n_ties > 1.0).any():
+            return idx
+        if vmax is None:
+            vmax = row_vmax.take(cells)
+        return break_ties(q, cells, idx, vmax, n_ties, (u - eps) / (1.0 - eps))
 
     def predict(
         self,
@@ -325,6 +391,46 @@ class TabularQ(BaseAlgorithm):
         self._td_abs_sum += float(np.abs(td).sum())
         self._td_count += len(td)
 
+    # --- checks of what enters the table ---------------------------------------------------------
+    def _schedule_values(self, progress: float) -> tuple[float, float]:
+        """``(epsilon, learning rate)`` at ``progress``, checked to lie in [0, 1].
+
+        :raises ValueError: naming the schedule, its value and ``progress_remaining``
+        """
+        eps = self.exploration_rate = self.exploration_schedule(progress)
+        lr = self.lr_schedule(progress)
+        if not (0.0 <= eps <= 1.0 and 0.0 <= lr <= 1.0):  # NaN fails both comparisons
+            name, value = ("epsilon", eps) if not 0.0 <= eps <= 1.0 else ("learning_rate", lr)
+            raise ValueError(
+                f"{name} must stay in [0, 1], but its schedule gives {value} at "
+                f"progress_remaining={progress:.6g} (num_timesteps={self.num_timesteps})"
+            )
+        return eps, lr
+
+    def _raise_non_finite(self, rewards: np.ndarray, td: np.ndarray, flat: np.ndarray) -> None:
+        """Explain a non-finite TD error of this vectorised step: the reward, or an overflow.
+
+        :raises ValueError: always
+        """
+        n_envs = self.env.num_envs
+        step = (self.num_timesteps - self._num_timesteps_at_start) // n_envs + 1
+        where = f"at vectorised step {step} of this learn() (num_timesteps={self.num_timesteps})"
+        rewards = np.asarray(rewards, dtype=np.float64).reshape(-1)
+        bad = np.flatnonzero(~np.isfinite(rewards))
+        if len(bad):
+            i = int(bad[0])
+            raise ValueError(
+                f"non-finite reward {rewards[i]} from env {i} {where}; "
+                f"{len(bad)} env(s) gave one: a Q-table cannot learn from NaN or inf"
+            )
+        i = int(np.flatnonzero(~np.isfinite(td))[0])
+        cell, action = divmod(int(flat[i]), self.policy.n_actions)
+        raise ValueError(
+            f"the TD error of env {i} (cell {cell}, action {action}) {where} is {td[i]}: the "
+            f"target r + gamma * max Q overflowed (reward {rewards[i]}); scale the rewards down"
+        )
+
+    # --- training loops --------------------------------------------------------------------------
     def learn(
         self: SelfTabularQ,
         total_timesteps: int,
@@ -336,7 +442,8 @@ class TabularQ(BaseAlgorithm):
     ) -> SelfTabularQ:
         """Train for ``total_timesteps`` env steps (summed over envs).
 
-        :param total_timesteps: env steps to train for (a lower bound: whole vectorised steps)
+        :param total_timesteps: env steps to train for (a lower bound: whole vectorised steps);
+            an integer >= 0 (an integral float such as ``1e5`` is accepted)
         :param callback: SB3 callback(s), called after every vectorised step
         :param log_interval: dump the logs every this many episodes (None: never)
         :param tb_log_name: TensorBoard run name
@@ -344,6 +451,7 @@ class TabularQ(BaseAlgorithm):
         :param progress_bar: show a tqdm/rich progress bar
         :return: this model
         """
+        total_timesteps = check_total_timesteps(total_timesteps)
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
@@ -353,7 +461,7 @@ class TabularQ(BaseAlgorithm):
         callback.on_training_start(locals(), globals())
         callback.on_rollout_start()
         if self.env.num_envs == 1 and not self.train_with_faa:
-            learn_one_env(self, total_timesteps, callback, log_interval)
+            self._learn_one_env(total_timesteps, callback, log_interval)
         else:
             self._learn_batched(total_timesteps, callback, log_interval)
         callback.on_rollout_end()
@@ -361,7 +469,7 @@ class TabularQ(BaseAlgorithm):
         return self
 
     def _learn_batched(
-        self, total_timesteps: int, callback: MaybeCallback, log_interval: int | None
+        self, total_timesteps: int, callback: BaseCallback, log_interval: int | None
     ) -> None:
         """The vectorised training loop (any ``n_envs``; see the module docstring)."""
         env, n_envs, gamma = self.env, self.env.num_envs, self.gamma
@@ -371,26 +479,89 @@ class TabularQ(BaseAlgorithm):
         q, q_flat = pol.q_np, pol.q_np.reshape(-1)
         self._action_table = pol.index_to_action(np.arange(k))
         rows = np.arange(pol.indexer.n_cells) * k if use_row_tables(len(q), n_envs) else None
-        greedy = row_max = None
+        greedy = row_max_all = None
         obs = self._last_obs
         cells = index(obs)
         while self.num_timesteps < total_timesteps:
             progress = 1.0 - self.num_timesteps / total_timesteps
             self._current_progress_remaining = progress
-            eps = self.exploration_rate = self.exploration_schedule(progress)
-            lr = self.lr_schedule(progress)
+            eps, lr = self._schedule_values(progress)
             if rows is not None:  # all from the table as it is before this step's update
-                greedy, row_max = row_greedy(q, rows)
+                row_idx, row_max_all = row_greedy(q, rows)
+                greedy = (row_idx, row_max_all, count_max(q, row_max_all))
             actions, a_idx = self._explore(obs, cells, eps, greedy)
             new_obs, rewards, dones, infos = env.step(actions)
             next_cells = index(new_obs)
-            target = rewards + gamma * self._bootstrap_values(next_cells, dones, infos, row_max)
+            target = rewards + gamma * self._bootstrap_values(next_cells, dones, infos, row_max_all)
             flat = cells * k + a_idx
-            self._update(flat, target - q_flat.take(flat), lr)
+            td = target - q_flat.take(flat)
+            if not np.isfinite(td).all():  # one check covers rewards, targets and overflow
+                self._raise_non_finite(rewards, td, flat)
+            self._update(flat, td, lr)
             self._n_updates += 1
             obs, cells = new_obs, next_cells
             self._last_obs, self._last_episode_starts = new_obs, dones
             self.num_timesteps += n_envs
+            callback.update_locals(locals())
+            if not self._end_step(callback, log_interval):
+                break
+
+    def _learn_one_env(
+        self, total_timesteps: int, callback: BaseCallback, log_interval: int | None
+    ) -> None:
+        """The ``learn`` loop for one env and the greedy behaviour policy, on Python scalars.
+
+        Same draws, same arithmetic (float64) and same order as :meth:`_learn_batched` with
+        ``n_envs=1``, so the same seed gives the same table bit for bit; about 10x cheaper
+        (``bisect`` for the cell, no length-1 arrays: numpy's per-call overhead is the cost).
+
+        :param total_timesteps: stop once ``num_timesteps`` reaches this
+        :param callback: called after every step (``False`` stops)
+        :param log_interval: dump the logs every this many episodes (None: never)
+        """
+        pol = self.policy
+        env, gamma, k = self.env, self.gamma, pol.n_actions
+        q = pol.q_np
+        q_flat, visited = q.reshape(-1), pol.visited_np
+        cell_of = scalar_cell_function(pol.indexer)
+        action_table = pol.index_to_action(np.arange(k))
+        rng = self._rng
+        obs = self._last_obs
+        cell = cell_of(obs[0])
+        while self.num_timesteps < total_timesteps:
+            progress = 1.0 - self.num_timesteps / total_timesteps
+            self._current_progress_remaining = progress
+            eps, lr = self._schedule_values(progress)
+            u = rng.random()  # one draw: explore, the random action, or the tie-break
+            if u < eps:
+                a_idx = min(int(u * (k / eps)), k - 1)
+            else:
+                a_idx = greedy_one(q[cell].tolist(), (u - eps) / (1.0 - eps))
+            actions = action_table[a_idx : a_idx + 1].copy()
+            new_obs, rewards, dones, infos = env.step(actions)
+            next_cell = cell_of(new_obs[0])
+            if dones[0]:
+                next_v = 0.0
+                if infos[0].get("TimeLimit.truncated", False):
+                    next_v = row_max(q, cell_of(infos[0]["terminal_observation"]))
+                self._episode_num += 1
+                self._update_info_buffer(infos, dones)
+            else:
+                next_v = row_max(q, next_cell)
+            flat = cell * k + a_idx
+            q_sa = q_flat.item(flat)
+            # Python floats are IEEE doubles: the same float64 arithmetic as the batched update
+            td = float(rewards[0]) + gamma * next_v - q_sa
+            if not math.isfinite(td):
+                self._raise_non_finite(rewards, np.array([td]), np.array([flat]))
+            q_flat[flat] = q_sa + lr * td
+            visited[flat] = True
+            self._td_abs_sum += abs(td)
+            self._td_count += 1
+            self._n_updates += 1
+            obs, cell = new_obs, next_cell
+            self._last_obs, self._last_episode_starts = new_obs, dones
+            self.num_timesteps += 1
             callback.update_locals(locals())
             if not self._end_step(callback, log_interval):
                 break
@@ -435,8 +606,9 @@ class TabularQ(BaseAlgorithm):
         self, path: str | pathlib.Path | Any, exclude: Any = None, include: Any = None
     ) -> None:
         """SB3 ``save``, atomic for paths: write a temp file beside the target, then
-        ``os.replace`` it, so a crash never leaves a half-written zip. ``.zip`` is appended
-        to a path without suffix, as SB3 does.
+        ``os.replace`` it, so a crash never leaves a half-written zip (and the temp file of a
+        killed save is removed by the next save). ``.zip`` is appended to a path without
+        suffix, and the file mode is ``0o666`` less the umask, as SB3 does.
 
         :param path: file path or a writable binary file object
         :param exclude: extra attributes not to save
@@ -458,24 +630,70 @@ class TabularQ(BaseAlgorithm):
     ) -> SelfTabularQ:
         """SB3 ``load``; ``policy="FAAPolicy"`` loads a greedy-trained table for FAA use.
 
+        A zip of another algorithm (DQN, PPO, ...) raises ``ValueError`` saying so, and so
+        does a table with NaN or infinite entries.
+
         Counters, schedules' progress, the exploration RNG state and ``_last_obs`` are restored,
         so ``learn(n, reset_num_timesteps=False)`` continues where the saved run stopped.
 
         :param path: the saved zip
         :param env: env to continue training on (``force_reset=False`` keeps the saved last obs)
-        :param device: ignored (CPU)
+        :param device: ignored (CPU; a warning unless "cpu"/"auto")
         :param custom_objects: see SB3
         :param print_system_info: see SB3
         :param force_reset: reset ``env`` before the next ``learn`` (SB3 default True)
         :param policy: override the saved policy class (alias or class)
         :param kwargs: attributes to override after loading
         """
+        warn_if_not_cpu(device)
+        check_is_tabular_q_zip(path)
         if isinstance(policy, str):
             if policy not in cls.policy_aliases:
                 raise ValueError(f"unknown policy {policy!r}; valid: {sorted(cls.policy_aliases)}")
             policy = cls.policy_aliases[policy]
         if policy is not None:
             kwargs["policy_class"] = policy
-        return super().load(
+        model = super().load(
             path, env, "cpu", custom_objects, print_system_info, force_reset, **kwargs
         )
+        check_finite_table(model.q_table)  # after: SB3's load turns a ValueError into others
+        return model
+
+
+def check_total_timesteps(total_timesteps: Any) -> int:
+    """``total_timesteps`` as an int, after checking it is a finite whole number >= 0.
+
+    :raises ValueError: for -5, NaN, inf, 2.5 or a non-number
+    """
+    ok = isinstance(total_timesteps, numbers.Real) and not isinstance(total_timesteps, bool)
+    if ok:
+        ok = math.isfinite(total_timesteps) and total_timesteps >= 0
+        ok = ok and float(total_timesteps).is_integer()
+    if not ok:
+        raise ValueError(
+            f"total_timesteps must be a whole number of env steps >= 0, got {total_timesteps!r}"
+        )
+    return int(total_timesteps)
+
+
+def check_no_obs_normalization(env: gym.Env | VecEnv) -> None:
+    """Refuse a ``VecNormalize`` that normalises observations.
+
+    The table's bins are fixed intervals of the raw observation; normalised observations are
+    measured in running-statistics units that drift during training (and differ at test time),
+    so the same cell would mean a different state from step to step. Reward normalisation
+    alone is allowed: it moves no bin.
+
+    :raises ValueError: naming the wrapper and the fix
+    """
+    if not isinstance(env, VecEnv):
+        return
+    normalize = unwrap_vec_wrapper(env, VecNormalize)
+    if normalize is not None and normalize.norm_obs:
+        raise ValueError(
+            "TabularQ cannot train on VecNormalize(norm_obs=True): normalised observations "
+            "move the bin edges as the running statistics change. Use "
+            "VecNormalize(norm_obs=False) (reward normalisation only) and give obs_edges in "
+            "the raw observation's units"
+        )
+

@@ -7,8 +7,15 @@ import pytest
 from stable_baselines3.common.env_util import make_vec_env
 
 import envs
-from sb3_tabq import BoxDiscretizer, TabularQ, get_preset, tabular_q
-from sb3_tabq.fast_paths import batched_update, row_greedy, row_max
+from sb3_tabq import BoxDiscretizer, TabularQ, get_preset
+from sb3_tabq.fast_paths import (
+    batched_update,
+    break_ties,
+    count_max,
+    greedy_one,
+    row_greedy,
+    row_max,
+)
 from sb3_tabq.presets import PAPER_Q_EDGES_RADPS, PAPER_THETA_EDGES_RAD, TRACKING_THETA_EDGES_RAD
 
 
@@ -58,6 +65,24 @@ def test_row_greedy_is_argmax_and_max_with_lowest_index_ties():
     assert row_max(q, 3) == q[3].max()
 
 
+def test_break_ties_picks_the_j_th_maximal_action_as_the_scalar_version_does():
+    rng = np.random.default_rng(5)
+    q = rng.integers(0, 3, size=(40, 6)).astype(float)  # many ties, some rows all equal
+    q[7] = 1.0
+    cells = rng.integers(0, 40, 500)
+    v = rng.random(500)
+    block = q[cells]
+    greedy = block.argmax(axis=1)
+    vmax = block.max(axis=1)
+    n_ties = count_max(block, vmax)
+    np.testing.assert_array_equal(n_ties, (block == vmax[:, None]).sum(axis=1))
+    got = break_ties(q, cells, greedy, vmax, n_ties, v)
+    for i, c in enumerate(cells):
+        ties = np.flatnonzero(q[c] == q[c].max())
+        want = ties[min(int(v[i] * len(ties)), len(ties) - 1)]
+        assert got[i] == want == greedy_one(q[c].tolist(), float(v[i]))
+
+
 @pytest.mark.parametrize("compound", [True, False])
 def test_dense_bincount_update_equals_add_at_update(compound):
     rng = np.random.default_rng(2)
@@ -86,8 +111,7 @@ def test_one_env_scalar_loop_equals_the_batched_loop_bit_for_bit(monkeypatch):
         return model
 
     fast = train(envs.ChakaPitchEnv(), 1200)  # 2 episodes and a bit: truncation bootstraps
-    monkeypatch.setattr(tabular_q, "learn_one_env",
-                        lambda model, *args: model._learn_batched(*args))
+    monkeypatch.setattr(TabularQ, "_learn_one_env", TabularQ._learn_batched)
     slow = train(envs.ChakaPitchEnv(), 1200)
     np.testing.assert_array_equal(fast.q_table, slow.q_table)
     np.testing.assert_array_equal(fast.policy.visited_np, slow.policy.visited_np)
@@ -102,6 +126,5 @@ def test_one_env_scalar_loop_handles_discrete_observations(monkeypatch):
         return model.learn(3000).q_table.copy()
 
     fast = train()
-    monkeypatch.setattr(tabular_q, "learn_one_env",
-                        lambda model, *args: model._learn_batched(*args))
+    monkeypatch.setattr(TabularQ, "_learn_one_env", TabularQ._learn_batched)
     np.testing.assert_array_equal(fast, train())

@@ -116,9 +116,8 @@ def test_diverged_episode_terminates_with_finite_obs():
         if terminated:
             break
     assert terminated and info["diverged"] and not truncated
-    obs, _ = env.reset(options={"theta0_deg": 85.0})
-    obs, _, terminated, _, info = env.step(np.zeros(1, np.float32))
-    assert terminated and info["diverged"] and np.isfinite(obs).all()
+    with pytest.raises(ValueError, match="envelope"):  # a start outside is refused
+        env.reset(options={"theta0_deg": 85.0})
 
 
 def test_render_rgb_array():
