@@ -8,14 +8,15 @@ summation order in :func:`batched_update`), only cheaper where ``TabularQ`` spen
   ``(n_envs, n_actions)`` block (numpy reduces short rows slowly: ~0.2 us per row);
 * :func:`batched_update`: ``np.bincount`` over the table instead of ``np.add.at`` when the
   batch is about as large as the table;
-* :func:`count_max` and :func:`break_ties`: uniform random tie-breaking among a row's maximal
-  entries, with work only for the rows that do have a tie;
+* :class:`TieTable`: uniform random tie-breaking among a row's maximal entries, with work
+  only where a row does have a tie;
 * :func:`greedy_one` and :func:`row_max`: the same on one Python-list row, for the one-env
   loop (``TabularQ._learn_one_env``), where numpy's per-call overhead is the cost.
 
 Tie-breaking draws nothing of its own: the caller passes ``v``, uniform on [0, 1), and the
 tie is resolved to the ``j``-th maximal entry (in index order) with
-``j = min(floor(v * n_ties), n_ties - 1)``, the same float64 arithmetic in both versions.
+``j = min(floor(v * n_ties), n_ties - 1)``, the same float64 arithmetic in :class:`TieTable`
+and :func:`greedy_one`.
 """
 
 from __future__ import annotations
@@ -45,46 +46,41 @@ def row_greedy(q: np.ndarray, row_offsets: np.ndarray) -> tuple[np.ndarray, np.n
     return greedy, q.reshape(-1).take(row_offsets + greedy)
 
 
-def count_max(block: np.ndarray, vmax: np.ndarray) -> np.ndarray:
-    """Per row of ``block`` ``(M, k)``, how many entries equal its maximum ``vmax`` ``(M,)``,
-    as float64 (a matrix-vector product: numpy reduces short rows slowly)."""
-    return (block == vmax[:, None]) @ np.ones(block.shape[1])
+class TieTable:
+    """Where the maximal entries of each row of a ``(M, k)`` block are, for tie-breaking.
 
-
-def break_ties(
-    q: np.ndarray,
-    cells: np.ndarray,
-    greedy: np.ndarray,
-    vmax: np.ndarray,
-    n_ties: np.ndarray,
-    v: np.ndarray,
-) -> np.ndarray:
-    """The greedy actions with each tie resolved at random: row ``cells[i]`` of ``q`` with
-    ``n_ties[i] > 1`` maximal entries takes its ``j``-th maximal action (index order),
-    ``j = min(floor(v[i] * n_ties[i]), n_ties[i] - 1)``; other rows keep ``greedy[i]``.
-
-    :param q: the ``(n_cells, k)`` table
-    :param cells: ``(M,)`` rows
-    :param greedy: ``(M,)`` lowest-index argmax of each row (returned as is without ties)
-    :param vmax: ``(M,)`` maximum of each row
-    :param n_ties: ``(M,)`` number of maximal entries of each row (see :func:`count_max`)
-    :param v: ``(M,)`` uniforms on [0, 1)
-    :return: ``(M,)`` action indices
+    ``pos`` lists the flat positions of all maximal entries (grouped by row, in index order),
+    ``n[r]`` how many row ``r`` has and ``start[r]`` where its run begins in ``pos``.
+    :meth:`of` returns None when no row is tied (one comparison and one ``count_nonzero``:
+    the common case once the values differ); per-row counts come from ``bincount``, not from a
+    reduction over short rows (slow in numpy).
     """
-    tied = np.flatnonzero(n_ties > 1)
-    if len(tied) == 0:
-        return greedy
-    k = q.shape[1]
-    is_max = q[cells[tied]] == vmax[tied, None]  # (m, k)
-    running = is_max.ravel().cumsum()  # non-decreasing across rows
-    t = n_ties[tied].astype(np.int64)
-    j = np.minimum((v[tied] * t).astype(np.int64), t - 1)
-    start = np.arange(len(tied)) * k
-    before = running[start + k - 1] - t  # maximal entries in the rows before this one
-    pos = running.searchsorted(before + j + 1)  # where the (j+1)-th maximum of the row sits
-    out = greedy.copy()
-    out[tied] = pos - start
-    return out
+
+    def __init__(self, k: int, pos: np.ndarray, n: np.ndarray) -> None:
+        self.k, self.pos, self.n = k, pos, n
+        self.start = np.cumsum(n) - n
+
+    @classmethod
+    def of(cls, block: np.ndarray, vmax: np.ndarray) -> TieTable | None:
+        """:param block: ``(M, k)`` values
+        :param vmax: ``(M,)`` maximum of each row"""
+        is_max = block == vmax[:, None]
+        if np.count_nonzero(is_max) == len(vmax):
+            return None
+        pos = np.flatnonzero(is_max)
+        k = block.shape[1]
+        return cls(k, pos, np.bincount(pos // k, minlength=len(vmax)))
+
+    def pick(self, rows: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Column of the ``j``-th maximal entry of each of ``rows``,
+        ``j = min(floor(v * n), n - 1)`` (a row without a tie: its argmax).
+
+        :param rows: ``(m,)`` row indices into the block
+        :param v: ``(m,)`` uniforms on [0, 1)
+        """
+        n = self.n.take(rows)
+        j = np.minimum((v * n).astype(np.int64), n - 1)
+        return self.pos.take(self.start.take(rows) + j) - rows * self.k
 
 
 def greedy_one(row: list[float], v: float) -> int:

@@ -64,9 +64,8 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize, unwrap_vec_wr
 
 from sb3_tabq.discretize import check_count, check_spaces, make_action_grid, make_indexer
 from sb3_tabq.fast_paths import (
+    TieTable,
     batched_update,
-    break_ties,
-    count_max,
     greedy_one,
     row_greedy,
     row_max,
@@ -278,8 +277,8 @@ class TabularQ(BaseAlgorithm):
         itself uniform on [0, 1), which picks the random action; otherwise
         ``(u - eps) / (1 - eps)`` is, which breaks a tie among the maximal actions.
 
-        :param greedy: ``(greedy action, max, number of maximal actions)`` of every table row,
-            if already computed (see :func:`sb3_tabq.fast_paths.row_greedy`)
+        :param greedy: ``(greedy action, max, TieTable or None)`` of every table row, if
+            already computed (see :func:`sb3_tabq.fast_paths.row_greedy` and ``TieTable``)
         """
         pol = self.policy
         k = pol.n_actions
@@ -306,27 +305,32 @@ class TabularQ(BaseAlgorithm):
         u: np.ndarray,
         eps: float,
         explore: np.ndarray,
-        greedy: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        greedy: tuple[np.ndarray, np.ndarray, TieTable | None] | None,
     ) -> np.ndarray:
-        """Greedy action per env, ties broken by ``(u - eps) / (1 - eps)`` (module docstring)."""
+        """Greedy action per env, ties broken by ``(u - eps) / (1 - eps)`` (module docstring).
+
+        :param greedy: per-row tables of the whole table (row path), or None (gather the rows)
+        """
         q = self.policy.q_np
         if greedy is None:
             block = q[cells]
+            offsets = np.arange(len(cells)) * q.shape[1]
             idx = block.argmax(axis=1)
-            vmax = np.take_along_axis(block, idx[:, None], axis=1)[:, 0]
-            n_ties = count_max(block, vmax)
-        else:
-            row_idx, row_vmax, row_ties = greedy
-            idx, n_ties = row_idx.take(cells), row_ties.take(cells)
-            vmax = None
-        if eps >= 1.0:
+            ties = TieTable.of(block, block.reshape(-1).take(offsets + idx))
+            if ties is None or eps >= 1.0:
+                return idx
+            # all envs at once; exploring ones get v = 0 and are overwritten by the caller
+            v = np.maximum(u - eps, 0.0) / (1.0 - eps)
+            return ties.pick(np.arange(len(cells)), v)
+        row_idx, _, ties = greedy
+        idx = row_idx.take(cells)
+        if ties is None or eps >= 1.0:
             return idx
-        n_ties = np.where(explore, 1.0, n_ties)  # explored envs need no tie-break
-        if not (n_ties > 1.0).any():
-            return idx
-        if vmax is None:
-            vmax = row_vmax.take(cells)
-        return break_ties(q, cells, idx, vmax, n_ties, (u - eps) / (1.0 - eps))
+        tied = np.flatnonzero(ties.n.take(cells) > 1)  # few: the rest keep the row argmax
+        tied = tied[~explore.take(tied)]
+        if len(tied):
+            idx[tied] = ties.pick(cells.take(tied), (u.take(tied) - eps) / (1.0 - eps))
+        return idx
 
     def predict(
         self,
@@ -488,7 +492,7 @@ class TabularQ(BaseAlgorithm):
             eps, lr = self._schedule_values(progress)
             if rows is not None:  # all from the table as it is before this step's update
                 row_idx, row_max_all = row_greedy(q, rows)
-                greedy = (row_idx, row_max_all, count_max(q, row_max_all))
+                greedy = (row_idx, row_max_all, TieTable.of(q, row_max_all))
             actions, a_idx = self._explore(obs, cells, eps, greedy)
             new_obs, rewards, dones, infos = env.step(actions)
             next_cells = index(new_obs)

@@ -9,9 +9,8 @@ from stable_baselines3.common.env_util import make_vec_env
 import envs
 from sb3_tabq import BoxDiscretizer, TabularQ, get_preset
 from sb3_tabq.fast_paths import (
+    TieTable,
     batched_update,
-    break_ties,
-    count_max,
     greedy_one,
     row_greedy,
     row_max,
@@ -65,21 +64,21 @@ def test_row_greedy_is_argmax_and_max_with_lowest_index_ties():
     assert row_max(q, 3) == q[3].max()
 
 
-def test_break_ties_picks_the_j_th_maximal_action_as_the_scalar_version_does():
+def test_tie_table_picks_the_j_th_maximal_action_as_the_scalar_version_does():
     rng = np.random.default_rng(5)
     q = rng.integers(0, 3, size=(40, 6)).astype(float)  # many ties, some rows all equal
     q[7] = 1.0
+    q[8] = np.arange(6.0)  # no tie
+    vmax = q.max(axis=1)
+    ties = TieTable.of(q, vmax)
+    np.testing.assert_array_equal(ties.n, (q == vmax[:, None]).sum(axis=1))
+    assert TieTable.of(q[8:9], vmax[8:9]) is None
     cells = rng.integers(0, 40, 500)
     v = rng.random(500)
-    block = q[cells]
-    greedy = block.argmax(axis=1)
-    vmax = block.max(axis=1)
-    n_ties = count_max(block, vmax)
-    np.testing.assert_array_equal(n_ties, (block == vmax[:, None]).sum(axis=1))
-    got = break_ties(q, cells, greedy, vmax, n_ties, v)
+    got = ties.pick(cells, v)
     for i, c in enumerate(cells):
-        ties = np.flatnonzero(q[c] == q[c].max())
-        want = ties[min(int(v[i] * len(ties)), len(ties) - 1)]
+        maximal = np.flatnonzero(q[c] == q[c].max())
+        want = maximal[min(int(v[i] * len(maximal)), len(maximal) - 1)]
         assert got[i] == want == greedy_one(q[c].tolist(), float(v[i]))
 
 

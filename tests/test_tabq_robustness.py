@@ -58,6 +58,7 @@ def test_a_copy_that_keeps_learning_saves_its_learned_table(tmp_path, how):
         twin = copy.deepcopy(model)
     else:
         twin = cloudpickle.loads(cloudpickle.dumps(model))
+    assert twin._faa_helper.q_table is twin.policy.q_table  # the FAA helper still shares it
     twin.learn(6000, reset_num_timesteps=False)
     assert not np.array_equal(twin.q_table, before), "the copy did not learn"
     saved = twin.get_parameters()["policy"]["q_table"].numpy()
