@@ -59,6 +59,7 @@ class TieTable:
     def __init__(self, k: int, pos: np.ndarray, n: np.ndarray) -> None:
         self.k, self.pos, self.n = k, pos, n
         self.start = np.cumsum(n) - n
+        self.tied = n > 1
 
     @classmethod
     def of(cls, block: np.ndarray, vmax: np.ndarray) -> TieTable | None:

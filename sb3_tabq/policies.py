@@ -2,11 +2,11 @@
 
 The Q-table is a float64 torch buffer ``q_table`` of shape ``(n_cells, n_actions)``, so SB3's
 own ``save``/``load`` carry it in the policy's state dict. ``q_np`` is a numpy view of the very
-same memory (``Tensor.numpy()`` on a CPU tensor shares storage), made afresh from the buffer at
-each access: training and prediction work on numpy only, and a copy (``copy.deepcopy``,
-pickle, cloudpickle) or a reloaded buffer can never leave a stale view behind. Tables whose
-entries would not fit in the available memory are refused at construction, and a saved table
-with non-finite entries is refused by ``load`` (here and in ``TabularQ.load``).
+same memory (``Tensor.numpy()`` on a CPU tensor shares storage), cached only while the buffer
+is the same tensor and never copied: training and prediction work on numpy only, and a copy
+(``copy.deepcopy``, pickle, cloudpickle) or a replaced buffer never leaves a stale view.
+Tables whose entries would not fit in the available memory are refused at construction, and a
+saved table with non-finite entries is refused by ``load`` (here and in ``TabularQ.load``).
 
 ``predict`` is pure numpy: observation -> cell -> action. It checks the observation first
 (shape as SB3 does, numeric, finite for a ``Box``, integer and inside the space otherwise).
@@ -92,12 +92,32 @@ class TabularQPolicy(BasePolicy):
     @property
     def q_np(self) -> np.ndarray:
         """The Q-table ``(n_cells, n_actions)`` as a numpy view of the ``q_table`` buffer."""
-        return self.q_table.numpy()
+        return self._view("q_table")
 
     @property
     def visited_np(self) -> np.ndarray:
         """The flat ``visited`` flags as a numpy view of their buffer."""
-        return self.visited.numpy()
+        return self._view("visited")
+
+    def _view(self, name: str) -> np.ndarray:
+        """The numpy view of buffer ``name``, cached while the buffer is the same tensor
+        (``.to()`` or an assignment replaces it; copies drop the cache in ``__setstate__``)."""
+        tensor = self._buffers[name]
+        cached = self.__dict__.get("_np_views", {}).get(name)
+        if cached is None or cached[0] is not tensor:
+            cached = (tensor, tensor.numpy())
+            self.__dict__.setdefault("_np_views", {})[name] = cached
+        return cached[1]
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(super().__getstate__())
+        state.pop("_np_views", None)  # views of this object's memory: rebuilt on access
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        state = dict(state)
+        state.pop("_np_views", None)  # copy.deepcopy passes the copied (detached) views here
+        super().__setstate__(state)
 
     @classmethod
     def load(

@@ -326,7 +326,7 @@ class TabularQ(BaseAlgorithm):
         idx = row_idx.take(cells)
         if ties is None or eps >= 1.0:
             return idx
-        tied = np.flatnonzero(ties.n.take(cells) > 1)  # few: the rest keep the row argmax
+        tied = np.flatnonzero(ties.tied.take(cells))  # few: the rest keep the row argmax
         tied = tied[~explore.take(tied)]
         if len(tied):
             idx[tied] = ties.pick(cells.take(tied), (u.take(tied) - eps) / (1.0 - eps))
