@@ -7,7 +7,13 @@ import pytest
 from stable_baselines3.common.env_util import make_vec_env
 
 import envs
-from sb3_tabq import BoxDiscretizer, TabularQ, get_preset
+from experiments.presets import (
+    PAPER_Q_EDGES_RADPS,
+    PAPER_THETA_EDGES_RAD,
+    TRACKING_THETA_EDGES_RAD,
+    get_preset,
+)
+from sb3_tabq import BoxDiscretizer, TabularQ
 from sb3_tabq.fast_paths import (
     TieTable,
     batched_update,
@@ -15,7 +21,6 @@ from sb3_tabq.fast_paths import (
     row_greedy,
     row_max,
 )
-from sb3_tabq.presets import PAPER_Q_EDGES_RADPS, PAPER_THETA_EDGES_RAD, TRACKING_THETA_EDGES_RAD
 
 
 def _searchsorted_index(disc: BoxDiscretizer, obs: np.ndarray) -> np.ndarray:

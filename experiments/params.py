@@ -1,0 +1,264 @@
+"""The parameter schema tuning reads and writes: :class:`TrialSpec` and its JSON file.
+
+A :class:`TrialSpec` is one point of the tuning's search space: task keywords and resolved
+``TabularQ`` keywords (a formulation without a budget). A parameter file (``best.json``)
+is a spec written as plain JSON, schema ``"sb3_tabq-tuning-params/2"``::
+
+    {
+      "schema": "sb3_tabq-tuning-params/2",
+      "task_kwargs": {...},        # keywords of envs.ChakaPitchVecEnv / make_task_config;
+                                   # "reward" is a preset name or a dict of RewardConfig
+                                   # fields with "preset" naming the base preset
+      "tabularq_kwargs": {         # keywords of sb3_tabq.TabularQ (env and policy excluded)
+        "gamma": 0.99,
+        "learning_rate": {"schedule": "linear", "start": 0.02, "end": 0.002,
+                          "end_fraction": 1.0},     # or a number (constant)
+        "epsilon": {"schedule": "linear", ...},     # or a number
+        "obs_edges": [[...theta error edges, rad], [...q edges, rad/s]],
+        "action_levels": [...],                     # rad
+        "faa_sigma_scale": 0.5,                     # FAA width, fraction of the cell width
+        "faa_window": null, "q_init": 0.0, ...      # any other TabularQ keyword
+      },
+      "training": {"total_timesteps": 10000000, "n_envs": 4096},
+      "score": 3.21,               # the tuning objective of this trial (lower is better)
+      "study": {"name": ..., "storage": ..., "trial": ..., "metric": ..., ...}
+    }
+
+The FAA membership width is the ``TabularQ`` keyword ``faa_sigma_scale`` (sigma as a
+fraction of the cell width, 0.5 is the paper's half a cell), like every other keyword.
+
+:func:`load_params` returns ``(task_kwargs, tabularq_kwargs)`` ready for
+``TabularQ(env=ChakaPitchVecEnv(n, **task_kwargs), **tabularq_kwargs)``; schedules come back
+as SB3 ``LinearSchedule`` objects and edges as numpy arrays. :func:`load_param_file` returns
+the whole decoded file (``training`` included); :func:`formulation_from_params` makes a
+:class:`experiments.formulations.Formulation` of it, to train beside the registered ones.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import pathlib
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from experiments.formulations import Formulation
+from sb3_tabq.schedules import constant_schedule, linear_schedule
+
+SCHEMA = "sb3_tabq-tuning-params/2"
+#: episodes of a parameter file that records no training budget (the paper's)
+DEFAULT_EPISODES = 20_000
+_SCHEDULE_KEYS = ("learning_rate", "epsilon")
+_ARRAY_LIST_KEYS = ("obs_edges",)
+_ARRAY_KEYS = ("action_levels",)
+_REQUIRED = ("task_kwargs", "tabularq_kwargs")
+
+__all__ = [
+    "SCHEMA",
+    "TrialSpec",
+    "decode_tabularq_kwargs",
+    "encode_schedule",
+    "encode_tabularq_kwargs",
+    "formulation_from_params",
+    "load_param_file",
+    "load_params",
+    "save_params",
+]
+
+
+@dataclass
+class TrialSpec:
+    """The parameters of one trial: task keywords and ``TabularQ`` keywords.
+
+    :param task_kwargs: keywords of ``envs.ChakaPitchVecEnv`` (``reward`` a preset or dict)
+    :param tabularq_kwargs: keywords of ``sb3_tabq.TabularQ`` (presets resolved; the FAA
+        width is ``faa_sigma_scale``)
+    """
+
+    task_kwargs: dict[str, Any]
+    tabularq_kwargs: dict[str, Any]
+
+    def copy(self) -> TrialSpec:
+        return TrialSpec(dict(self.task_kwargs), dict(self.tabularq_kwargs))
+
+    def to_json(self) -> dict[str, Any]:
+        """The spec as the ``task_kwargs`` / ``tabularq_kwargs`` entries of a parameter file."""
+        return {"task_kwargs": dict(self.task_kwargs),
+                "tabularq_kwargs": encode_tabularq_kwargs(self.tabularq_kwargs)}
+
+
+def encode_schedule(value: Any) -> float | dict[str, Any]:
+    """A number, or ``{"schedule": "linear", start, end, end_fraction}`` for SB3's
+    ``LinearSchedule`` (and any object with those three attributes). Idempotent.
+
+    :param value: a float or a linear schedule
+    :raises ValueError: for other callables (they cannot be written to JSON)
+    """
+    if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(value, Mapping):  # already encoded: check it and pass it through
+        decode_schedule(value, "schedule")
+        return dict(value)
+    if all(hasattr(value, a) for a in ("start", "end", "end_fraction")):
+        return {"schedule": "linear", "start": float(value.start), "end": float(value.end),
+                "end_fraction": float(value.end_fraction)}
+    if hasattr(value, "val"):  # SB3 ConstantSchedule
+        return float(value.val)
+    raise ValueError(f"cannot write schedule {value!r} to JSON: use a number or a "
+                     "LinearSchedule")
+
+
+def decode_schedule(value: Any, name: str) -> Any:
+    """The inverse of :func:`encode_schedule` (a float stays a float)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(value, Mapping) and value.get("schedule") == "linear":
+        return linear_schedule(value["start"], value["end"], value.get("end_fraction", 1.0))
+    if isinstance(value, Mapping) and value.get("schedule") == "constant":
+        return constant_schedule(value["value"])
+    raise ValueError(f"{name}: expected a number or {{'schedule': 'linear', 'start', 'end'}}, "
+                     f"got {value!r}")
+
+
+def _to_list(x: Any) -> Any:
+    return None if x is None else np.asarray(x, dtype=np.float64).tolist()
+
+
+def encode_tabularq_kwargs(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """JSON-able TabularQ keywords (schedules as dicts, arrays as lists).
+
+    :param kwargs: TabularQ keywords, e.g. from ``experiments.presets.get_preset``
+    """
+    out: dict[str, Any] = {}
+    for key, value in kwargs.items():
+        if key in _SCHEDULE_KEYS:
+            out[key] = encode_schedule(value)
+        elif key in _ARRAY_LIST_KEYS:
+            out[key] = [_to_list(e) for e in value]
+        elif key in _ARRAY_KEYS:
+            out[key] = _to_list(value)
+        elif isinstance(value, np.generic):
+            out[key] = value.item()
+        else:
+            out[key] = value
+    json.dumps(out)  # fail here, naming nothing half-written, if something is not JSON-able
+    return out
+
+
+def decode_tabularq_kwargs(data: Mapping[str, Any]) -> dict[str, Any]:
+    """TabularQ keywords from their JSON form (the inverse of :func:`encode_tabularq_kwargs`)."""
+    out = dict(data)
+    for key in _SCHEDULE_KEYS:
+        if key in out:
+            out[key] = decode_schedule(out[key], key)
+    if out.get("obs_edges") is not None:
+        out["obs_edges"] = [None if e is None else np.asarray(e, dtype=np.float64)
+                            for e in out["obs_edges"]]
+    if out.get("action_levels") is not None:
+        out["action_levels"] = np.asarray(out["action_levels"], dtype=np.float64)
+    return out
+
+
+def _clean_score(score: float | None) -> float | None:
+    if score is None:
+        return None
+    score = float(score)
+    return score if math.isfinite(score) else None
+
+
+def save_params(
+    path: str | os.PathLike[str],
+    task_kwargs: Mapping[str, Any],
+    tabularq_kwargs: Mapping[str, Any],
+    *,
+    training: Mapping[str, Any] | None = None,
+    score: float | None = None,
+    study: Mapping[str, Any] | None = None,
+) -> pathlib.Path:
+    """Write a parameter file atomically (temp file + ``os.replace``).
+
+    :param path: target JSON file (parent folders are created)
+    :param task_kwargs: JSON-able task keywords
+    :param tabularq_kwargs: TabularQ keywords (encoded with :func:`encode_tabularq_kwargs`)
+    :param training: ``{"total_timesteps", "n_envs"}``
+    :param score: the objective value of these parameters
+    :param study: where they came from (study name, storage, trial number, metric)
+    :return: the path written
+    """
+    path = pathlib.Path(path)
+    doc = {
+        "schema": SCHEMA,
+        "task_kwargs": dict(task_kwargs),
+        "tabularq_kwargs": encode_tabularq_kwargs(tabularq_kwargs),
+        "training": dict(training or {}),
+        "score": _clean_score(score),
+        "study": dict(study or {}),
+    }
+    text = json.dumps(doc, indent=2, sort_keys=False) + "\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+    return path
+
+
+def load_param_file(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The whole parameter file, validated, with ``tabularq_kwargs`` decoded.
+
+    :param path: a file written by :func:`save_params` (``--best-out``)
+    :raises ValueError: if the file is not a parameter file of this schema
+    """
+    with open(path) as fh:
+        doc = json.load(fh)
+    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
+        found = doc.get("schema") if isinstance(doc, dict) else None
+        raise ValueError(f"{path}: not a tuning parameter file (expected schema {SCHEMA!r}, "
+                         f"found {found!r})")
+    if "faa" in doc:
+        raise ValueError(f"{path}: a top-level 'faa' entry is not part of schema {SCHEMA!r}; "
+                         "the FAA width is the TabularQ keyword tabularq_kwargs.faa_sigma_scale")
+    missing = [k for k in _REQUIRED if not isinstance(doc.get(k), dict)]
+    if missing:
+        raise ValueError(f"{path}: missing or non-object entries {missing}")
+    doc["tabularq_kwargs"] = decode_tabularq_kwargs(doc["tabularq_kwargs"])
+    doc.setdefault("training", {})
+    return doc
+
+
+def load_params(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``(task_kwargs, tabularq_kwargs)`` of a parameter file, ready to use::
+
+        task_kwargs, tq_kwargs = load_params("best.json")
+        model = TabularQ(env=ChakaPitchVecEnv(4096, seed=0, **task_kwargs), **tq_kwargs)
+
+    :param path: a file written by ``tuning/optimize.py --best-out``
+    """
+    doc = load_param_file(path)
+    return dict(doc["task_kwargs"]), dict(doc["tabularq_kwargs"])
+
+
+def formulation_from_params(path: str | os.PathLike[str]) -> tuple[str, Formulation]:
+    """A formulation from a parameter file, named ``params:<file stem>``.
+
+    The episode budget is the file's ``training.total_timesteps`` over the episode length
+    (:data:`DEFAULT_EPISODES` when absent).
+
+    :param path: a file written by :func:`save_params`
+    :return: ``(name, formulation)``; nothing is registered
+    """
+    import envs
+
+    doc = load_param_file(path)
+    task_kwargs, tabq_kwargs = dict(doc["task_kwargs"]), dict(doc["tabularq_kwargs"])
+    steps = envs.make_task_config(**task_kwargs).episode_steps
+    total = (doc.get("training") or {}).get("total_timesteps")
+    episodes = max(1, int(total) // steps) if total else DEFAULT_EPISODES
+    stem = pathlib.Path(path).stem
+    return f"params:{stem}", Formulation(task_kwargs, tabq_kwargs, episodes, stem,
+                                         f"tuned parameters from {path}")
