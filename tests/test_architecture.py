@@ -45,13 +45,8 @@ def _imports(path: Path) -> set[str]:
 GRAPH = {name: _imports(path) - {name} for name, path in MODULES.items()}
 
 
-#: the one loop left, being removed in the core package (fast_paths reaching back into
-#: tabular_q); when it is gone, ``test_the_core_loop_is_gone`` passes and must lose its mark
-PENDING_LOOP_EDGE = ("sb3_tabq.fast_paths", "sb3_tabq.tabular_q")
-
-
-def _cycle(skip: tuple[str, str] | None = None) -> list[str] | None:
-    """One import cycle of :data:`GRAPH` without the edge ``skip``, or None (depth-first)."""
+def _cycle() -> list[str] | None:
+    """One import cycle of :data:`GRAPH`, or None (depth-first)."""
     state: dict[str, int] = {}
     stack: list[str] = []
 
@@ -59,8 +54,6 @@ def _cycle(skip: tuple[str, str] | None = None) -> list[str] | None:
         state[node] = 1
         stack.append(node)
         for nxt in sorted(GRAPH[node]):
-            if (node, nxt) == skip:
-                continue
             if state.get(nxt) == 1:
                 return stack[stack.index(nxt):] + [nxt]
             if nxt not in state and (found := visit(nxt)):
@@ -82,12 +75,6 @@ def test_the_scan_sees_the_packages():
 
 
 def test_no_import_loops():
-    loop = _cycle(skip=PENDING_LOOP_EDGE)
-    assert loop is None, f"import loop: {' -> '.join(loop or [])}"
-
-
-@pytest.mark.xfail(strict=True, reason="fast_paths still reaches back into tabular_q")
-def test_the_core_loop_is_gone():
     loop = _cycle()
     assert loop is None, f"import loop: {' -> '.join(loop or [])}"
 
