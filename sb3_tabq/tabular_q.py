@@ -316,8 +316,10 @@ class TabularQ(BaseAlgorithm):
             block = q[cells]
             offsets = np.arange(len(cells)) * q.shape[1]
             idx = block.argmax(axis=1)
+            if eps >= 1.0:  # every env explores
+                return idx
             ties = TieTable.of(block, block.reshape(-1).take(offsets + idx))
-            if ties is None or eps >= 1.0:
+            if ties is None:
                 return idx
             # all envs at once; exploring ones get v = 0 and are overwritten by the caller
             v = np.maximum(u - eps, 0.0) / (1.0 - eps)
