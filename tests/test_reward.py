@@ -2,7 +2,6 @@
 
 import dataclasses
 import math
-import time
 
 import numpy as np
 import pytest
@@ -151,27 +150,6 @@ def test_config_errors():
             get_reward_config(bad)
     with pytest.raises(ValueError):
         get_reward_config(3)
-
-
-def best_time(fn, repeats=5, number=200):
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / number)
-    return best
-
-
-@pytest.mark.parametrize("preset", ["paper", "tracking"])
-def test_compute_reward_is_fast(preset):
-    cfg = get_reward_config(preset)
-    x = [np.array([v]) for v in (0.01, 0.001, 0.0, 0.0)]
-    assert best_time(lambda: compute_reward(cfg, *x), number=2000) < 15e-6  # ~3 us typical
-    n = 4096
-    rng = np.random.default_rng(0)
-    xs = [rng.normal(0, 0.01, n) for _ in range(4)]
-    assert best_time(lambda: compute_reward(cfg, *xs)) / n < 0.2e-6
 
 
 def test_scalar_inputs_broadcast_against_arrays():

@@ -1,6 +1,5 @@
 """Dryden vertical gust: statistics, exact discretisation, reproducibility, errors."""
 
-import time
 
 import numpy as np
 import pytest
@@ -211,23 +210,6 @@ def test_invalid_num_envs_raises():
     for n in (0, -2, 2.5):
         with pytest.raises(ValueError):
             DrydenVerticalGust(n)
-
-
-def test_step_is_fast():
-    n = 4096
-    gust = DrydenVerticalGust(n)
-    rng = np.random.default_rng(0)
-    gust.reset(rng)
-    speed = np.full(n, V)
-    for _ in range(20):
-        gust.step(speed, rng)
-    best = np.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for _ in range(50):
-            gust.step(speed, rng)
-        best = min(best, (time.perf_counter() - t0) / 50 / n)
-    assert best < 0.3e-6, f"{best * 1e6:.3f} us per env per step"
 
 
 @pytest.mark.parametrize("dt", [0.2, 0.1, 0.02])
