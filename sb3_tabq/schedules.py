@@ -72,3 +72,59 @@ def check_schedule(
                 f"progress_remaining={p:.1f}"
             )
     return sched
+
+
+def schedule_from_keywords(
+    value: float | Schedule | None,
+    initial: float | None,
+    final: float | None,
+    fraction: float | None,
+    names: tuple[str, str, str, str],
+    default: float,
+    high: float = 1.0,
+) -> float | Schedule:
+    """One schedule from either ``value`` or DQN-style ``initial``/``final``/``fraction``.
+
+    As in SB3's DQN (``exploration_initial_eps``, ``exploration_final_eps``,
+    ``exploration_fraction``), the three keywords describe a linear move from ``initial`` to
+    ``final`` over the first ``fraction`` of training, then ``final``; ``fraction`` defaults
+    to 1.0 (the whole training). They exist so that a schedule can be written in a YAML file.
+
+    :param value: the explicit constant or schedule (``None``: not given)
+    :param initial: the value at the start of training (``None``: not given)
+    :param final: the value from ``fraction`` of training on (``None``: not given)
+    :param fraction: the fraction of training in (0, 1] over which the value moves
+    :param names: the parameter names ``(value, initial, final, fraction)`` for the messages
+    :param default: the constant used when nothing is given
+    :param high: the largest allowed ``initial``/``final``
+    :raises ValueError: if ``value`` and a keyword are both given, ``initial`` or ``final``
+        is missing, or a keyword is non-finite or out of range
+    """
+    keywords = {names[1]: initial, names[2]: final, names[3]: fraction}
+    given = [k for k, v in keywords.items() if v is not None]
+    if not given:
+        return default if value is None else value
+    if value is not None:
+        raise ValueError(
+            f"give either {names[0]} or {'/'.join(names[1:])}, not both "
+            f"(got {names[0]}={value!r} and {', '.join(given)})"
+        )
+    missing = [k for k in names[1:3] if keywords[k] is None]
+    if missing:
+        raise ValueError(f"{' and '.join(missing)} must be given with {', '.join(given)}")
+    checked = {}
+    for key, val in keywords.items():
+        if val is None:
+            continue
+        if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
+            raise ValueError(f"{key} must be a number, got {val!r}")
+        checked[key] = float(val)
+        if not np.isfinite(checked[key]):
+            raise ValueError(f"{key} must be finite, got {val}")
+    for key in names[1:3]:
+        if not 0.0 <= checked[key] <= high:
+            raise ValueError(f"{key} must be in [0, {high}], got {checked[key]}")
+    end_fraction = checked.get(names[3], 1.0)
+    if not 0.0 < end_fraction <= 1.0:
+        raise ValueError(f"{names[3]} must be in (0, 1], got {end_fraction}")
+    return linear_schedule(checked[names[1]], checked[names[2]], end_fraction)

@@ -46,10 +46,16 @@ from sb3_tabq.discretize import check_spaces, make_action_grid, make_indexer
 from sb3_tabq.fast_paths import batched_update, learn_one_env, row_greedy, use_row_tables
 from sb3_tabq.persistence import atomic_save
 from sb3_tabq.policies import FAAPolicy, TabularQPolicy
-from sb3_tabq.schedules import check_schedule
+from sb3_tabq.schedules import check_schedule, schedule_from_keywords
 
 SelfTabularQ = TypeVar("SelfTabularQ", bound="TabularQ")
 DUPLICATE_UPDATES = ("compound", "mean")
+EXPLORATION_KEYWORDS = (
+    "epsilon", "exploration_initial_eps", "exploration_final_eps", "exploration_fraction"
+)
+LEARNING_RATE_KEYWORDS = (
+    "learning_rate", "learning_rate_initial", "learning_rate_final", "learning_rate_fraction"
+)
 
 
 class TabularQ(BaseAlgorithm):
@@ -58,8 +64,18 @@ class TabularQ(BaseAlgorithm):
     :param policy: ``"TabularQPolicy"`` (greedy, default), ``"FAAPolicy"`` or a policy class
     :param env: the environment (gymnasium Env, VecEnv or registered id)
     :param learning_rate: alpha, a float or a schedule of ``progress_remaining``; in [0, 1]
+        (``None``: 0.1, or the ``learning_rate_*`` schedule below)
     :param gamma: discount factor in [0, 1]
-    :param epsilon: exploration rate, a float or a schedule; in [0, 1]
+    :param epsilon: exploration rate, a float or a schedule; in [0, 1] (``None``: 0.1, or the
+        ``exploration_*`` schedule below)
+    :param exploration_initial_eps: as in DQN: epsilon at the start of training; with
+        ``exploration_final_eps`` (and optionally ``exploration_fraction``) it replaces ``epsilon``
+    :param exploration_final_eps: epsilon from ``exploration_fraction`` of training on
+    :param exploration_fraction: fraction of training in (0, 1] over which epsilon moves
+        linearly from the initial to the final value (default 1.0: the whole training)
+    :param learning_rate_initial: the same for alpha: its value at the start of training
+    :param learning_rate_final: alpha from ``learning_rate_fraction`` of training on
+    :param learning_rate_fraction: fraction of training over which alpha moves (default 1.0)
     :param obs_edges: Box observations: bin edges per dimension (an entry ``None`` means
         ``n_bins`` uniform bins between that dimension's finite bounds), or a ``BoxDiscretizer``
     :param n_bins: uniform bins per dimension where no edges are given
@@ -92,9 +108,15 @@ class TabularQ(BaseAlgorithm):
         self,
         policy: str | type[TabularQPolicy] = "TabularQPolicy",
         env: GymEnv | str | None = None,
-        learning_rate: float | Schedule = 0.1,
+        learning_rate: float | Schedule | None = None,
         gamma: float = 0.99,
-        epsilon: float | Schedule = 0.1,
+        epsilon: float | Schedule | None = None,
+        exploration_initial_eps: float | None = None,
+        exploration_final_eps: float | None = None,
+        exploration_fraction: float | None = None,
+        learning_rate_initial: float | None = None,
+        learning_rate_final: float | None = None,
+        learning_rate_fraction: float | None = None,
         obs_edges: Sequence[Any] | None = None,
         n_bins: int | Sequence[int] = 10,
         action_levels: Any | None = None,
@@ -112,6 +134,15 @@ class TabularQ(BaseAlgorithm):
         device: th.device | str = "cpu",
         _init_setup_model: bool = True,
     ) -> None:
+        # DQN-style keywords, so that YAML files (rl-zoo3) can write linear schedules.
+        learning_rate = schedule_from_keywords(
+            learning_rate, learning_rate_initial, learning_rate_final, learning_rate_fraction,
+            LEARNING_RATE_KEYWORDS, default=0.1,
+        )
+        epsilon = schedule_from_keywords(
+            epsilon, exploration_initial_eps, exploration_final_eps, exploration_fraction,
+            EXPLORATION_KEYWORDS, default=0.1,
+        )
         if _init_setup_model:
             if env is None:
                 raise ValueError("TabularQ needs an env (use TabularQ.load to restore a model)")
