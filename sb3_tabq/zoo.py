@@ -1,0 +1,368 @@
+"""rl-zoo3 plugin: train, replay, record and tune ``TabularQ`` from rl-zoo3's command line.
+
+::
+
+    python -m sb3_tabq.zoo train --algo tabq --env FrozenLake-v1
+    python -m sb3_tabq.zoo enjoy --algo tabq --env FrozenLake-v1 -f logs --no-render
+    python -m sb3_tabq.zoo record --algo tabq --env CartPole-v1 -f logs
+    python -m sb3_tabq.zoo train --algo tabq --env FrozenLake-v1 --optimize --n-trials 20
+
+The commands and their arguments are rl-zoo3's own (``train``, ``enjoy``, and ``record`` for
+``rl_zoo3.record_video``); this module only registers ``TabularQ`` as the algorithm ``tabq``
+(``rl_zoo3.utils.ALGOS``, and the ``--optimize`` sampler and converter in
+``rl_zoo3.hyperparams_opt``) and, for ``--algo tabq``, points rl-zoo3 at TabularQ's
+hyper-parameters. ``--algo`` defaults to ``tabq``; other algorithms run as plain rl-zoo3.
+
+Hyper-parameters (``train --algo tabq`` without ``--conf-file``): the entries of
+``sb3_tabq/hyperparams/tabq.yml`` (gymnasium's tabular and classic-control envs), together
+with those of ``hyperparams/tabq.yml`` inside each ``--gym-packages`` package that ships one,
+so an env package can ship its own. ``--conf-file`` replaces them, as in rl-zoo3.
+
+``record`` also accepts ``--gym-packages`` (rl-zoo3's ``record_video`` has no such option).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.resources
+import runpy
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import yaml
+from gymnasium import spaces
+
+ALGO = "tabq"
+COMMANDS = ("train", "enjoy", "record")
+INSTALL_HINT = "the rl-zoo3 plugin needs rl-zoo3: pip install -e '.[zoo]' (or pip install rl_zoo3)"
+#: The hyper-parameter file of an env package, relative to the package.
+PACKAGE_HYPERPARAMS = ("hyperparams", "tabq.yml")
+
+# ``--optimize`` search space. Bounds are for tabular problems: a table entry averages its
+# targets over about 1/alpha visits, and epsilon stays a probability.
+_GAMMA_MAX_ONE_MINUS = 0.1  # gamma in [0.9, 0.9999]
+_N_BINS_RANGE = (2, 20)
+
+
+def _import_zoo() -> Any:
+    """``rl_zoo3``, or an ``ImportError`` that says how to install it."""
+    try:
+        import rl_zoo3
+        import rl_zoo3.hyperparams_opt  # noqa: F401
+    except ImportError as exc:
+        raise ImportError(INSTALL_HINT) from exc
+    return rl_zoo3
+
+
+# --------------------------------------------------------------------------- optimisation
+def sample_tabq_params(
+    trial: Any,
+    n_actions: int,
+    n_envs: int,
+    additional_args: dict[str, Any],
+    box_observations: bool = False,
+) -> dict[str, Any]:
+    """rl-zoo3 sampler for ``tabq``: gamma, the learning-rate and epsilon schedules, and for
+    ``Box`` observations the uniform bins per dimension.
+
+    The schedules are the DQN-style keywords (a linear move over a sampled fraction of
+    training); ``learning_rate`` and ``epsilon`` are returned as ``None`` so that the
+    sampled schedules replace whatever the hyper-parameter file gave.
+
+    :param trial: the Optuna trial
+    :param n_actions: rl-zoo3's action-dimension count (unused)
+    :param n_envs: number of training envs (unused)
+    :param additional_args: rl-zoo3's extra arguments (unused)
+    :param box_observations: also sample ``n_bins`` (it discretises ``Box`` dimensions
+        without explicit ``obs_edges``)
+    """
+    params: dict[str, Any] = {
+        "one_minus_gamma": trial.suggest_float("one_minus_gamma", 1e-4, _GAMMA_MAX_ONE_MINUS,
+                                               log=True),
+        "learning_rate_initial": trial.suggest_float("learning_rate_initial", 0.01, 1.0, log=True),
+        "learning_rate_final_ratio": trial.suggest_float("learning_rate_final_ratio", 0.01, 1.0,
+                                                         log=True),
+        "learning_rate_fraction": trial.suggest_float("learning_rate_fraction", 0.1, 1.0),
+        "exploration_initial_eps": trial.suggest_float("exploration_initial_eps", 0.05, 1.0),
+        "exploration_final_eps_ratio": trial.suggest_float("exploration_final_eps_ratio", 0.0,
+                                                           1.0),
+        "exploration_fraction": trial.suggest_float("exploration_fraction", 0.1, 1.0),
+    }
+    if box_observations:
+        params["n_bins"] = trial.suggest_int("n_bins", *_N_BINS_RANGE)
+    return convert_tabq_params(params)
+
+
+def convert_tabq_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
+    """rl-zoo3 converter for ``tabq``: Optuna's sampled values -> ``TabularQ`` keywords.
+
+    The final values are sampled as ratios of the initial ones (a schedule never rises);
+    gamma as ``1 - gamma`` on a log scale.
+
+    :param sampled_params: the values of :func:`sample_tabq_params` (``trial.params``)
+    """
+    p = dict(sampled_params)
+    out: dict[str, Any] = {
+        "learning_rate": None,
+        "epsilon": None,
+        "gamma": 1.0 - p.pop("one_minus_gamma"),
+        "learning_rate_final": p["learning_rate_initial"] * p.pop("learning_rate_final_ratio"),
+        "exploration_final_eps": p["exploration_initial_eps"]
+        * p.pop("exploration_final_eps_ratio"),
+    }
+    return {**p, **out}
+
+
+def register(box_observations: bool = False) -> None:
+    """Register ``TabularQ`` with rl-zoo3 as ``"tabq"`` (``ALGOS``, ``HYPERPARAMS_SAMPLER``,
+    ``HYPERPARAMS_CONVERTER``). Idempotent.
+
+    :param box_observations: the sampler also samples ``n_bins`` (see
+        :func:`sample_tabq_params`)
+    :raises ImportError: if rl-zoo3 is not installed (the message says how to install it)
+    """
+    rl_zoo3 = _import_zoo()
+    from sb3_tabq.tabular_q import TabularQ
+
+    rl_zoo3.utils.ALGOS[ALGO] = TabularQ
+    opt = rl_zoo3.hyperparams_opt
+
+    def sampler(trial: Any, n_actions: int, n_envs: int, additional_args: dict) -> dict:
+        return sample_tabq_params(trial, n_actions, n_envs, additional_args, box_observations)
+
+    opt.HYPERPARAMS_SAMPLER[ALGO] = sampler
+    opt.HYPERPARAMS_CONVERTER[ALGO] = convert_tabq_params
+
+
+# --------------------------------------------------------------------------- hyper-parameters
+def default_hyperparams_path() -> Path:
+    """The hyper-parameter file shipped with sb3_tabq (gymnasium's envs)."""
+    return Path(str(importlib.resources.files("sb3_tabq").joinpath("hyperparams", "tabq.yml")))
+
+
+def _read_entries(path: Path | Any) -> dict[str, Any]:
+    with path.open() as f:
+        entries = yaml.safe_load(f) or {}
+    if not isinstance(entries, dict):
+        raise ValueError(f"{path}: expected a mapping of env ids to hyper-parameters")
+    return entries
+
+
+def collect_hyperparams(gym_packages: Sequence[str] = ()) -> dict[str, Any]:
+    """sb3_tabq's entries and those of each gym package's ``hyperparams/tabq.yml``.
+
+    :param gym_packages: importable package names (``--gym-packages``)
+    :raises ValueError: if two files give the same env id
+    """
+    sources = {default_hyperparams_path(): _read_entries(default_hyperparams_path())}
+    for name in gym_packages:
+        module = importlib.import_module(name)
+        if getattr(module, "__path__", None) is None:  # a plain module ships no data
+            continue
+        resource = importlib.resources.files(name).joinpath(*PACKAGE_HYPERPARAMS)
+        if resource.is_file():
+            sources[resource] = _read_entries(resource)
+    merged: dict[str, Any] = {}
+    origin: dict[str, Any] = {}
+    for path, entries in sources.items():
+        for env_id, params in entries.items():
+            if env_id in merged:
+                raise ValueError(
+                    f"hyper-parameters for {env_id!r} are given twice: {origin[env_id]} and "
+                    f"{path}; pass --conf-file to choose"
+                )
+            merged[env_id], origin[env_id] = params, path
+    return merged
+
+
+# --------------------------------------------------------------------------- command line
+def _peek(argv: Sequence[str]) -> argparse.Namespace:
+    """The few rl-zoo3 options this plugin needs before rl-zoo3 parses the command line."""
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument("--algo", default=None)
+    parser.add_argument("--env", default="CartPole-v1")
+    parser.add_argument("--gym-packages", nargs="+", default=[])
+    parser.add_argument("-conf", "--conf-file", default=None)
+    parser.add_argument("-optimize", "--optimize-hyperparameters", action="store_true")
+    parser.add_argument("--env-kwargs", nargs="+", default=None)
+    parser.add_argument("--eval-env-kwargs", nargs="+", default=None)
+    return parser.parse_known_args(list(argv))[0]
+
+
+def read_conf(conf: str) -> dict[str, Any]:
+    """The hyper-parameter dict of a ``--conf-file``, read as rl-zoo3 reads it (a YAML file, a
+    Python file defining ``hyperparams``, or an importable module with ``hyperparams``)."""
+    if conf.endswith((".yml", ".yaml")):
+        return _read_entries(Path(conf))
+    if conf.endswith(".py"):
+        namespace: dict[str, Any] = {}
+        exec(Path(conf).read_text(), namespace)
+        return namespace["hyperparams"]
+    return importlib.import_module(conf).hyperparams
+
+
+def eval_env_kwargs_args(entries: dict[str, Any], env_id: str) -> list[str]:
+    """``--eval-env-kwargs`` arguments that give the evaluation env the ``env_kwargs`` of the
+    env's hyper-parameter entry (rl-zoo3 2.8-2.9 apply them to the training env only, so
+    evaluation, and the ``--optimize`` objective, would run another task).
+
+    :param entries: the hyper-parameter file's entries
+    :param env_id: the trained env id
+    :return: the arguments, empty when the entry gives no ``env_kwargs``
+    """
+    entry = entries.get(env_id, entries.get("default", {}))
+    env_kwargs = entry.get("env_kwargs") if isinstance(entry, dict) else None
+    if not env_kwargs:
+        return []
+    return ["--eval-env-kwargs", *(f"{key}:{value!r}" for key, value in env_kwargs.items())]
+
+
+def _is_box_env(env_id: str) -> bool:
+    """Whether ``env_id``'s observation space is a ``Box`` (decides the sampler's bins)."""
+    if env_id not in gym.envs.registry:
+        return False  # rl-zoo3 reports the unknown id itself
+    env = gym.make(env_id)
+    try:
+        return isinstance(env.observation_space, spaces.Box)
+    finally:
+        env.close()
+
+
+def _strip_option(argv: list[str], option: str) -> list[str]:
+    """``argv`` without ``option`` and the values that follow it (up to the next option)."""
+    out, skipping = [], False
+    for arg in argv:
+        if arg == option:
+            skipping = True
+            continue
+        if skipping and not arg.startswith("-"):
+            continue
+        skipping = False
+        out.append(arg)
+    return out
+
+
+def _usage() -> str:
+    return (
+        f"usage: python -m sb3_tabq.zoo {{{','.join(COMMANDS)}}} [rl-zoo3 arguments]\n"
+        "  train   rl-zoo3's train.py (also --optimize)\n"
+        "  enjoy   rl-zoo3's enjoy.py\n"
+        "  record  rl-zoo3's record_video.py (also --gym-packages)\n"
+        "--algo defaults to tabq; see `python -m sb3_tabq.zoo COMMAND --help`."
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run an rl-zoo3 command with ``tabq`` registered.
+
+    :param argv: ``[command, *rl-zoo3 arguments]`` (default: ``sys.argv[1:]``)
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage())
+        raise SystemExit(0 if argv else 2)
+    command, args = argv[0], argv[1:]
+    if command not in COMMANDS:
+        print(f"unknown command {command!r}\n{_usage()}", file=sys.stderr)
+        raise SystemExit(2)
+    try:
+        _import_zoo()
+    except ImportError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(1) from None
+    peek = _peek(args)
+    if peek.algo is None:
+        args = ["--algo", ALGO, *args]
+    is_tabq = peek.algo in (None, ALGO)
+    for name in peek.gym_packages:  # before the env's spaces are inspected
+        importlib.import_module(name)
+    optimize = command == "train" and peek.optimize_hyperparameters
+    register(box_observations=is_tabq and optimize and _is_box_env(peek.env))
+    if command == "record":
+        _run_record(args)
+    elif command == "enjoy":
+        _run(["enjoy", *args], "rl_zoo3.enjoy", "enjoy")
+    elif not is_tabq:
+        _run(["train", *args], "rl_zoo3.train", "train")
+    else:
+        _run_tabq_train(args, peek)
+
+
+def _run_tabq_train(args: list[str], peek: argparse.Namespace) -> None:
+    """rl-zoo3's train for ``tabq``: our hyper-parameters unless ``--conf-file`` is given,
+    and the entry's ``env_kwargs`` for the evaluation env too."""
+    with tempfile.TemporaryDirectory(prefix="sb3_tabq_zoo_") as tmp:
+        if peek.conf_file is None:
+            entries = collect_hyperparams(peek.gym_packages)
+            conf = Path(tmp) / "tabq.yml"
+            conf.write_text(yaml.safe_dump(entries))
+            args = [*args, "--conf-file", str(conf)]
+        else:
+            entries = read_conf(peek.conf_file)
+        if peek.env_kwargs is None and peek.eval_env_kwargs is None:
+            args = [*args, *eval_env_kwargs_args(entries, peek.env)]
+        _run(["train", *args], "rl_zoo3.train", "train")
+
+
+def _run(argv: list[str], module: str, function: str) -> None:
+    """Call rl-zoo3's ``module.function()`` with ``sys.argv`` set to ``argv``."""
+    entry = getattr(importlib.import_module(module), function)
+    saved = sys.argv
+    sys.argv = [f"sb3_tabq.zoo {argv[0]}", *argv[1:]]
+    try:
+        entry()
+    finally:
+        sys.argv = saved
+
+
+def _saved_env_kwargs_args(args: list[str]) -> list[str]:
+    """``--env-kwargs`` arguments holding the ``env_kwargs`` saved with the model that
+    ``record`` will load (rl-zoo3's ``record_video`` reads only the command line's, so a
+    model trained with a file's ``env_kwargs`` would be filmed on another task)."""
+    from huggingface_sb3 import EnvironmentName
+    from rl_zoo3.utils import get_model_path, get_saved_hyperparams
+
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument("--env", default="CartPole-v1")
+    parser.add_argument("-f", "--folder", default="rl-trained-agents")
+    parser.add_argument("--algo", default=ALGO)
+    parser.add_argument("--exp-id", type=int, default=0)
+    parser.add_argument("--load-best", action="store_true")
+    parser.add_argument("--load-checkpoint", type=int, default=None)
+    parser.add_argument("--load-last-checkpoint", action="store_true")
+    parser.add_argument("--env-kwargs", nargs="+", default=None)
+    opts = parser.parse_known_args(args)[0]
+    if opts.env_kwargs is not None:
+        return []
+    env_name = EnvironmentName(opts.env)
+    try:
+        _, _, log_path = get_model_path(opts.exp_id, opts.folder, opts.algo, env_name,
+                                        opts.load_best, opts.load_checkpoint,
+                                        opts.load_last_checkpoint)
+    except (AssertionError, ValueError, OSError):
+        return []  # rl-zoo3 reports the missing model itself
+    hyperparams, _ = get_saved_hyperparams(str(Path(log_path) / env_name))
+    env_kwargs = hyperparams.get("env_kwargs") or {}
+    return ["--env-kwargs", *(f"{k}:{v!r}" for k, v in env_kwargs.items())] if env_kwargs else []
+
+
+def _run_record(args: list[str]) -> None:
+    """rl-zoo3's ``record_video`` script (it has no function to call), without our
+    ``--gym-packages`` (already imported), on the task the model was trained on."""
+    args = _strip_option(args, "--gym-packages")
+    args = [*args, *_saved_env_kwargs_args(args)]
+    saved = sys.argv
+    sys.argv = ["sb3_tabq.zoo record", *args]
+    try:
+        runpy.run_module("rl_zoo3.record_video", run_name="__main__", alter_sys=True)
+    finally:
+        sys.argv = saved
+
+
+if __name__ == "__main__":
+    main()
