@@ -206,20 +206,39 @@ def read_conf(conf: str) -> dict[str, Any]:
     return importlib.import_module(conf).hyperparams
 
 
-def eval_env_kwargs_args(entries: dict[str, Any], env_id: str) -> list[str]:
-    """``--eval-env-kwargs`` arguments that give the evaluation env the ``env_kwargs`` of the
-    env's hyper-parameter entry (rl-zoo3 2.8-2.9 apply them to the training env only, so
-    evaluation, and the ``--optimize`` objective, would run another task).
+def _tokens(kwargs: dict[str, Any]) -> list[str]:
+    """``kwargs`` as rl-zoo3's ``key:value`` arguments (each value is ``eval``-ed back)."""
+    return [f"{key}:{value!r}" for key, value in kwargs.items()]
+
+
+def env_kwargs_args(
+    entries: dict[str, Any],
+    env_id: str,
+    env_kwargs: Sequence[str] | None = None,
+    eval_env_kwargs: Sequence[str] | None = None,
+) -> list[str]:
+    """``--env-kwargs`` and ``--eval-env-kwargs`` arguments built on the ``env_kwargs`` of the
+    env's hyper-parameter entry.
+
+    rl-zoo3 2.8-2.9 give a file's ``env_kwargs`` to the training env only (evaluation, and so
+    the ``--optimize`` objective, would run another task), and ``--env-kwargs`` replaces them
+    instead of updating them. Here the training env gets the entry's ``env_kwargs`` updated
+    by ``--env-kwargs``, and the evaluation env those updated by ``--eval-env-kwargs``.
 
     :param entries: the hyper-parameter file's entries
     :param env_id: the trained env id
-    :return: the arguments, empty when the entry gives no ``env_kwargs``
+    :param env_kwargs: the command line's ``--env-kwargs`` values (``key:value`` strings)
+    :param eval_env_kwargs: the command line's ``--eval-env-kwargs`` values
+    :return: the arguments, empty when the entry gives no ``env_kwargs`` (the command line's
+        then stand as they are)
     """
     entry = entries.get(env_id, entries.get("default", {}))
-    env_kwargs = entry.get("env_kwargs") if isinstance(entry, dict) else None
-    if not env_kwargs:
+    file_kwargs = entry.get("env_kwargs") if isinstance(entry, dict) else None
+    if not file_kwargs:
         return []
-    return ["--eval-env-kwargs", *(f"{key}:{value!r}" for key, value in env_kwargs.items())]
+    # rl-zoo3 fills the dict in order, so a later key:value wins
+    train = [*_tokens(file_kwargs), *(env_kwargs or [])]
+    return ["--env-kwargs", *train, "--eval-env-kwargs", *train, *(eval_env_kwargs or [])]
 
 
 def _is_box_env(env_id: str) -> bool:
@@ -234,11 +253,13 @@ def _is_box_env(env_id: str) -> bool:
 
 
 def _strip_option(argv: list[str], option: str) -> list[str]:
-    """``argv`` without ``option`` and the values that follow it (up to the next option)."""
+    """``argv`` without ``option`` (``--opt v1 v2`` or ``--opt=v``) and its values."""
     out, skipping = [], False
     for arg in argv:
         if arg == option:
             skipping = True
+            continue
+        if arg.startswith(f"{option}="):
             continue
         if skipping and not arg.startswith("-"):
             continue
@@ -295,7 +316,7 @@ def main(argv: Sequence[str] | None = None) -> None:
 
 def _run_tabq_train(args: list[str], peek: argparse.Namespace) -> None:
     """rl-zoo3's train for ``tabq``: our hyper-parameters unless ``--conf-file`` is given,
-    and the entry's ``env_kwargs`` for the evaluation env too."""
+    and the entry's ``env_kwargs`` for both envs (see :func:`env_kwargs_args`)."""
     with tempfile.TemporaryDirectory(prefix="sb3_tabq_zoo_") as tmp:
         if peek.conf_file is None:
             entries = collect_hyperparams(peek.gym_packages)
@@ -304,8 +325,10 @@ def _run_tabq_train(args: list[str], peek: argparse.Namespace) -> None:
             args = [*args, "--conf-file", str(conf)]
         else:
             entries = read_conf(peek.conf_file)
-        if peek.env_kwargs is None and peek.eval_env_kwargs is None:
-            args = [*args, *eval_env_kwargs_args(entries, peek.env)]
+        extra = env_kwargs_args(entries, peek.env, peek.env_kwargs, peek.eval_env_kwargs)
+        if extra:
+            args = _strip_option(_strip_option(args, "--env-kwargs"), "--eval-env-kwargs")
+            args = [*args, *extra]
         _run(["train", *args], "rl_zoo3.train", "train")
 
 
@@ -346,9 +369,15 @@ def _saved_env_kwargs_args(args: list[str]) -> list[str]:
                                         opts.load_last_checkpoint)
     except (AssertionError, ValueError, OSError):
         return []  # rl-zoo3 reports the missing model itself
+    # as enjoy does: the saved file's env_kwargs, unless the training command line gave some
     hyperparams, _ = get_saved_hyperparams(str(Path(log_path) / env_name))
     env_kwargs = hyperparams.get("env_kwargs") or {}
-    return ["--env-kwargs", *(f"{k}:{v!r}" for k, v in env_kwargs.items())] if env_kwargs else []
+    args_file = Path(log_path) / env_name / "args.yml"
+    if args_file.is_file():
+        saved_args = yaml.load(args_file.read_text(), Loader=yaml.UnsafeLoader)
+        if saved_args.get("env_kwargs") is not None:
+            env_kwargs = saved_args["env_kwargs"]
+    return ["--env-kwargs", *_tokens(env_kwargs)] if env_kwargs else []
 
 
 def _run_record(args: list[str]) -> None:

@@ -100,15 +100,17 @@ def test_optimize_two_trials(tmp_path):
 def test_chakapitch_train_evaluates_and_records_the_file_task(tmp_path):
     run_zoo("train", "--algo", "tabq", "--env", "ChakaPitch-v0", "--gym-packages", "envs",
             "-f", "logs", "-n", 1_000, "--seed", 0, "--eval-freq", 500, "--eval-episodes", 1,
-            "--log-interval", -2, cwd=tmp_path)
+            "--log-interval", -2, "--eval-env-kwargs", "episode_seconds:2.0", cwd=tmp_path)
     run_dir = tmp_path / "logs" / "tabq" / "ChakaPitch-v0_1"
     entry = yaml.safe_load((REPO / "envs" / "hyperparams" / "tabq.yml").read_text())[
         "ChakaPitch-v0"]
     steps = envs.make_task_config(**entry["env_kwargs"]).episode_steps
-    # the evaluation env runs the file's task too (its episode length, not the default's)
+    # training ran the file's task (5 s at 10 Hz); evaluation the same task cut to 2 s by
+    # --eval-env-kwargs: 20 steps at the file's dt (the env's default dt would give 200)
+    monitor = np.loadtxt(run_dir / "0.monitor.csv", delimiter=",", skiprows=2, ndmin=2)
+    assert (monitor[:, 1] == steps).all() and steps == 50
     lengths = np.load(run_dir / "evaluations.npz")["ep_lengths"]
-    assert lengths.shape == (2, 1) and (lengths == steps).all()
-    assert steps != envs.make_task_config().episode_steps
+    assert lengths.shape == (2, 1) and (lengths == 20).all()
     model = TabularQ.load(run_dir / "ChakaPitch-v0.zip")
     np.testing.assert_array_equal(model.policy.action_grid.levels.ravel(),
                                   entry["action_levels"])
@@ -264,9 +266,19 @@ def test_gym_package_entries_are_merged_and_duplicates_refused(tmp_path, monkeyp
         zoo.collect_hyperparams(["dup_envs_pkg"])
 
 
-def test_eval_env_gets_the_entry_env_kwargs():
+def test_both_envs_get_the_entry_env_kwargs_updated_by_the_command_line():
     entries = {"A-v0": {"env_kwargs": {"dt_s": 0.1, "theta0_range_deg": [-1.0, 3.0]}},
                "B-v0": {"n_timesteps": 5}}
-    assert zoo.eval_env_kwargs_args(entries, "A-v0") == [
-        "--eval-env-kwargs", "dt_s:0.1", "theta0_range_deg:[-1.0, 3.0]"]
-    assert zoo.eval_env_kwargs_args(entries, "B-v0") == []
+    file_kwargs = ["dt_s:0.1", "theta0_range_deg:[-1.0, 3.0]"]
+    assert zoo.env_kwargs_args(entries, "A-v0") == [
+        "--env-kwargs", *file_kwargs, "--eval-env-kwargs", *file_kwargs]
+    # later key:value pairs win in rl-zoo3's parser: the command line's come last
+    assert zoo.env_kwargs_args(entries, "A-v0", ["dt_s:0.05"], ["reward:'paper'"]) == [
+        "--env-kwargs", *file_kwargs, "dt_s:0.05",
+        "--eval-env-kwargs", *file_kwargs, "dt_s:0.05", "reward:'paper'"]
+    assert zoo.env_kwargs_args(entries, "B-v0", ["x:1"]) == []  # nothing to add
+
+
+def test_strip_option():
+    argv = ["--env", "E", "--gym-packages", "a", "b", "-f", "logs", "--gym-packages=c"]
+    assert zoo._strip_option(argv, "--gym-packages") == ["--env", "E", "-f", "logs"]
