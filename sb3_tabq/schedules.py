@@ -8,6 +8,7 @@ end), exactly as in SB3. ``TabularQ`` accepts a float (constant) or such a calla
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
@@ -16,6 +17,13 @@ Schedule = Callable[[float], float]
 
 # Progress values at which a schedule is probed to reject bad values at construction.
 _PROBES = np.linspace(1.0, 0.0, 11)
+#: ``(schedule keyword, DQN-style initial, final, fraction keywords)`` of TabularQ
+EXPLORATION_KEYWORDS = (
+    "epsilon", "exploration_initial_eps", "exploration_final_eps", "exploration_fraction"
+)
+LEARNING_RATE_KEYWORDS = (
+    "learning_rate", "learning_rate_initial", "learning_rate_final", "learning_rate_fraction"
+)
 
 
 def linear_schedule(start: float, end: float, end_fraction: float = 1.0) -> LinearSchedule:
@@ -128,3 +136,24 @@ def schedule_from_keywords(
     if not 0.0 < end_fraction <= 1.0:
         raise ValueError(f"{names[3]} must be in (0, 1], got {end_fraction}")
     return linear_schedule(checked[names[1]], checked[names[2]], end_fraction)
+
+
+def resolve_schedule_keywords(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``kwargs`` with any DQN-style schedule keywords replaced by the ``learning_rate`` /
+    ``epsilon`` schedule they describe (for ``TabularQ.load(..., **kwargs)``, which sets
+    attributes rather than calling ``__init__``).
+
+    :param kwargs: keyword arguments, possibly with ``exploration_*``/``learning_rate_*``
+    :raises ValueError: as :func:`schedule_from_keywords`
+    """
+    out = dict(kwargs)
+    for names in (LEARNING_RATE_KEYWORDS, EXPLORATION_KEYWORDS):
+        if any(out.get(k) is not None for k in names[1:]):
+            value = out.pop(names[0], None)
+            initial, final, fraction = (out.pop(k, None) for k in names[1:])
+            out[names[0]] = schedule_from_keywords(value, initial, final, fraction, names, 0.1)
+        else:  # nothing given (None is "not given", as in __init__): keep the saved one
+            for k in names:
+                if out.get(k, 0) is None:
+                    del out[k]
+    return out

@@ -46,16 +46,16 @@ from sb3_tabq.discretize import check_spaces, make_action_grid, make_indexer
 from sb3_tabq.fast_paths import batched_update, learn_one_env, row_greedy, use_row_tables
 from sb3_tabq.persistence import atomic_save
 from sb3_tabq.policies import FAAPolicy, TabularQPolicy
-from sb3_tabq.schedules import check_schedule, schedule_from_keywords
+from sb3_tabq.schedules import (
+    EXPLORATION_KEYWORDS,
+    LEARNING_RATE_KEYWORDS,
+    check_schedule,
+    resolve_schedule_keywords,
+    schedule_from_keywords,
+)
 
 SelfTabularQ = TypeVar("SelfTabularQ", bound="TabularQ")
 DUPLICATE_UPDATES = ("compound", "mean")
-EXPLORATION_KEYWORDS = (
-    "epsilon", "exploration_initial_eps", "exploration_final_eps", "exploration_fraction"
-)
-LEARNING_RATE_KEYWORDS = (
-    "learning_rate", "learning_rate_initial", "learning_rate_final", "learning_rate_fraction"
-)
 
 
 class TabularQ(BaseAlgorithm):
@@ -499,8 +499,10 @@ class TabularQ(BaseAlgorithm):
         :param print_system_info: see SB3
         :param force_reset: reset ``env`` before the next ``learn`` (SB3 default True)
         :param policy: override the saved policy class (alias or class)
-        :param kwargs: attributes to override after loading
+        :param kwargs: attributes to override after loading; the DQN-style schedule keywords
+            (``exploration_initial_eps`` ...) replace the saved ``epsilon``/``learning_rate``
         """
+        kwargs = resolve_schedule_keywords(kwargs)
         if isinstance(policy, str):
             if policy not in cls.policy_aliases:
                 raise ValueError(f"unknown policy {policy!r}; valid: {sorted(cls.policy_aliases)}")

@@ -68,6 +68,20 @@ def test_schedule_survives_save_and_load(tmp_path):
     assert loaded.lr_schedule(0.5) == pytest.approx(0.11)
 
 
+def test_load_keywords_replace_the_saved_schedules(tmp_path):
+    # rl-zoo3 continues training (-i model.zip) by loading with the file's keywords
+    TabularQ(env=frozen_lake(), epsilon=0.3, learning_rate=0.2).save(tmp_path / "m")
+    loaded = TabularQ.load(tmp_path / "m", exploration_initial_eps=0.5, exploration_final_eps=0.1,
+                           learning_rate_initial=0.4, learning_rate_final=0.2,
+                           learning_rate_fraction=0.5)
+    assert loaded.exploration_schedule(0.5) == pytest.approx(0.3)
+    assert loaded.exploration_rate == pytest.approx(0.5)
+    assert loaded.lr_schedule(0.75) == pytest.approx(0.3)
+    assert not hasattr(loaded, "exploration_initial_eps")
+    with pytest.raises(ValueError, match="either epsilon or"):
+        TabularQ.load(tmp_path / "m", epsilon=0.2, exploration_fraction=0.5)
+
+
 def test_defaults_unchanged_without_keywords():
     model = TabularQ(env=frozen_lake())
     assert model.exploration_schedule(0.3) == 0.1 and model.lr_schedule(0.3) == 0.1
