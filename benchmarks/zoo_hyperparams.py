@@ -19,6 +19,7 @@ and a test fails when they differ from what the registry gives.
 from __future__ import annotations
 
 import argparse
+import importlib.resources
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -30,13 +31,15 @@ from stable_baselines3.common.utils import ConstantSchedule, LinearSchedule
 
 from benchmarks.common import resolve_tabularq_kwargs
 from benchmarks.formulations import Formulation, get_formulation
+from sb3_tabq.zoo import PACKAGE_HYPERPARAMS
 
 #: The formulation that ``envs/hyperparams/tabq.yml`` ships for ``ChakaPitch-v0``.
 DEFAULT_FORMULATION = "tracking"
-HYPERPARAMS_DIR = Path(__file__).resolve().parents[1] / "envs" / "hyperparams"
+#: where ``sb3_tabq.zoo`` looks for the ``envs`` package's default file
+HYPERPARAMS_DIR = Path(str(importlib.resources.files("envs"))).joinpath(*PACKAGE_HYPERPARAMS[:-1])
 #: file name -> formulations it holds (each under the env id of its observation)
 FILES: dict[str, tuple[str, ...]] = {
-    "tabq.yml": (DEFAULT_FORMULATION,),
+    PACKAGE_HYPERPARAMS[-1]: (DEFAULT_FORMULATION,),
     "tabq_paper.yml": ("paper_mdp", "paper_pomdp"),
 }
 #: gymnasium id registered by ``envs`` for each ``observation`` task keyword

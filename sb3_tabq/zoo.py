@@ -153,24 +153,33 @@ def _read_entries(path: Path | Any) -> dict[str, Any]:
     return entries
 
 
-def collect_hyperparams(gym_packages: Sequence[str] = ()) -> dict[str, Any]:
-    """sb3_tabq's entries and those of each gym package's ``hyperparams/tabq.yml``.
+def hyperparams_files(gym_packages: Sequence[str] = ()) -> list[Any]:
+    """sb3_tabq's hyper-parameter file, then each gym package's ``hyperparams/tabq.yml``.
 
-    :param gym_packages: importable package names (``--gym-packages``)
-    :raises ValueError: if two files give the same env id
+    :param gym_packages: importable package names (``--gym-packages``); those without the
+        file are skipped
     """
-    sources = {default_hyperparams_path(): _read_entries(default_hyperparams_path())}
+    files: list[Any] = [default_hyperparams_path()]
     for name in gym_packages:
         module = importlib.import_module(name)
         if getattr(module, "__path__", None) is None:  # a plain module ships no data
             continue
         resource = importlib.resources.files(name).joinpath(*PACKAGE_HYPERPARAMS)
         if resource.is_file():
-            sources[resource] = _read_entries(resource)
+            files.append(resource)
+    return files
+
+
+def collect_hyperparams(gym_packages: Sequence[str] = ()) -> dict[str, Any]:
+    """The entries of all :func:`hyperparams_files`, merged.
+
+    :param gym_packages: importable package names (``--gym-packages``)
+    :raises ValueError: if two files give the same env id
+    """
     merged: dict[str, Any] = {}
     origin: dict[str, Any] = {}
-    for path, entries in sources.items():
-        for env_id, params in entries.items():
+    for path in hyperparams_files(gym_packages):
+        for env_id, params in _read_entries(path).items():
             if env_id in merged:
                 raise ValueError(
                     f"hyper-parameters for {env_id!r} are given twice: {origin[env_id]} and "
@@ -320,6 +329,8 @@ def _run_tabq_train(args: list[str], peek: argparse.Namespace) -> None:
     with tempfile.TemporaryDirectory(prefix="sb3_tabq_zoo_") as tmp:
         if peek.conf_file is None:
             entries = collect_hyperparams(peek.gym_packages)
+            files = ", ".join(str(f) for f in hyperparams_files(peek.gym_packages))
+            print(f"sb3_tabq.zoo: tabq hyper-parameters from {files}")
             conf = Path(tmp) / "tabq.yml"
             conf.write_text(yaml.safe_dump(entries))
             args = [*args, "--conf-file", str(conf)]
