@@ -1,4 +1,4 @@
-"""benchmarks/reproduce_paper.py end to end on a tiny budget, and its helpers.
+"""benchmarks/reproduction/reproduce_paper.py end to end on a tiny budget, and its helpers.
 
 The smoke run trains both paper formulations for 40 episodes on 8 envs (cruise and
 take-off), evaluates every controller on the reduced evaluation sets and checks the JSON
@@ -9,25 +9,24 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-import types
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks import common, faa_diagnostics, paper_claims, readme_tables  # noqa: E402
-from benchmarks import reproduce_paper as rp  # noqa: E402
-from benchmarks.formulations import (  # noqa: E402
+from benchmarks import common
+from benchmarks import tables as readme_tables
+from benchmarks.reproduction import faa_diagnostics, paper_claims
+from benchmarks.reproduction import reproduce_paper as rp
+from experiments.formulations import (
     FORMULATIONS,
     Formulation,
     get_formulation,
     register_formulation,
+    resolve_tabularq_kwargs,
 )
+from experiments.params import formulation_from_params, save_params
 
-#: SPEC section 3: every metric each controller gets on each set.
+#: the shared evaluation: every metric each controller gets on each set.
 SPEC_METRICS = (
     "rise_time_s",
     "overshoot_pct",
@@ -45,7 +44,8 @@ CONTROLLERS = ("MDP", "MDP+FAA", "POMDP", "POMDP+FAA", "PID", "no control")
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
     out = tmp_path_factory.mktemp("repro")
-    argv = ["--episodes", "40", "--n-envs", "8", "--quick", "--out-dir", str(out)]
+    argv = ["--episodes", "40", "--n-envs", "8", "--quick", "--n-evals", "2", "--no-progress",
+            "--out", str(out)]
     returned = rp.main(argv)
     return out, returned
 
@@ -94,6 +94,69 @@ def test_smoke_figures_and_markdown(smoke):
     md = (out / "reproduction.md").read_text()
     assert "| MDP+FAA |" in md and "checked claims hold" in md
     assert any((out / "tb").iterdir())  # TensorBoard runs were written
+
+
+def _tb_scalars(run_dir):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0, "images": 0})
+    acc.Reload()
+    return acc
+
+
+def test_smoke_saves_every_model_and_logs_evaluation_beside_the_pid(smoke):
+    from envs.evaluation import batch_metrics, rollout
+    from envs.pid import PIDController
+
+    out, data = smoke
+    for name in ("tracking", "paper_mdp", "paper_pomdp"):
+        assert (out / f"{name}.zip").is_file() and (out / f"{name}_takeoff.zip").is_file()
+        assert data["models"][name] == f"{name}.zip"
+    # the loaded model knows its formulation, and flies as the one that was trained
+    model, record = common.load_model(out / "tracking.zip")
+    assert record["formulation"] == "tracking" and record["task_kwargs"]["dt_s"] == 0.1
+    acc = _tb_scalars(next((out / "tb").glob("tracking_*")))
+    tags = set(acc.Tags()["scalars"])
+    for metric in ("itae_deg_s2", "control_effort_rad"):
+        assert {f"eval/nominal/{metric}_{p}" for p in ("faa", "greedy", "pid")} <= tags
+    assert {"tables/policy", "tables/value"} <= set(acc.Tags()["images"])
+    # 2 evaluations during training, the last at the end: it is the saved table's FAA
+    faa = acc.Scalars("eval/nominal/itae_deg_s2_faa")
+    assert len(faa) == 2 and faa[-1].step == data["training"]["tracking"]["env_steps"]
+    flown = batch_metrics(rollout(model.faa_policy(), "nominal", {"action_mode": "trim_offset"}))
+    assert faa[-1].value == pytest.approx(np.mean(flown["itae_deg_s2"]), rel=1e-5)
+    pid = batch_metrics(rollout(PIDController.tuned(), "nominal"))
+    assert acc.Scalars("eval/nominal/itae_deg_s2_pid")[-1].value == pytest.approx(
+        np.mean(pid["itae_deg_s2"]), rel=1e-5)
+    # the take-off training is watched on the take-off set
+    acc = _tb_scalars(next((out / "tb").glob("paper_mdp_takeoff_*")))
+    assert "eval/takeoff/itae_deg_s2_faa" in acc.Tags()["scalars"]
+    # the evaluation time is not counted as training time
+    rec = data["training"]["tracking"]
+    assert rec["evaluation_wall_time_s"] > 0 and len(rec["evaluation_history"]) == 2
+
+
+def test_fly_a_saved_model_beside_the_pid(smoke, tmp_path, capsys):
+    from benchmarks import fly
+    from sb3_tabq import TabularQ
+
+    out, _ = smoke
+    png = tmp_path / "fly.png"
+    got = fly.main([str(out / "paper_mdp.zip"), "--set", "tracking_disturbed", "--quick",
+                    "--greedy", "--out", str(png)])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert set(got["metrics"]) == {"paper_mdp FAA", "paper_mdp greedy", "PID"}
+    assert got["metrics"]["PID"]["n_envs"] == 2
+    assert "| PID |" in capsys.readouterr().out
+    # a zip that does not record its formulation is refused, saying how to save one
+    import envs
+
+    plain = TabularQ(env=envs.ChakaPitchVecEnv(2, seed=0), n_bins=3)
+    plain.save(tmp_path / "plain.zip")
+    with pytest.raises(ValueError, match="save_model"):
+        fly.main([str(tmp_path / "plain.zip")])
+    with pytest.raises(FileNotFoundError):
+        fly.main([str(tmp_path / "missing.zip")])
 
 
 def test_readme_blocks_render_from_json(smoke, tmp_path):
@@ -180,30 +243,27 @@ def test_faa_rest_error_of_a_linear_law():
     assert len(roots) == 1 and math.isclose(roots[0], 0.003, abs_tol=1e-6)
 
 
-def test_formulation_registry_and_params(monkeypatch):
+def test_formulation_registry_and_params(tmp_path):
     f = get_formulation("paper_mdp")
     assert f.task_kwargs["observation"] == "mdp" and f.episodes == 20_000
-    kw = common.resolve_tabularq_kwargs({**f.tabularq_kwargs, "gamma": 0.9})
+    kw = resolve_tabularq_kwargs({**f.tabularq_kwargs, "gamma": 0.9})
     assert kw["gamma"] == 0.9 and len(kw["obs_edges"]) == 2
     with pytest.raises(ValueError, match="registered"):
         get_formulation("nope")
     with pytest.raises(ValueError, match="already"):
         register_formulation("paper_mdp", f)
-    fake = types.ModuleType("tuning.params")
-    doc = {
-        "task_kwargs": {"observation": "mdp"},
-        "tabularq_kwargs": {"gamma": 0.95},
-        "training": {"total_timesteps": 150_000, "n_envs": 100},
-        "faa": {"sigma_scale": 2.0},
-    }
-    fake.load_params = lambda path: (doc["task_kwargs"], doc["tabularq_kwargs"])
-    fake.load_param_file = lambda path: doc
-    monkeypatch.setitem(sys.modules, "tuning.params", fake)
-    name, g = rp.load_params_formulation("tuning/best.json")
+    path = save_params(tmp_path / "best.json", {"observation": "mdp"},
+                       {"gamma": 0.95, "faa_sigma_scale": 1.0},
+                       training={"total_timesteps": 150_000, "n_envs": 100})
+    name, g = formulation_from_params(path)
     # 150,000 steps of 500-step (5 s at 0.01 s) episodes: 300 episodes
     assert name == "params:best" and g.episodes == 300 and g.label == "best"
-    assert g.tabularq_kwargs == {"gamma": 0.95}
-    assert rp.FAA_SETTINGS[name] == {"sigma_scale": 2.0}
+    # the FAA width travels as a TabularQ keyword
+    assert g.tabularq_kwargs == {"gamma": 0.95, "faa_sigma_scale": 1.0}
+    # at 10 Hz decisions the same steps are ten times the episodes
+    path = save_params(tmp_path / "fast.json", {"observation": "mdp", "dt_s": 0.1}, {},
+                       training={"total_timesteps": 150_000})
+    assert formulation_from_params(path)[1].episodes == 3000
     assert "params:best" not in FORMULATIONS  # loading does not register
     assert isinstance(g, Formulation)
 

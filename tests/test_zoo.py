@@ -18,9 +18,8 @@ import yaml
 from optuna.trial import FixedTrial
 
 import envs
-from benchmarks import zoo_hyperparams as gen
-from benchmarks.common import resolve_tabularq_kwargs
-from benchmarks.formulations import get_formulation
+from experiments import zoo_hyperparams as gen
+from experiments.formulations import DEFAULT_FORMULATION, get_formulation, resolve_tabularq_kwargs
 from sb3_tabq import TabularQ, zoo
 
 REPO = Path(__file__).resolve().parents[1]
@@ -221,7 +220,7 @@ def test_cartpole_entry_bins_theta_within_the_termination_angle():
 
 def test_chakapitch_files_are_generated_from_the_registry():
     for path, text in gen.rendered().items():
-        assert path.read_text() == text, f"{path} is stale: python -m benchmarks.zoo_hyperparams"
+        assert path.read_text() == text, f"{path} is stale: python -m experiments.zoo_hyperparams"
     assert gen.main(["--check"]) == 0
 
 
@@ -250,7 +249,7 @@ def test_chakapitch_entries_train_what_the_registry_trains(file, names):
 
 def test_default_file_holds_the_default_formulation():
     entries = yaml.safe_load((gen.HYPERPARAMS_DIR / "tabq.yml").read_text())
-    default = get_formulation(gen.DEFAULT_FORMULATION)
+    default = get_formulation(DEFAULT_FORMULATION)
     assert entries["ChakaPitch-v0"] == gen.zoo_entry(default)
 
 

@@ -88,9 +88,9 @@ def _robustness_notes(results: Mapping[str, Any]) -> list[str]:
 
 def render_markdown(results: Mapping[str, Any]) -> str:
     """The README's tuning block from ``tuning.json`` (no hand-typed numbers); the README
-    is refreshed with ``python benchmarks/readme_tables.py``.
+    is refreshed with ``python benchmarks/tables.py``.
 
-    :param results: the dict written by ``tuning/benchmark.py``
+    :param results: the dict written by ``benchmarks/tuning_study/tuning_benchmark.py``
     """
     s = results["study"]
     cmp = results["comparison"]
@@ -99,7 +99,9 @@ def render_markdown(results: Mapping[str, Any]) -> str:
         f"{s['n_pruned']} pruned, {s['n_failed']} failed) in {_fmt(s['wall_s'] / 60, 3)} min "
         f"wall time, sampler {s['sampler']}, pruner {s['pruner']}, groups "
         f"{', '.join(s['groups'])}; {_fmt(s['total_timesteps'])} env steps per trial "
-        f"({_fmt(s['total_timesteps'] / 500)} episodes of 500 steps) on "
+        # files written before episode_steps was recorded trained the paper's 500-step episodes
+        f"({_fmt(s['total_timesteps'] / s.get('episode_steps', 500))} episodes of "
+        f"{s.get('episode_steps', 500)} steps) on "
         f"{s['n_envs']} envs. Score = {results['metric']} (lower is better).",
         "",
         f"Every trained row is retrained with the same budget on seeds "
