@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.resources
+import importlib.util
 import runpy
 import sys
 import tempfile
@@ -118,12 +119,13 @@ def convert_tabq_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
     return {**p, **out}
 
 
-def register(box_observations: bool = False) -> None:
+def register(env_id: str | None = None) -> None:
     """Register ``TabularQ`` with rl-zoo3 as ``"tabq"`` (``ALGOS``, ``HYPERPARAMS_SAMPLER``,
     ``HYPERPARAMS_CONVERTER``). Idempotent.
 
-    :param box_observations: the sampler also samples ``n_bins`` (see
-        :func:`sample_tabq_params`)
+    :param env_id: the env being tuned: the sampler also samples ``n_bins`` when its
+        observation space is a ``Box`` (looked up at the first trial, once rl-zoo3 has
+        imported the env's package)
     :raises ImportError: if rl-zoo3 is not installed (the message says how to install it)
     """
     rl_zoo3 = _import_zoo()
@@ -131,9 +133,12 @@ def register(box_observations: bool = False) -> None:
 
     rl_zoo3.utils.ALGOS[ALGO] = TabularQ
     opt = rl_zoo3.hyperparams_opt
+    is_box: list[bool] = []
 
     def sampler(trial: Any, n_actions: int, n_envs: int, additional_args: dict) -> dict:
-        return sample_tabq_params(trial, n_actions, n_envs, additional_args, box_observations)
+        if not is_box:
+            is_box.append(env_id is not None and _is_box_env(env_id))
+        return sample_tabq_params(trial, n_actions, n_envs, additional_args, is_box[0])
 
     opt.HYPERPARAMS_SAMPLER[ALGO] = sampler
     opt.HYPERPARAMS_CONVERTER[ALGO] = convert_tabq_params
@@ -153,20 +158,25 @@ def _read_entries(path: Path | Any) -> dict[str, Any]:
     return entries
 
 
-def hyperparams_files(gym_packages: Sequence[str] = ()) -> list[Any]:
+def hyperparams_files(gym_packages: Sequence[str] = ()) -> list[Path]:
     """sb3_tabq's hyper-parameter file, then each gym package's ``hyperparams/tabq.yml``.
 
-    :param gym_packages: importable package names (``--gym-packages``); those without the
-        file are skipped
+    The packages are located, not imported (rl-zoo3 imports them).
+
+    :param gym_packages: package names (``--gym-packages``); plain modules, packages
+        without the file and names that are not found are skipped
     """
-    files: list[Any] = [default_hyperparams_path()]
+    files = [default_hyperparams_path()]
     for name in gym_packages:
-        module = importlib.import_module(name)
-        if getattr(module, "__path__", None) is None:  # a plain module ships no data
-            continue
-        resource = importlib.resources.files(name).joinpath(*PACKAGE_HYPERPARAMS)
-        if resource.is_file():
-            files.append(resource)
+        try:
+            spec = importlib.util.find_spec(name)
+        except (ImportError, ValueError):
+            spec = None  # rl-zoo3 reports a missing package itself
+        for folder in (spec.submodule_search_locations or []) if spec else []:
+            path = Path(folder).joinpath(*PACKAGE_HYPERPARAMS)
+            if path.is_file():
+                files.append(path)
+                break
     return files
 
 
@@ -204,15 +214,15 @@ def _peek(argv: Sequence[str]) -> argparse.Namespace:
 
 
 def read_conf(conf: str) -> dict[str, Any]:
-    """The hyper-parameter dict of a ``--conf-file``, read as rl-zoo3 reads it (a YAML file, a
-    Python file defining ``hyperparams``, or an importable module with ``hyperparams``)."""
+    """The entries of a ``--conf-file`` YAML or Python file, read as rl-zoo3 reads them; a
+    Python module name gives no entries here (its ``env_kwargs`` then work as in rl-zoo3)."""
     if conf.endswith((".yml", ".yaml")):
         return _read_entries(Path(conf))
     if conf.endswith(".py"):
         namespace: dict[str, Any] = {}
         exec(Path(conf).read_text(), namespace)
         return namespace["hyperparams"]
-    return importlib.import_module(conf).hyperparams
+    return {}
 
 
 def _tokens(kwargs: dict[str, Any]) -> list[str]:
@@ -309,18 +319,27 @@ def main(argv: Sequence[str] | None = None) -> None:
     if peek.algo is None:
         args = ["--algo", ALGO, *args]
     is_tabq = peek.algo in (None, ALGO)
-    for name in peek.gym_packages:  # before the env's spaces are inspected
-        importlib.import_module(name)
-    optimize = command == "train" and peek.optimize_hyperparameters
-    register(box_observations=is_tabq and optimize and _is_box_env(peek.env))
+    register(env_id=peek.env)
     if command == "record":
+        _import_gym_packages(peek.gym_packages)  # rl-zoo3's record_video does not
         _run_record(args)
     elif command == "enjoy":
-        _run(["enjoy", *args], "rl_zoo3.enjoy", "enjoy")
+        from rl_zoo3.enjoy import enjoy
+
+        _run(["enjoy", *args], enjoy)
     elif not is_tabq:
-        _run(["train", *args], "rl_zoo3.train", "train")
+        from rl_zoo3.train import train
+
+        _run(["train", *args], train)
     else:
         _run_tabq_train(args, peek)
+
+
+def _import_gym_packages(names: Sequence[str]) -> None:
+    """Import the ``--gym-packages`` modules (they register their envs), as rl-zoo3's train
+    and enjoy do: the one import by name of this package, because the user names them."""
+    for name in names:
+        importlib.import_module(name)
 
 
 def _run_tabq_train(args: list[str], peek: argparse.Namespace) -> None:
@@ -340,12 +359,13 @@ def _run_tabq_train(args: list[str], peek: argparse.Namespace) -> None:
         if extra:
             args = _strip_option(_strip_option(args, "--env-kwargs"), "--eval-env-kwargs")
             args = [*args, *extra]
-        _run(["train", *args], "rl_zoo3.train", "train")
+        from rl_zoo3.train import train
+
+        _run(["train", *args], train)
 
 
-def _run(argv: list[str], module: str, function: str) -> None:
-    """Call rl-zoo3's ``module.function()`` with ``sys.argv`` set to ``argv``."""
-    entry = getattr(importlib.import_module(module), function)
+def _run(argv: list[str], entry: Any) -> None:
+    """Call rl-zoo3's command ``entry()`` with ``sys.argv`` set to ``argv``."""
     saved = sys.argv
     sys.argv = [f"sb3_tabq.zoo {argv[0]}", *argv[1:]]
     try:

@@ -105,6 +105,11 @@ def test_imports_point_one_way(package, forbidden):
     assert not bad, f"{package} must not import {forbidden}: {bad}"
 
 
+#: The imports by name a module may make, and why: rl-zoo3's ``--gym-packages`` option is a
+#: list of modules the user names so that they register their envs.
+STRING_IMPORTS_ALLOWED = {"sb3_tabq.zoo: importlib.import_module": 1}
+
+
 def test_no_sys_path_edits_and_no_string_imports():
     bad = []
     for name, path in MODULES.items():
@@ -116,6 +121,9 @@ def test_no_sys_path_edits_and_no_string_imports():
                 bad.append(f"{name}: importlib.import_module")
             if isinstance(node, ast.Name) and node.id == "__import__":
                 bad.append(f"{name}: __import__")
+    for allowed, count in STRING_IMPORTS_ALLOWED.items():
+        assert bad.count(allowed) <= count, f"{allowed}: more than {count}"
+    bad = [b for b in bad if b not in STRING_IMPORTS_ALLOWED]
     assert not bad, bad
 
 

@@ -134,7 +134,7 @@ def test_register_fills_every_rl_zoo3_table(tmp_path):
         "from rl_zoo3.utils import ALGOS\n"
         "from rl_zoo3.hyperparams_opt import HYPERPARAMS_SAMPLER, HYPERPARAMS_CONVERTER\n"
         "from sb3_tabq import TabularQ, zoo\n"
-        "zoo.register()\n"
+        "zoo.register('FrozenLake-v1')\n"
         "assert ALGOS['tabq'] is TabularQ\n"
         "assert HYPERPARAMS_CONVERTER['tabq'] is zoo.convert_tabq_params\n"
         "from optuna.trial import FixedTrial\n"
@@ -142,7 +142,8 @@ def test_register_fills_every_rl_zoo3_table(tmp_path):
         " learning_rate_final_ratio=0.1, learning_rate_fraction=0.5,"
         " exploration_initial_eps=0.8, exploration_final_eps_ratio=0.25,"
         " exploration_fraction=0.4, n_bins=7)\n"
-        "zoo.register(box_observations=True)\n"
+        "assert 'n_bins' not in HYPERPARAMS_SAMPLER['tabq'](FixedTrial(p), 0, 1, {})\n"
+        "zoo.register('CartPole-v1')\n"
         "assert HYPERPARAMS_SAMPLER['tabq'](FixedTrial(p), 0, 1, {})['n_bins'] == 7\n"
         "print('ok')\n"
     )
