@@ -18,7 +18,10 @@ Hyper-parameters (``train --algo tabq`` without ``--conf-file``): the entries of
 with those of ``hyperparams/tabq.yml`` inside each ``--gym-packages`` package that ships one,
 so an env package can ship its own. ``--conf-file`` replaces them, as in rl-zoo3.
 
-``record`` also accepts ``--gym-packages`` (rl-zoo3's ``record_video`` has no such option).
+Two gaps of rl-zoo3 2.8-2.9 are closed for ``tabq``: an entry's ``env_kwargs`` reach the
+evaluation env too, updated rather than replaced by ``--env-kwargs``/``--eval-env-kwargs``
+(:func:`env_kwargs_args`), and ``record`` films the task the model was trained on and accepts
+``--gym-packages`` (rl-zoo3's ``record_video`` has neither).
 """
 
 from __future__ import annotations

@@ -213,10 +213,13 @@ def test_shipped_entries_build_tabularq():
         assert entry["n_timesteps"] > 0 and model.q_table.size > 0
 
 
-def test_cartpole_entry_bins_theta_within_the_termination_angle():
+def test_cartpole_entry_bins_theta_uniformly_with_n_bins():
     entry = yaml.safe_load(zoo.default_hyperparams_path().read_text())["CartPole-v1"]
     model = TabularQ(env=gym.make("CartPole-v1"), **tabq_kwargs(entry))
-    assert model.q_table.shape == (1 * 1 * 6 * 3, 2)
+    assert model.q_table.shape == (1 * 1 * 12 * 3, 2)
+    theta_edges = model.policy.indexer.edges[2]
+    # 12 cells of 2 * 0.419 / 12 = 0.070 rad: the n_bins that --optimize tunes applies here
+    np.testing.assert_allclose(np.diff(theta_edges), 2 * 0.41887903 / 12, rtol=1e-6)
 
 
 def test_chakapitch_files_are_generated_from_the_registry():

@@ -47,13 +47,16 @@ CartPole-v1:  # Box observations binned: [x, x_dot, theta, theta_dot]
   n_timesteps: 100000
   policy: TabularQPolicy
   gamma: 0.99
-  # x and x_dot are not discretised (one cell each); theta in 6 cells of 0.07 rad within
-  # +-0.21 rad (the termination angle), theta_dot in 3 cells; the outer cells catch the rest
+  # x and x_dot are not discretised (one cell each); theta (null) gets n_bins uniform cells
+  # over the space's +-0.42 rad, 0.07 rad each, six of them within the +-0.21 rad where an
+  # episode ends; theta_dot 3 cells. The outer cells catch what lies beyond the edges.
+  # --optimize samples n_bins.
   obs_edges:
     - [-4.8, 4.8]
     - [-10.0, 10.0]
-    - [-0.21, -0.14, -0.07, 0.0, 0.07, 0.14, 0.21]
+    - null
     - [-3.0, -0.5, 0.5, 3.0]
+  n_bins: 12
   learning_rate_initial: 0.5
   learning_rate_final: 0.05
   exploration_initial_eps: 0.5
