@@ -71,15 +71,16 @@ def _plain(value: Any, key: str) -> Any:
 
 
 def _schedule_keywords(name: str, value: Any) -> dict[str, Any]:
-    """A schedule as YAML keywords: a constant as itself, a linear one as the DQN keywords."""
+    """A schedule as the DQN-style keywords; a constant as equal initial and final values (so
+    that the values of an ``--optimize`` trial can replace it, see ``sb3_tabq.zoo``)."""
+    initial, final, fraction = SCHEDULE_KEYWORDS[name]
     if isinstance(value, LinearSchedule):
-        initial, final, fraction = SCHEDULE_KEYWORDS[name]
         return {initial: float(value.start), final: float(value.end),
                 fraction: float(value.end_fraction)}
     if isinstance(value, ConstantSchedule):
-        return {name: float(value.val)}
+        value = value.val
     if isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool):
-        return {name: float(value)}
+        return {initial: float(value), final: float(value)}
     raise ValueError(
         f"{name} schedule {value!r} is neither constant nor linear and cannot be written to YAML"
     )

@@ -75,8 +75,8 @@ def sample_tabq_params(
     ``Box`` observations the uniform bins per dimension.
 
     The schedules are the DQN-style keywords (a linear move over a sampled fraction of
-    training); ``learning_rate`` and ``epsilon`` are returned as ``None`` so that the
-    sampled schedules replace whatever the hyper-parameter file gave.
+    training). ``learning_rate`` and ``epsilon`` are returned as ``None``, so that in a trial
+    the sampled schedules replace a ``learning_rate`` or ``epsilon`` of the file.
 
     :param trial: the Optuna trial
     :param n_actions: rl-zoo3's action-dimension count (unused)
@@ -99,21 +99,22 @@ def sample_tabq_params(
     }
     if box_observations:
         params["n_bins"] = trial.suggest_int("n_bins", *_N_BINS_RANGE)
-    return convert_tabq_params(params)
+    return {"learning_rate": None, "epsilon": None, **convert_tabq_params(params)}
 
 
 def convert_tabq_params(sampled_params: dict[str, Any]) -> dict[str, Any]:
-    """rl-zoo3 converter for ``tabq``: Optuna's sampled values -> ``TabularQ`` keywords.
+    """rl-zoo3 converter for ``tabq``: Optuna's sampled values -> ``TabularQ`` keywords (what
+    ``train --trial-id N`` trains with, on top of the file's entry).
 
     The final values are sampled as ratios of the initial ones (a schedule never rises);
-    gamma as ``1 - gamma`` on a log scale.
+    gamma as ``1 - gamma`` on a log scale. No ``learning_rate``/``epsilon`` key: rl-zoo3
+    rejects ``None`` there, so an entry used with ``--trial-id`` writes its schedules with
+    the DQN-style keywords too (as the shipped files do).
 
     :param sampled_params: the values of :func:`sample_tabq_params` (``trial.params``)
     """
     p = dict(sampled_params)
     out: dict[str, Any] = {
-        "learning_rate": None,
-        "epsilon": None,
         "gamma": 1.0 - p.pop("one_minus_gamma"),
         "learning_rate_final": p["learning_rate_initial"] * p.pop("learning_rate_final_ratio"),
         "exploration_final_eps": p["exploration_initial_eps"]

@@ -80,19 +80,32 @@ def test_schedule_conflict_fails_the_command(tmp_path):
 
 
 @needs_zoo
-def test_optimize_two_trials(tmp_path):
-    run_zoo("train", "--algo", "tabq", "--env", "FrozenLake-v1", "-f", "logs", "-n", 1_000,
+def test_optimize_two_trials_then_train_a_trial(tmp_path):
+    run_zoo("train", "--algo", "tabq", "--env", "Taxi-v4", "-f", "logs", "-n", 1_000,
             "--optimize", "--n-trials", 2, "--n-evaluations", 1, "--sampler", "random",
             "--pruner", "none", "--no-optim-plots", "--eval-episodes", 2, "--seed", 0,
-            cwd=tmp_path)
+            "--study-name", "s", "--storage", "logs/s.log", cwd=tmp_path)
     import pandas as pd
 
-    (report,) = (tmp_path / "logs" / "tabq").glob("report_FrozenLake-v1_2-trials-1000-*.csv")
+    (report,) = (tmp_path / "logs" / "tabq").glob("report_Taxi-v4_2-trials-1000-*.csv")
     trials = pd.read_csv(report)
     assert list(trials["state"]) == ["COMPLETE", "COMPLETE"]
     assert {"params_one_minus_gamma", "params_learning_rate_initial",
             "params_exploration_fraction"} <= set(trials.columns)
     assert "params_n_bins" not in trials.columns  # Discrete observations: nothing to bin
+
+    # --trial-id trains with trial 1's values through the converter
+    run_zoo("train", "--algo", "tabq", "--env", "Taxi-v4", "-f", "logs", "-n", 500,
+            "--study-name", "s", "--storage", "logs/s.log", "--trial-id", 1,
+            "--eval-freq", -1, "--log-interval", -2, cwd=tmp_path)
+    (model_path,) = (tmp_path / "logs" / "tabq").glob("Taxi-v4_*/Taxi-v4.zip")
+    model = TabularQ.load(model_path)
+    trial = trials.iloc[1]
+    assert model.gamma == pytest.approx(1 - trial["params_one_minus_gamma"])
+    initial = trial["params_learning_rate_initial"]
+    final = initial * trial["params_learning_rate_final_ratio"]
+    assert model.lr_schedule(1.0) == pytest.approx(initial)
+    assert model.lr_schedule(0.0) == pytest.approx(final)
 
 
 @needs_zoo
@@ -175,8 +188,11 @@ SAMPLED = dict(one_minus_gamma=0.01, learning_rate_initial=0.5, learning_rate_fi
 
 def test_sampler_gives_tabularq_keywords_for_a_box_env():
     kwargs = zoo.sample_tabq_params(FixedTrial(SAMPLED), 0, 1, {}, box_observations=True)
-    # what --trial-id rebuilds from the stored values is the same
-    assert zoo.convert_tabq_params(dict(SAMPLED)) == kwargs
+    # what --trial-id rebuilds from the stored values is the same, less the None that lets a
+    # trial's schedules replace a file's learning_rate/epsilon
+    assert kwargs["learning_rate"] is None and kwargs["epsilon"] is None
+    assert zoo.convert_tabq_params(dict(SAMPLED)) == {
+        k: v for k, v in kwargs.items() if k not in ("learning_rate", "epsilon")}
     # as rl-zoo3 does: the file's keywords updated by the sampled ones. CartPole: the two
     # velocity dims get edges, x and theta n_bins uniform bins
     file_kwargs = {"obs_edges": [None, [-3, 0, 3], None, [-3, 0, 3]], "learning_rate": 0.1,

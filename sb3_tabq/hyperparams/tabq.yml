@@ -3,7 +3,8 @@
 # n_timesteps, n_envs, env_kwargs and policy is a TabularQ keyword; schedules are written with
 # the DQN-style keywords (exploration_initial_eps/final_eps/fraction, learning_rate_initial/
 # final/fraction): a linear move from the initial to the final value over the given fraction
-# of training (default: all of it).
+# of training (default: all of it). Constants too (initial = final), so that the values of an
+# --optimize trial (train --trial-id N) replace them.
 
 FrozenLake-v1:  # slippery 4x4 lake; the optimal policy reaches the goal ~74 % of the time
   n_timesteps: 200000
@@ -29,7 +30,8 @@ Taxi-v4:  # 500 states x 6 actions; an optimal episode returns about +8
   n_timesteps: 200000
   policy: TabularQPolicy
   gamma: 0.99
-  learning_rate: 0.5
+  learning_rate_initial: 0.5  # constant
+  learning_rate_final: 0.5
   exploration_initial_eps: 1.0
   exploration_final_eps: 0.05
   exploration_fraction: 0.5
@@ -38,7 +40,8 @@ CliffWalking-v1:  # the optimal path along the cliff returns -13
   n_timesteps: 50000
   policy: TabularQPolicy
   gamma: 1.0
-  learning_rate: 0.5
+  learning_rate_initial: 0.5  # constant
+  learning_rate_final: 0.5
   exploration_initial_eps: 0.5
   exploration_final_eps: 0.05
   exploration_fraction: 0.5
