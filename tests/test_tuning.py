@@ -44,8 +44,14 @@ def test_three_trial_study_writes_loadable_best_params_and_resumes(tmp_path):
     study = _study(tmp_path)
     assert all(t.state.is_finished() for t in study.trials)
     doc = load_param_file(summary["best_params"])
-    assert doc["score"] == pytest.approx(study.best_value)
-    assert doc["study"]["trial"] == study.best_trial.number
+    # lower is better: the best trial is the completed trial with the smallest score
+    completed = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    best = min(completed, key=lambda t: t.value)
+    assert study.direction == optuna.study.StudyDirection.MINIMIZE
+    assert doc["score"] == pytest.approx(best.value)
+    assert doc["study"]["trial"] == best.number
+    assert doc["study"]["optuna_params"] == best.params
+    assert doc["task_kwargs"] == best.user_attrs["params"]["task_kwargs"]
     assert doc["training"] == {"total_timesteps": 2048, "n_envs": 64, "seed": 0}
     # each trial reported after each of its training chunks, at env-step counts
     steps = sorted(study.best_trial.intermediate_values)
@@ -53,19 +59,31 @@ def test_three_trial_study_writes_loadable_best_params_and_resumes(tmp_path):
     assert (tmp_path / "runs" / "s" / "trial_0").is_dir()  # TensorBoard logs
     assert (tmp_path / "runs" / "s" / "history.png").is_file()
 
-    # the file is usable as is by a training script
+    # the file is usable as is by a training script, and it is the best trial's spec
     import envs
     from sb3_tabq import TabularQ
 
     task_kwargs, tq_kwargs = load_params(summary["best_params"])
     model = TabularQ(env=envs.ChakaPitchVecEnv(4, seed=0, **task_kwargs), **tq_kwargs)
     assert model.q_table.shape[0] == np.prod([len(e) - 1 for e in tq_kwargs["obs_edges"]])
+    stored = best.user_attrs["params"]["tabularq_kwargs"]
+    for got, want in zip(tq_kwargs["obs_edges"], stored["obs_edges"], strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert tq_kwargs["faa_window"] == stored["faa_window"]
+    assert tq_kwargs["learning_rate"](1.0) == pytest.approx(stored["learning_rate"]["start"])
 
     # same name again: the same study continues
-    optimize.main(_argv(tmp_path, "s", "--n-trials", "2"))
+    resumed = optimize.main(_argv(tmp_path, "s", "--n-trials", "2"))
     again = _study(tmp_path)
     assert again._study_id == study._study_id
     assert [t.number for t in again.trials] == [0, 1, 2, 3, 4]
+    # a continued study explores on: it does not replay the parameters of its first trials
+    first = [t.params for t in again.trials[:3]]
+    assert all(t.params not in first for t in again.trials[3:])
+    # and its best-parameter file is the best of all five trials
+    redone = load_param_file(resumed["best_params"])
+    finished = [t for t in again.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    assert redone["score"] == pytest.approx(min(t.value for t in finished))
 
 
 def test_rerun_with_another_budget_is_refused(tmp_path):
@@ -92,6 +110,32 @@ def test_failing_trial_is_recorded_and_the_study_goes_on(tmp_path, monkeypatch):
     assert states[1] == optuna.trial.TrialState.FAIL
     assert states.count(optuna.trial.TrialState.FAIL) == 1 and len(states) == 3
     assert summary["best_params"] is not None
+
+
+def test_best_trial_is_the_smallest_completed_score(tmp_path):
+    from tuning import study as study_lib
+    from tuning.objective import ObjectiveConfig
+
+    config = ObjectiveConfig(total_timesteps=64, n_envs=64, n_evals=1)
+    study = study_lib.open_study("m", None, config)  # in-memory storage
+    spec = study_lib.spec_to_json(optimize.base_spec("paper", "paper_mdp", {}))
+    dist = optuna.distributions.FloatDistribution(0.0, 10.0)
+    trials = [(3.0, "COMPLETE"), (1.5, "COMPLETE"), (0.5, "PRUNED"), (None, "FAIL"),
+              (7.0, "COMPLETE"), (2.0, "COMPLETE")]
+    for number, (value, state) in enumerate(trials):
+        study.add_trial(optuna.trial.create_trial(
+            state=optuna.trial.TrialState[state], value=value if state == "COMPLETE" else None,
+            params={"x": float(number)}, distributions={"x": dist},
+            intermediate_values={1: value} if value is not None else {},
+            user_attrs={"params": spec}))
+    # the pruned trial's 0.5 is an intermediate value, not a score
+    assert study.best_trial.number == 1 and study.best_value == 1.5
+    path = study_lib.export_best(study, tmp_path / "best.json", config, "memory")
+    doc = load_param_file(path)
+    assert doc["score"] == 1.5 and doc["study"]["trial"] == 1
+    assert doc["study"]["optuna_params"] == {"x": 1.0}
+    assert (doc["study"]["n_complete"], doc["study"]["n_pruned"], doc["study"]["n_failed"]) == (
+        4, 1, 1)
 
 
 def test_two_workers_share_one_journal_storage(tmp_path):
@@ -154,6 +198,91 @@ def test_every_sampled_spec_is_valid():
     assert base.task_kwargs == {"reward": "paper"}  # the base is never modified
 
 
+# Every parameter a trial samples, with the range the search-space docstring documents:
+# (low, high, log) for numbers, a list for choices.
+DOCUMENTED_RANGES = {
+    "reward.err_weight": (1.0, 1000.0, True),
+    "reward.q_weight": (0.5, 500.0, True),
+    "reward.delta_e_change_weight": (0.01, 100.0, True),
+    "reward.bonus_scale": (1e-4, 1.0, True),
+    "reward.err_threshold_scale": (0.5, 20.0, True),
+    "reward.q_threshold_scale": (0.5, 20.0, True),
+    "reward.quadratic_always": [False, True],
+    "bins.theta_n_per_side": (3, 14, False),
+    "bins.theta_growth": (1.0, 2.0, False),
+    "bins.theta_span_rad": (0.004, 0.1, True),
+    "bins.q_n_per_side": (2, 8, False),
+    "bins.q_growth": (1.0, 3.0, False),
+    "bins.q_span_radps": (0.01, 0.5, True),
+    "schedules.epsilon_start": (0.02, 0.5, True),
+    "schedules.epsilon_end_fraction": (0.02, 1.0, True),
+    "schedules.learning_rate_start": (0.002, 0.5, True),
+    "schedules.learning_rate_end_fraction": (0.01, 1.0, True),
+    "faa.sigma_scale": (0.25, 4.0, True),
+    "faa.window": [None, 1, 2, 4],
+    "gamma.one_minus_gamma": (0.001, 0.1, True),
+    "actions.n_levels": [11, 21, 31, 41],
+    "actions.trim_centred": [False, True],
+    "training.dt_s": [0.01, 0.05, 0.1],
+    "training.turbulence_sigma_mps": (0.0, 10.0, False),
+    "training.theta0_margin_deg": (0.0, 2.0, False),
+    "reward.elevator_offset_weight": (0.1, 100.0, True),
+}
+
+
+def test_sampled_values_stay_inside_the_documented_ranges():
+    from envs.reward import get_reward_config
+    from sb3_tabq.presets import get_preset
+
+    base = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"))
+    paper = get_reward_config("paper")
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=5))
+    seen = {name: set() for name in DOCUMENTED_RANGES}
+    for _ in range(60):
+        trial = study.ask()
+        spec = suggest(trial, base, parse_groups("all"))
+        assert set(trial.params) == set(DOCUMENTED_RANGES)  # nothing undocumented is tuned
+        for name, value in trial.params.items():
+            doc, dist = DOCUMENTED_RANGES[name], trial.distributions[name]
+            if isinstance(doc, list):
+                assert list(dist.choices) == doc and value in doc, name
+                seen[name].add(value)
+                continue
+            low, high, log = doc
+            assert (dist.low, dist.high, dist.log) == (low, high, log), name
+            assert low <= value <= high, (name, value)
+        # and what the values turn into
+        p = trial.params
+        tq, task = spec.tabularq_kwargs, spec.task_kwargs
+        assert tq["gamma"] == pytest.approx(1.0 - p["gamma.one_minus_gamma"])
+        assert 0.9 <= tq["gamma"] <= 0.999
+        assert tq["epsilon"](1.0) == pytest.approx(p["schedules.epsilon_start"])
+        assert tq["epsilon"](0.0) == pytest.approx(
+            p["schedules.epsilon_start"] * p["schedules.epsilon_end_fraction"])
+        assert 0.002 * 0.01 <= tq["learning_rate"](0.0) <= tq["learning_rate"](1.0) <= 0.5
+        assert spec.faa["sigma_scale"] == p["faa.sigma_scale"]
+        assert tq["faa_window"] == p["faa.window"]
+        assert len(tq["action_levels"]) <= p["actions.n_levels"] + 1
+        theta_edges, q_edges = tq["obs_edges"]
+        assert len(theta_edges) == 2 * p["bins.theta_n_per_side"] + 3
+        assert theta_edges[-2] == pytest.approx(p["bins.theta_span_rad"])
+        assert len(q_edges) == 2 * p["bins.q_n_per_side"] + 2
+        assert q_edges[-2] == pytest.approx(p["bins.q_span_radps"])
+        reward = get_reward_config(task["reward"])
+        np.testing.assert_allclose(
+            reward.err_thresholds_deg,
+            np.array(paper.err_thresholds_deg) * p["reward.err_threshold_scale"])
+        assert reward.err_weight == p["reward.err_weight"]
+        assert reward.elevator_offset_weight == p["reward.elevator_offset_weight"]
+        assert task["turbulence_sigma_mps"] == p["training.turbulence_sigma_mps"]
+        margin = p["training.theta0_margin_deg"]
+        assert task["theta0_range_deg"] == pytest.approx((-margin, 2.0 + margin))
+        study.tell(trial, 0.0)
+    for name, values in seen.items():  # every documented choice is reachable
+        if isinstance(DOCUMENTED_RANGES[name], list):
+            assert values == set(DOCUMENTED_RANGES[name]), name
+
+
 def test_trim_centred_levels_hold_the_trim():
     levels = trim_centred_levels(21, -0.0235)
     assert np.min(np.abs(levels + 0.0235)) < 1e-12
@@ -202,13 +331,72 @@ def test_faa_sigma_scale_narrow_memberships_give_the_greedy_action():
         faa_controller(model, {"sigma_scale": 0.0})
 
 
-def test_score_of_a_constant_elevator_is_its_itae():
-    from envs.evaluation import NoControl, batch_metrics, rollout
+def _itae_deg_s2(trajs):
+    """ITAE of each trajectory written out: int (t - t0) |e| dt, e in deg, trapezoidal."""
+    out = []
+    for i in range(trajs.num_envs):
+        v = trajs.valid[i]
+        t = trajs.time_s[i, v] - trajs.time_s[i, v][0]
+        e = np.abs(np.rad2deg(trajs.theta_rad[i, v] - trajs.theta_des_rad[i, v]))
+        out.append(np.sum(0.5 * (t[1:] * e[1:] + t[:-1] * e[:-1]) * np.diff(t)))
+    return np.array(out)
 
+
+class _Constant:
+    """Holds one absolute elevator (rad) for every observation."""
+
+    def __init__(self, delta_e_rad):
+        self.delta_e_rad = delta_e_rad
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.full((len(obs), 1), self.delta_e_rad), state
+
+
+def test_score_of_a_constant_elevator_is_its_itae():
+    from envs.evaluation import NoControl, rollout
+
+    # the trim elevator: no effort, no termination, so the score is the mean ITAE (deg s^2)
     score, parts = objective_module.score_controller(NoControl(), ["nominal"])
-    itae = float(np.mean(batch_metrics(rollout(NoControl(), "nominal"))["itae_deg_s2"]))
+    itae = _itae_deg_s2(rollout(NoControl(), "nominal"))
+    assert itae.mean() > 1.0  # the untracked step leaves a real error
     assert parts["nominal"]["control_effort_rad"] == 0.0
-    assert score == pytest.approx(itae)
+    assert parts["nominal"]["terminated_fraction"] == 0.0
+    assert parts["nominal"]["itae_deg_s2"] == pytest.approx(itae.mean(), rel=1e-12)
+    assert score == pytest.approx(itae.mean(), rel=1e-12)
+    # 0.01 rad off trim: the one move away from trim is the effort, weighted
+    held = _Constant(NoControl().action_value + 0.01)
+    score, parts = objective_module.score_controller(held, ["nominal"], effort_weight=3.0)
+    itae = _itae_deg_s2(rollout(held, "nominal"))
+    assert parts["nominal"]["control_effort_rad"] == pytest.approx(0.01)
+    assert score == pytest.approx(itae.mean() + 3.0 * 0.01, rel=1e-12)
+
+
+class _DivergeTwo:
+    """Holds the trim elevator, except on the first two rows: full elevator against the
+    pitch rate, which leaves the envelope in the tracking set."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        from envs.evaluation import NoControl
+
+        action = np.full((len(obs), 1), NoControl().action_value)
+        action[:2] = -0.25 * np.sign(obs[:2, 1:2] + 1e-12)
+        return action, state
+
+
+def test_a_terminated_episode_makes_the_score_worse():
+    from envs.evaluation import rollout
+
+    trajs = rollout(_DivergeTwo(), "tracking")
+    np.testing.assert_array_equal(trajs.terminated, [True, True, False, False, False])
+    score, parts = objective_module.score_controller(_DivergeTwo(), ["tracking"])
+    part = parts["tracking"]
+    assert part["terminated_fraction"] == pytest.approx(2 / 5)
+    assert part["itae_deg_s2"] == pytest.approx(_itae_deg_s2(trajs).mean(), rel=1e-12)
+    # each terminated initial condition adds the penalty: 1000 * 2/5 on top of ITAE + effort
+    penalty = score - part["itae_deg_s2"] - part["control_effort_rad"]
+    assert penalty == pytest.approx(objective_module.TERMINATED_PENALTY * 2 / 5)
+    assert objective_module.TERMINATED_PENALTY > 0.0
+    assert score == part["score"] > part["itae_deg_s2"] + part["control_effort_rad"]
 
 
 def test_readme_block_is_rendered_from_the_results():

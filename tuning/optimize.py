@@ -28,6 +28,7 @@ from typing import Any
 if __package__ in (None, ""):  # run as a script: make the repository root importable
     sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
 
+import numpy as np  # noqa: E402
 import optuna  # noqa: E402
 
 from tuning import study as study_lib  # noqa: E402
@@ -123,11 +124,16 @@ def split_trials(n_trials: int, workers: int) -> list[int]:
 
 def _open(args: argparse.Namespace, config: ObjectiveConfig) -> tuple[optuna.Study, Any]:
     storage = study_lib.make_storage(args.storage, args.run_dir)
-    # each worker its own sampler seed, or they would all propose the same points
-    sampler = study_lib.make_sampler(args.sampler, args.seed + 1000 * args.worker_index)
     warmup = math.ceil(config.total_timesteps * args.prune_warmup_evals / config.n_evals)
     pruner = study_lib.make_pruner(args.pruner, args.prune_startup_trials, warmup)
-    return study_lib.open_study(args.study_name, storage, config, sampler, pruner), storage
+    study = study_lib.open_study(args.study_name, storage, config, None, pruner)
+    # each worker, and each continuation of the study, its own sampler seed: with the same
+    # seed they would propose the points already tried (a rerun would replay its trials)
+    n_before = len(study.get_trials(deepcopy=False))
+    entropy = [args.seed, args.worker_index, n_before]
+    seed = int(np.random.SeedSequence(entropy).generate_state(1)[0])
+    study.sampler = study_lib.make_sampler(args.sampler, seed)
+    return study, storage
 
 
 def run_trials(args: argparse.Namespace, config: ObjectiveConfig, n_trials: int) -> None:

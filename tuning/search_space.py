@@ -4,35 +4,40 @@ Groups (``--groups``; the four first are the default):
 
 ``reward``
     Fields of :class:`envs.reward.RewardConfig` on top of a base preset (``--reward-base``,
-    default ``"paper"``): ``err_weight`` and ``q_weight`` (log-uniform), the quadratic cost
-    on the elevator change ``delta_e_change_weight`` (log-uniform from 0.01, i.e. nearly
-    off, to 100 1/rad), ``bonus_scale`` (log-uniform 1e-4 ... 1 times the base bonuses),
-    one scale each for the error and pitch-rate bonus thresholds (0.5 ... 20 times the
-    base thresholds), and ``quadratic_always`` (pay the quadratic cost on every step or,
-    as the paper, only when no bonus is paid).
+    default ``"paper"``): ``err_weight`` (log-uniform 1 ... 1000) and ``q_weight``
+    (log-uniform 0.5 ... 500), the quadratic cost on the elevator change
+    ``delta_e_change_weight`` (log-uniform from 0.01, i.e. nearly off, to 100 1/rad),
+    ``bonus_scale`` (log-uniform 1e-4 ... 1 times the base bonuses), one scale each for the
+    error and pitch-rate bonus thresholds (log-uniform 0.5 ... 20 times the base
+    thresholds), and ``quadratic_always`` (pay the quadratic cost on every step or, as the
+    paper, only when no bonus is paid).
 ``bins``
     theta-error and q edges from the symmetric geometric family :func:`geometric_edges`:
     per side ``n`` cells whose widths grow by a ratio ``growth`` and add up to ``span``
     (so the smallest width is ``span (g - 1) / (g^n - 1)``), then a catch-all cell to the
-    outer limit (10, as Table 5). The theta edges have an edge at 0 like Table 5's; the q
-    edges a central cell like Table 5's ``+-0.005``. Always strictly increasing.
+    outer limit (10, as Table 5). The theta edges (``n`` 3 ... 14, ``growth`` 1 ... 2,
+    ``span`` log-uniform 0.004 ... 0.1 rad) have an edge at 0 like Table 5's; the q edges
+    (``n`` 2 ... 8, ``growth`` 1 ... 3, ``span`` log-uniform 0.01 ... 0.5 rad/s) a central
+    cell like Table 5's ``+-0.005``. Always strictly increasing.
 ``schedules``
-    Linear epsilon and learning-rate schedules: start value (log-uniform) and end value as a
-    fraction of the start (log-uniform 0.01/0.02 ... 1).
+    Linear epsilon and learning-rate schedules: start value (log-uniform, epsilon
+    0.02 ... 0.5, learning rate 0.002 ... 0.5) and end value as a fraction of the start
+    (log-uniform, epsilon 0.02 ... 1, learning rate 0.01 ... 1).
 ``faa``
-    ``sigma_scale`` of the FAA memberships (sigma = sigma_scale * half the cell width;
-    1 is the paper) and TabularQ's ``faa_window`` (None = all cells). Both only change how
-    the learned table is read, not the training (``train_with_faa`` stays False).
+    ``sigma_scale`` of the FAA memberships (log-uniform 0.25 ... 4; sigma = sigma_scale *
+    half the cell width, 1 is the paper) and TabularQ's ``faa_window`` (one of None = all
+    cells, 1, 2, 4). Both only change how the learned table is read, not the training
+    (``train_with_faa`` stays False).
 ``gamma`` (optional)
     the discount factor, ``1 - gamma`` log-uniform in [0.001, 0.1].
 ``actions`` (optional)
-    the number of elevator levels and whether the grid is shifted so that one level sits
-    at the cruise trim elevator (Table 5's 21 levels miss it, SPEC section 5).
+    the number of elevator levels (11, 21, 31 or 41) and whether the grid is shifted so that
+    one level sits at the cruise trim elevator (Table 5's 21 levels miss it).
 ``training`` (optional)
-    the training conditions that made the improved formulation track (issue 8): the
-    decision step in training ``dt_s`` (0.01, 0.05 or 0.1 s; the table is always flown at
-    0.01 s), Dryden turbulence in training ``turbulence_sigma_mps`` (0 ... 10 m/s) and a
-    margin widening the initial pitch range ``theta0_range_deg`` on both sides (0 ... 2 deg).
+    the training conditions that made the improved formulation track: the decision step in
+    training ``dt_s`` (0.01, 0.05 or 0.1 s; the table is always flown at 0.01 s), Dryden
+    turbulence in training ``turbulence_sigma_mps`` (uniform 0 ... 10 m/s) and a margin
+    widening the initial pitch range ``theta0_range_deg`` on both sides (uniform 0 ... 2 deg).
 ``elevator_cost`` (optional)
     the reward's ``elevator_offset_weight`` (log-uniform 0.1 ... 100 1/rad): a cost on the
     elevator's distance from trim.
