@@ -51,3 +51,28 @@ class PointEnv(gym.Env):
         self.t += 1
         obs = self.x.astype(np.float32)
         return obs, -float(np.abs(self.x).sum()), False, self.t >= self.max_steps, {}
+
+
+class JumpEnv(gym.Env):
+    """``Discrete`` states and two actions: every episode is one step from ``start`` to
+    ``end`` with a fixed reward, ended by termination or by truncation (time limit).
+
+    :param start: the state after reset
+    :param end: the state the step leads to (a VecEnv returns it as terminal_observation)
+    :param reward: reward of the step
+    :param truncate: end by truncation instead of termination
+    :param n_states: size of the observation space
+    """
+
+    def __init__(self, start: int, end: int, reward: float, truncate: bool,
+                 n_states: int) -> None:
+        self.observation_space = spaces.Discrete(n_states)
+        self.action_space = spaces.Discrete(2)
+        self.start, self.end, self.reward, self.truncate = start, end, reward, truncate
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.start, {}
+
+    def step(self, action):
+        return self.end, self.reward, not self.truncate, self.truncate, {}

@@ -7,7 +7,7 @@ import pytest
 from stable_baselines3.common.env_util import make_vec_env
 
 import envs
-from sb3_tabq import BoxDiscretizer, TabularQ, get_preset, tabular_q
+from sb3_tabq import BoxDiscretizer, TabularQ, fast_paths, get_preset, tabular_q
 from sb3_tabq.fast_paths import batched_update, row_greedy, row_max
 from sb3_tabq.presets import PAPER_Q_EDGES_RADPS, PAPER_THETA_EDGES_RAD, TRACKING_THETA_EDGES_RAD
 
@@ -59,24 +59,49 @@ def test_row_greedy_is_argmax_and_max_with_lowest_index_ties():
 
 
 @pytest.mark.parametrize("compound", [True, False])
-def test_dense_bincount_update_equals_add_at_update(compound):
+@pytest.mark.parametrize("size", [60, 4 * 400 + 1])  # dense (bincount) and sparse (add.at)
+def test_both_update_branches_average_duplicates_like_the_reference(compound, size):
     rng = np.random.default_rng(2)
-    size, n = 60, 400  # batch larger than the table: the dense path
-    flat = rng.integers(0, size // 2, n)  # half the entries never hit
+    n = 400
+    assert (size <= fast_paths.DENSE_RATIO * n) == (size == 60)  # each branch is run
+    flat = rng.integers(0, 30, n)  # many duplicates, half of the first 60 entries never hit
     td = rng.normal(size=n)
-    q_dense, q_sparse = np.ones(size), np.ones(size)
-    v_dense, v_sparse = np.zeros(size, bool), np.zeros(size, bool)
+    q, q_ref = np.linspace(-1.0, 1.0, size), np.linspace(-1.0, 1.0, size)
+    visited, v_ref = np.zeros(size, bool), np.zeros(size, bool)
     counts = np.zeros(size, np.int64)
-    batched_update(q_dense, v_dense, flat, td, 0.1, compound, counts)
+    batched_update(q, visited, flat, td, 0.1, compound, counts)
     # the reference: per entry, the mean TD error at rate 1-(1-lr)^n (or lr)
     for e in np.unique(flat):
         hits = td[flat == e]
         rate = 1 - 0.9 ** len(hits) if compound else 0.1
-        q_sparse[e] += rate * hits.mean()
-        v_sparse[e] = True
-    np.testing.assert_allclose(q_dense, q_sparse, rtol=1e-13)
-    np.testing.assert_array_equal(v_dense, v_sparse)
+        q_ref[e] += rate * hits.mean()
+        v_ref[e] = True
+    np.testing.assert_allclose(q, q_ref, rtol=1e-13, atol=1e-15)
+    np.testing.assert_array_equal(visited, v_ref)
+    assert not counts.any()  # the scratch is left zeroed for the next step
+
+
+@pytest.mark.parametrize("compound", [True, False])
+def test_sparse_update_hand_computed(compound):
+    # a table of 100 entries against a batch of 6: the add.at branch
+    q = np.arange(100, dtype=np.float64)
+    visited = np.zeros(100, bool)
+    counts = np.zeros(100, np.int64)
+    flat = np.array([3, 50, 3, 7, 3, 50])
+    td = np.array([1.0, -2.0, 2.0, 4.0, 6.0, 6.0])
+    assert q.size > fast_paths.DENSE_RATIO * len(flat)
+    batched_update(q, visited, flat, td, 0.5, compound, counts)
+    rate3, rate2 = (1 - 0.5**3, 1 - 0.5**2) if compound else (0.5, 0.5)
+    expected = np.arange(100, dtype=np.float64)
+    expected[3] += rate3 * (1.0 + 2.0 + 6.0) / 3  # mean 3, not the sum 9
+    expected[50] += rate2 * (-2.0 + 6.0) / 2
+    expected[7] += 0.5 * 4.0
+    np.testing.assert_allclose(q, expected, rtol=1e-15)
+    np.testing.assert_array_equal(np.flatnonzero(visited), [3, 7, 50])
     assert not counts.any()
+    # a second step reuses the scratch: the counts of the first must not leak into it
+    batched_update(q, visited, np.array([3, 9]), np.array([2.0, 1.0]), 0.5, compound, counts)
+    assert q[3] == pytest.approx(expected[3] + 0.5 * 2.0) and q[9] == pytest.approx(9.5)
 
 
 def test_one_env_scalar_loop_equals_the_batched_loop_bit_for_bit(monkeypatch):
