@@ -135,3 +135,59 @@ def test_sigma_scale_widens_the_blend():
 def test_bad_sigma_scale_rejected(bad):
     with pytest.raises(ValueError, match="faa_sigma_scale"):
         TabularQ(env=PointEnv(1), n_bins=2, faa_sigma_scale=bad)
+
+
+# 5 uniform cells on [-1, 1]: centres -0.8 ... 0.8, width 0.4; with faa_sigma_scale 1 the
+# membership sigma is 0.4, wide enough that every cell a window keeps or drops matters.
+# The greedy level of each cell, all different and not monotone in the cell:
+WINDOW_LEVELS = [0.25, -0.25, 0.0, 0.125, -0.125]
+
+
+def _window_model(faa_window):
+    model = TabularQ(env=PointEnv(1), n_bins=5, n_action_levels=5, faa_sigma_scale=1.0,
+                     faa_window=faa_window)
+    levels = model.policy.action_grid.levels[:, 0]
+    model.q_table[:] = 0.0
+    for cell, level in enumerate(WINDOW_LEVELS):
+        model.q_table[cell, np.flatnonzero(levels == level)[0]] = 1.0 + 0.1 * cell
+    return model
+
+
+@pytest.mark.parametrize("x, window, cells", [
+    (0.1, 1, [1, 2, 3]),  # cell 2, one neighbour each side
+    (0.1, 0, [2]),  # the cell alone: its greedy level
+    (0.1, 2, [0, 1, 2, 3, 4]),
+    (-0.85, 1, [0, 1]),  # outer cell: the window is cut at the grid's edge
+    (-0.85, 2, [0, 1, 2]),
+    (0.5, 1, [2, 3, 4]),
+    (0.75, 3, [1, 2, 3, 4]),
+    (0.1, None, [0, 1, 2, 3, 4]),
+])
+def test_window_blends_exactly_the_cells_within_it(x, window, cells):
+    model = _window_model(window)
+    centres = np.array([-0.8, -0.4, 0.0, 0.4, 0.8])
+    np.testing.assert_allclose(model.policy.indexer.membership_params()[0][0], centres,
+                               atol=1e-12)
+    mf = np.exp(-0.5 * ((x - centres[cells]) / 0.4) ** 2)
+    expected = np.sum(mf * np.array(WINDOW_LEVELS)[cells]) / np.sum(mf)
+    assert model.faa_policy().predict(np.array([x]))[0][0] == pytest.approx(expected, rel=1e-6)
+
+
+def test_window_is_a_box_of_cells_per_dimension():
+    # 4 x 4 cells on [-1, 1]^2 (centres -0.75 ... 0.75, width 0.5), sigma = the width;
+    # observation in cell (0, 2): the window keeps rows 0..1 and columns 1..3
+    model = TabularQ(env=PointEnv(2), n_bins=4, n_action_levels=9, faa_sigma_scale=1.0,
+                     faa_window=1)
+    n_levels = 9
+    greedy = np.random.default_rng(7).permutation(16) % n_levels  # a level per cell
+    model.q_table[:] = 0.0
+    model.q_table[np.arange(16), greedy] = 1.0 + 0.01 * np.arange(16)
+    x = np.array([-0.9, 0.3])
+    centres = np.array([-0.75, -0.25, 0.25, 0.75])
+    levels = model.policy.action_grid.levels[greedy, 0].reshape(4, 4)
+    num = den = 0.0
+    for i in (0, 1):
+        for j in (1, 2, 3):
+            m = np.exp(-0.5 * (((x[0] - centres[i]) / 0.5) ** 2 + ((x[1] - centres[j]) / 0.5) ** 2))
+            num, den = num + m * levels[i, j], den + m
+    assert model.faa_policy().predict(x)[0][0] == pytest.approx(num / den, rel=1e-6)

@@ -2,6 +2,7 @@
 
 import glob
 import os
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -68,8 +69,38 @@ def test_eval_checkpoint_stop_threshold_and_list(tmp_path):
     TabularQ.load(files[0])  # a checkpoint is a loadable model
 
 
-def test_progress_bar_runs():
-    fl_model().learn(300, progress_bar=True)
+class _Bar:
+    """Stands in for SB3's tqdm bar: records its total, its progress and its closing."""
+
+    bars: ClassVar[list] = []
+
+    def __init__(self, total):
+        self.total, self.n, self.closed = total, 0, False
+        _Bar.bars.append(self)
+
+    def update(self, n):
+        self.n += n
+
+    def refresh(self):
+        pass
+
+    def close(self):
+        self.closed = True
+
+
+@pytest.mark.parametrize("n_envs", [1, 4])
+def test_progress_bar_runs(n_envs, monkeypatch):
+    import stable_baselines3.common.callbacks as sb3_callbacks
+
+    model = fl_model(n_envs=n_envs)
+    model.learn(300, progress_bar=True)  # the real (rich) bar draws without error
+    assert model.num_timesteps == 300
+    monkeypatch.setattr(sb3_callbacks, "tqdm", _Bar)
+    _Bar.bars = []
+    model.learn(300, progress_bar=True)
+    model.learn(100, progress_bar=True, reset_num_timesteps=False)
+    # each bar counts env steps from 0 to its run's total, then closes
+    assert [(b.total, b.n, b.closed) for b in _Bar.bars] == [(300, 300, True), (100, 100, True)]
 
 
 def test_tensorboard_and_csv_keys(tmp_path):
@@ -101,6 +132,52 @@ def test_tensorboard_and_csv_keys(tmp_path):
     assert {"rollout/ep_rew_mean", "train/td_error", "train/table_coverage", "time/fps"} <= set(
         header
     )
+
+
+def _dumped_rows(path):
+    import csv
+
+    with open(path / "progress.csv") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.mark.parametrize(
+    "n_envs, log_interval, steps, episodes_at_dump",
+    [
+        (1, 3, 20, [3, 6, 9, 12, 15, 18]),
+        # 4 one-step episodes per step: the first dump once 6 are done (at 8), then each
+        # time the count passes a multiple of 6
+        (4, 6, 32, [8, 12, 20, 24, 32]),
+        (4, 4, 12, [4, 8, 12]),
+    ],
+)
+def test_logs_are_dumped_every_log_interval_episodes(tmp_path, n_envs, log_interval, steps,
+                                                     episodes_at_dump):
+    from _tabq_envs import OneStepEnv
+
+    env = DummyVecEnv([lambda: Monitor(OneStepEnv(1.0))] * n_envs)
+    model = TabularQ(env=env, learning_rate=0.5, epsilon=0.0, seed=0)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(steps, log_interval=log_interval)
+    rows = _dumped_rows(tmp_path)
+    assert [int(r["time/episodes"]) for r in rows] == episodes_at_dump
+    assert [int(r["time/total_timesteps"]) for r in rows] == episodes_at_dump  # 1-step episodes
+    assert all(float(r["rollout/ep_rew_mean"]) == 1.0 for r in rows)
+
+
+def test_log_cadence_continues_across_learn_calls_and_none_never_dumps(tmp_path):
+    from _tabq_envs import OneStepEnv
+
+    model = TabularQ(env=DummyVecEnv([lambda: OneStepEnv(1.0)]), epsilon=0.0, seed=0)
+    model.set_logger(configure(str(tmp_path / "a"), ["csv"]))
+    model.learn(20, log_interval=3)
+    model.learn(12, log_interval=3, reset_num_timesteps=False)
+    episodes = [int(r["time/episodes"]) for r in _dumped_rows(tmp_path / "a")]
+    assert episodes == [3, 6, 9, 12, 15, 18, 21, 24, 27, 30]
+    model = TabularQ(env=DummyVecEnv([lambda: OneStepEnv(1.0)] * 2), epsilon=0.0, seed=0)
+    model.set_logger(configure(str(tmp_path / "b"), ["csv"]))
+    model.learn(40, log_interval=None)
+    assert not (tmp_path / "b" / "progress.csv").stat().st_size  # nothing ever written
 
 
 def test_table_coverage_and_td_error_values(tmp_path):
