@@ -63,6 +63,67 @@ def test_envelope_is_one_function_for_floats_and_arrays():
         assert inside_envelope(*row) == expect
 
 
+_TAN_29_9, _TAN_30_1 = math.tan(math.radians(29.9)), math.tan(math.radians(30.1))
+# every bound of the envelope, from just inside and just outside, both signs:
+# (u, w, q, theta, z) -> inside
+ENVELOPE_EDGES = [
+    ((160.0, 160.0 * _TAN_29_9, 0.0, 0.1, -4000.0), True),  # alpha +29.9 deg
+    ((160.0, 160.0 * _TAN_30_1, 0.0, 0.1, -4000.0), False),  # alpha +30.1 deg
+    ((160.0, -160.0 * _TAN_29_9, 0.0, 0.1, -4000.0), True),  # alpha -29.9 deg
+    ((160.0, -160.0 * _TAN_30_1, 0.0, 0.1, -4000.0), False),  # alpha -30.1 deg
+    ((-160.0, 0.0, 0.0, 0.1, -4000.0), False),  # flying backwards: alpha 180 deg
+    ((0.0, 50.0, 0.0, 0.1, -4000.0), False),  # alpha 90 deg
+    ((160.0, 0.0, 0.0, math.radians(59.9), -4000.0), True),
+    ((160.0, 0.0, 0.0, math.radians(60.1), -4000.0), False),
+    ((160.0, 0.0, 0.0, math.radians(-59.9), -4000.0), True),
+    ((160.0, 0.0, 0.0, math.radians(-60.1), -4000.0), False),
+    ((160.0, 0.0, 4.99, 0.1, -4000.0), True),  # q 5 rad/s
+    ((160.0, 0.0, 5.01, 0.1, -4000.0), False),
+    ((160.0, 0.0, -4.99, 0.1, -4000.0), True),
+    ((160.0, 0.0, -5.01, 0.1, -4000.0), False),
+    ((40.1, 0.0, 0.0, 0.1, -4000.0), True),  # airspeed 40 m/s
+    ((39.9, 0.0, 0.0, 0.1, -4000.0), False),
+    ((399.9, 0.0, 0.0, 0.1, -4000.0), True),  # airspeed 400 m/s
+    ((400.1, 0.0, 0.0, 0.1, -4000.0), False),
+    ((399.0, 30.0, 0.0, 0.1, -4000.0), False),  # u < 400 but the airspeed 400.1 m/s
+    ((160.0, 0.0, 0.0, 0.1, -1.0), True),  # altitude 1 m
+    ((160.0, 0.0, 0.0, 0.1, 1.0), False),  # 1 m under the ground
+    ((160.0, 0.0, 0.0, 0.1, -19999.0), True),  # altitude 20 km
+    ((160.0, 0.0, 0.0, 0.1, -20001.0), False),
+    ((160.0, 0.0, 0.0, 0.1, -30000.0), False),
+]
+
+
+@pytest.mark.parametrize("state, inside", ENVELOPE_EDGES)
+def test_every_envelope_bound_from_both_sides(state, inside):
+    assert bool(inside_envelope(*state)) is inside
+    assert bool(inside_envelope(*np.array(state)[:, None])[0]) is inside
+    for k in range(5):  # any non-finite component is outside
+        for bad in (np.nan, np.inf, -np.inf):
+            broken = list(state)
+            broken[k] = bad
+            assert not inside_envelope(*broken), (k, bad)
+
+
+@pytest.mark.parametrize("num_envs", [1, 4])  # the scalar path and the batched one
+def test_task_terminates_beyond_the_ceiling_and_the_speed_limit(num_envs):
+    from envs.dynamics import U, W, Z
+
+    # (u, z) just inside or well outside: one step cannot cross back
+    cases = [((160.0, -19_990.0), False), ((160.0, -20_050.0), True),
+             ((395.0, -4000.0), False), ((405.0, -4000.0), True),
+             ((160.0, -20.0), False), ((160.0, 20.0), True)]
+    for start in range(0, len(cases), num_envs):
+        batch = cases[start:start + num_envs]
+        task = make_task(len(batch))
+        task.reset(theta0_rad=0.0)
+        for i, ((u, z), _) in enumerate(batch):
+            task.state[i, U], task.state[i, W], task.state[i, Z] = u, 0.0, z
+        _, _, terminated, _, info = task.step(np.full((len(batch), 1), -0.02))
+        np.testing.assert_array_equal(terminated, [out for _, out in batch])
+        np.testing.assert_array_equal(info["diverged"], terminated)
+
+
 def test_positive_elevator_pitches_the_nose_down():
     task = make_task(2, action_mode="trim_offset")
     task.reset(theta0_rad=1.0 * DEG)
@@ -167,6 +228,44 @@ def test_sensor_noise_is_multiplicative_with_the_configured_std():
         assert rel.size == 3840
         assert abs(rel.std() - 0.1) < 0.006  # ~5 standard errors of the std estimate
         assert abs(rel.mean()) < 0.006
+
+
+def _relative_sensor_noise(num_envs, n_steps, **kwargs):
+    """``(theta, q)`` relative measurement errors ``measured / true - 1`` of every step."""
+    task = make_task(num_envs, seed=3, **kwargs)
+    task.reset()
+    trim_de = task.trim_point.delta_e_rad
+    rng = np.random.default_rng(0)
+    rel_theta, rel_q = [], []
+    for _ in range(n_steps):
+        action = trim_de + rng.uniform(-0.02, 0.02, (num_envs, 1))  # keeps q off zero
+        obs, _, terminated, truncated, info = task.step(action)
+        theta, q = info["state"][:, THETA], info["state"][:, Q]
+        rel_theta.append((obs[:, 0] + info["theta_des_rad"]) / theta - 1.0)
+        rel_q.append(obs[:, 1] / q - 1.0)
+        if (terminated | truncated).any():
+            task.reset(terminated | truncated)
+    return np.concatenate(rel_theta), np.concatenate(rel_q)
+
+
+@pytest.mark.parametrize("num_envs, n_steps", [(64, 60), (1, 3840)])  # batched, scalar path
+@pytest.mark.parametrize("turbulence", [False, True])
+def test_theta_and_q_sensor_noise_are_independent(num_envs, n_steps, turbulence):
+    n_theta, n_q = _relative_sensor_noise(num_envs, n_steps, sensor_noise=0.1,
+                                          turbulence=turbulence, episode_seconds=10.0)
+    assert n_theta.size == n_q.size == 3840
+    for rel in (n_theta, n_q):
+        assert abs(rel.std() - 0.1) < 0.006 and abs(rel.mean()) < 0.006
+    # uncorrelated (|r| < 5 / sqrt(3840)), also in their magnitudes
+    assert abs(np.corrcoef(n_theta, n_q)[0, 1]) < 0.08
+    assert abs(np.corrcoef(n_theta**2, n_q**2)[0, 1]) < 0.08
+    # and the q noise is no function of the theta noise: given the theta noise (16
+    # quantile bins), the q noise still spreads with its full std
+    order = np.argsort(n_theta)
+    for chunk in np.array_split(n_q[order], 16):
+        assert 0.08 < chunk.std() < 0.12
+    # successive samples of one channel are independent too
+    assert abs(np.corrcoef(n_q[:-num_envs], n_q[num_envs:])[0, 1]) < 0.08
 
 
 def test_diverging_aircraft_terminates_without_nan():
