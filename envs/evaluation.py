@@ -313,7 +313,8 @@ def batch_metrics(trajs: Trajectories) -> dict[str, np.ndarray]:
     """
     v = trajs.valid
     pair = v[:, 1:] & v[:, :-1]
-    t = np.where(v, trajs.time_s, 0.0)
+    # time since each trajectory's first sample (always valid), as step_metrics measures it
+    t = np.where(v, trajs.time_s - trajs.time_s[:, :1], 0.0)
     abs_e = np.where(v, np.abs(np.rad2deg(trajs.theta_rad - trajs.theta_des_rad)), 0.0)
     dt = np.diff(t, axis=1)
 

@@ -132,3 +132,36 @@ def test_plot_rollouts_writes_png(tmp_path, pid_nominal):
     path = plot_rollouts({"pid": pid_nominal}, str(tmp_path / "p.png"), title="t")
     assert (tmp_path / "p.png").stat().st_size > 1000
     assert path.endswith("p.png")
+
+
+def _trajectories(time_s, theta_deg, theta_des_deg, delta_e_rad, valid):
+    from envs.evaluation import Trajectories
+
+    rad = np.deg2rad
+    n, _ = time_s.shape
+    nan = np.where(valid, 0.0, np.nan)
+    return Trajectories(
+        time_s=time_s + nan, theta_rad=rad(theta_deg) + nan, theta_des_rad=rad(theta_des_deg),
+        q_radps=np.zeros_like(time_s), alpha_rad=np.zeros_like(time_s),
+        delta_e_rad=delta_e_rad + nan, reward=np.zeros_like(time_s),
+        error_rad=rad(theta_deg - theta_des_deg) + nan, action_clipped=np.zeros_like(valid),
+        valid=valid, terminated=~valid[:, -1], diverged=~valid[:, -1],
+        theta0_deg=theta_deg[:, 0])
+
+
+def test_batch_metrics_weight_by_time_since_the_first_sample():
+    # two trajectories sampled from t0 = 2.5 s for 3 s: a constant error of 0.7 deg, and
+    # 0.4 deg until the env terminates after 1.5 s (samples 0..150 valid)
+    t = np.tile(2.5 + np.linspace(0.0, 3.0, 301), (2, 1))
+    error = np.array([[0.7], [0.4]]) * np.ones_like(t)
+    valid = np.ones_like(t, dtype=bool)
+    valid[1, 151:] = False
+    de = np.tile(0.01 * np.arange(301) % 0.03, (2, 1))
+    trajs = _trajectories(t, 1.0 + error, np.ones_like(t), de, valid)
+    batch = batch_metrics(trajs)
+    np.testing.assert_allclose(batch["itae_deg_s2"], [0.7 * 3.0**2 / 2, 0.4 * 1.5**2 / 2])
+    np.testing.assert_allclose(batch["iae_deg_s"], [0.7 * 3.0, 0.4 * 1.5])
+    for i in range(2):
+        m = trajectory_metrics(trajs, i)
+        for key in ("itae_deg_s2", "iae_deg_s", "control_effort_rad"):
+            assert batch[key][i] == pytest.approx(m[key], rel=1e-12), key

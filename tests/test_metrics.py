@@ -120,3 +120,33 @@ def test_bad_input_raises():
         step_metrics(t, np.ones(10), np.ones(11))
     with pytest.raises(ValueError, match="increasing"):
         step_metrics(t[::-1], np.ones(11), np.ones(11))
+
+
+def test_itae_weights_by_time_since_the_first_sample():
+    # a trajectory that starts at t0 = 2.5 s: ITAE = int_0^T t' |e| dt' with t' = t - t0
+    e, T, t0 = 0.7, 3.0, 2.5
+    t = t0 + np.linspace(0.0, T, 301)
+    m = step_metrics(t, np.full_like(t, 1.0 + e), np.ones_like(t))
+    assert m["itae_deg_s2"] == pytest.approx(e * T**2 / 2)  # 3.15; absolute time gives 8.4
+    assert m["iae_deg_s"] == pytest.approx(e * T)
+    # the error of a first-order step, e^{-t'/tau}: the closed form of the t0 = 0 test
+    tau = 0.5
+    ts, x = first_order(tau)
+    m = step_metrics(ts + t0, x, np.ones_like(ts))
+    T = ts[-1]
+    assert m["itae_deg_s2"] == pytest.approx(
+        tau**2 * (1 - (1 + T / tau) * np.exp(-T / tau)), rel=1e-5)
+
+
+@pytest.mark.parametrize("t0", [0.75, 40.0])
+def test_every_metric_is_unchanged_by_a_shift_of_the_time_origin(t0):
+    zeta, wn = 0.3, 4.0
+    wd = wn * np.sqrt(1 - zeta**2)
+    t = np.arange(0.0, 6.0, DT)
+    x = 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / np.sqrt(1 - zeta**2) * np.sin(wd * t))
+    de = 0.02 * np.sin(3.0 * t)
+    at_zero = step_metrics(t, x, np.ones_like(t), delta_e_rad=de)
+    shifted = step_metrics(t + t0, x, np.ones_like(t), delta_e_rad=de)
+    assert shifted.keys() == at_zero.keys()
+    for key, value in at_zero.items():
+        assert shifted[key] == pytest.approx(value, rel=1e-9, abs=1e-9), key
