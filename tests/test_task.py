@@ -65,32 +65,32 @@ def test_envelope_is_one_function_for_floats_and_arrays():
 
 _TAN_29_9, _TAN_30_1 = math.tan(math.radians(29.9)), math.tan(math.radians(30.1))
 # every bound of the envelope, from just inside and just outside, both signs:
-# (u, w, q, theta, z) -> inside
+# (u, w, q, theta, z) -> inside (z is down: altitude -z)
 ENVELOPE_EDGES = [
-    ((160.0, 160.0 * _TAN_29_9, 0.0, 0.1, -4000.0), True),  # alpha +29.9 deg
-    ((160.0, 160.0 * _TAN_30_1, 0.0, 0.1, -4000.0), False),  # alpha +30.1 deg
-    ((160.0, -160.0 * _TAN_29_9, 0.0, 0.1, -4000.0), True),  # alpha -29.9 deg
-    ((160.0, -160.0 * _TAN_30_1, 0.0, 0.1, -4000.0), False),  # alpha -30.1 deg
-    ((-160.0, 0.0, 0.0, 0.1, -4000.0), False),  # flying backwards: alpha 180 deg
-    ((0.0, 50.0, 0.0, 0.1, -4000.0), False),  # alpha 90 deg
-    ((160.0, 0.0, 0.0, math.radians(59.9), -4000.0), True),
-    ((160.0, 0.0, 0.0, math.radians(60.1), -4000.0), False),
-    ((160.0, 0.0, 0.0, math.radians(-59.9), -4000.0), True),
-    ((160.0, 0.0, 0.0, math.radians(-60.1), -4000.0), False),
-    ((160.0, 0.0, 4.99, 0.1, -4000.0), True),  # q 5 rad/s
-    ((160.0, 0.0, 5.01, 0.1, -4000.0), False),
-    ((160.0, 0.0, -4.99, 0.1, -4000.0), True),
-    ((160.0, 0.0, -5.01, 0.1, -4000.0), False),
-    ((40.1, 0.0, 0.0, 0.1, -4000.0), True),  # airspeed 40 m/s
-    ((39.9, 0.0, 0.0, 0.1, -4000.0), False),
-    ((399.9, 0.0, 0.0, 0.1, -4000.0), True),  # airspeed 400 m/s
-    ((400.1, 0.0, 0.0, 0.1, -4000.0), False),
-    ((399.0, 30.0, 0.0, 0.1, -4000.0), False),  # u < 400 but the airspeed 400.1 m/s
-    ((160.0, 0.0, 0.0, 0.1, -1.0), True),  # altitude 1 m
-    ((160.0, 0.0, 0.0, 0.1, 1.0), False),  # 1 m under the ground
-    ((160.0, 0.0, 0.0, 0.1, -19999.0), True),  # altitude 20 km
-    ((160.0, 0.0, 0.0, 0.1, -20001.0), False),
-    ((160.0, 0.0, 0.0, 0.1, -30000.0), False),
+    pytest.param((160.0, 160.0 * _TAN_29_9, 0.0, 0.1, -4000.0), True, id="alpha +29.9 deg"),
+    pytest.param((160.0, 160.0 * _TAN_30_1, 0.0, 0.1, -4000.0), False, id="alpha +30.1 deg"),
+    pytest.param((160.0, -160.0 * _TAN_29_9, 0.0, 0.1, -4000.0), True, id="alpha -29.9 deg"),
+    pytest.param((160.0, -160.0 * _TAN_30_1, 0.0, 0.1, -4000.0), False, id="alpha -30.1 deg"),
+    pytest.param((-160.0, 0.0, 0.0, 0.1, -4000.0), False, id="backwards"),
+    pytest.param((0.0, 50.0, 0.0, 0.1, -4000.0), False, id="alpha 90 deg"),
+    pytest.param((160.0, 0.0, 0.0, math.radians(59.9), -4000.0), True, id="theta +59.9 deg"),
+    pytest.param((160.0, 0.0, 0.0, math.radians(60.1), -4000.0), False, id="theta +60.1 deg"),
+    pytest.param((160.0, 0.0, 0.0, math.radians(-59.9), -4000.0), True, id="theta -59.9 deg"),
+    pytest.param((160.0, 0.0, 0.0, math.radians(-60.1), -4000.0), False, id="theta -60.1 deg"),
+    pytest.param((160.0, 0.0, 4.99, 0.1, -4000.0), True, id="q +4.99"),
+    pytest.param((160.0, 0.0, 5.01, 0.1, -4000.0), False, id="q +5.01"),
+    pytest.param((160.0, 0.0, -4.99, 0.1, -4000.0), True, id="q -4.99"),
+    pytest.param((160.0, 0.0, -5.01, 0.1, -4000.0), False, id="q -5.01"),
+    pytest.param((40.1, 0.0, 0.0, 0.1, -4000.0), True, id="V 40.1"),
+    pytest.param((39.9, 0.0, 0.0, 0.1, -4000.0), False, id="V 39.9"),
+    pytest.param((399.9, 0.0, 0.0, 0.1, -4000.0), True, id="V 399.9"),
+    pytest.param((400.1, 0.0, 0.0, 0.1, -4000.0), False, id="V 400.1"),
+    pytest.param((399.0, 30.0, 0.0, 0.1, -4000.0), False, id="V 400.1 with u 399"),
+    pytest.param((160.0, 0.0, 0.0, 0.1, -1.0), True, id="altitude 1 m"),
+    pytest.param((160.0, 0.0, 0.0, 0.1, 1.0), False, id="altitude -1 m"),
+    pytest.param((160.0, 0.0, 0.0, 0.1, -19999.0), True, id="altitude 19999 m"),
+    pytest.param((160.0, 0.0, 0.0, 0.1, -20001.0), False, id="altitude 20001 m"),
+    pytest.param((160.0, 0.0, 0.0, 0.1, -30000.0), False, id="altitude 30 km"),
 ]
 
 
