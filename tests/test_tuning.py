@@ -53,9 +53,11 @@ def test_three_trial_study_writes_loadable_best_params_and_resumes(tmp_path):
     assert doc["study"]["optuna_params"] == best.params
     assert doc["task_kwargs"] == best.user_attrs["params"]["task_kwargs"]
     assert doc["training"] == {"total_timesteps": 2048, "n_envs": 64, "seed": 0}
-    # each trial reported after each of its training chunks, at env-step counts
+    # each trial reported after each of its training chunks, at env-step counts, the same
+    # score as it returns (the pruner compares these, in the study's direction)
     steps = sorted(study.best_trial.intermediate_values)
     assert steps == [1024, 2048]
+    assert all(t.intermediate_values[2048] == t.value for t in completed)
     assert (tmp_path / "runs" / "s" / "trial_0").is_dir()  # TensorBoard logs
     assert (tmp_path / "runs" / "s" / "history.png").is_file()
 
