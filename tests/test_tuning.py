@@ -9,17 +9,11 @@ import numpy as np
 import optuna
 import pytest
 
+from experiments.params import TrialSpec, load_param_file, load_params, save_params
+from experiments.presets import geometric_edges, get_preset
 from tuning import objective as objective_module
 from tuning import optimize
-from tuning.faa import faa_controller
-from tuning.params import load_param_file, load_params, save_params
-from tuning.search_space import (
-    TrialSpec,
-    geometric_edges,
-    parse_groups,
-    suggest,
-    trim_centred_levels,
-)
+from tuning.search_space import parse_groups, suggest, trim_centred_levels
 
 TINY = ["--timesteps", "2048", "--n-envs", "64", "--n-evals", "2"]
 
@@ -120,7 +114,7 @@ def test_best_trial_is_the_smallest_completed_score(tmp_path):
 
     config = ObjectiveConfig(total_timesteps=64, n_envs=64, n_evals=1)
     study = study_lib.open_study("m", None, config)  # in-memory storage
-    spec = study_lib.spec_to_json(optimize.base_spec("paper", "paper_mdp", {}))
+    spec = optimize.base_spec("paper", "paper_mdp", {}).to_json()
     dist = optuna.distributions.FloatDistribution(0.0, 10.0)
     trials = [(3.0, "COMPLETE"), (1.5, "COMPLETE"), (0.5, "PRUNED"), (None, "FAIL"),
               (7.0, "COMPLETE"), (2.0, "COMPLETE")]
@@ -178,8 +172,6 @@ def test_geometric_edges_hand_derived():
 def test_every_sampled_spec_is_valid():
     from envs.reward import get_reward_config
     from envs.task import make_task_config
-    from sb3_tabq.presets import get_preset
-
     base = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"))
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=3))
     for _ in range(40):
@@ -220,7 +212,7 @@ DOCUMENTED_RANGES = {
     "schedules.epsilon_end_fraction": (0.02, 1.0, True),
     "schedules.learning_rate_start": (0.002, 0.5, True),
     "schedules.learning_rate_end_fraction": (0.01, 1.0, True),
-    "faa.sigma_scale": (0.25, 4.0, True),
+    "faa.faa_sigma_scale": (0.125, 2.0, True),
     "faa.window": [None, 1, 2, 4],
     "gamma.one_minus_gamma": (0.001, 0.1, True),
     "actions.n_levels": [11, 21, 31, 41],
@@ -234,7 +226,6 @@ DOCUMENTED_RANGES = {
 
 def test_sampled_values_stay_inside_the_documented_ranges():
     from envs.reward import get_reward_config
-    from sb3_tabq.presets import get_preset
 
     base = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"))
     paper = get_reward_config("paper")
@@ -262,7 +253,7 @@ def test_sampled_values_stay_inside_the_documented_ranges():
         assert tq["epsilon"](0.0) == pytest.approx(
             p["schedules.epsilon_start"] * p["schedules.epsilon_end_fraction"])
         assert 0.002 * 0.01 <= tq["learning_rate"](0.0) <= tq["learning_rate"](1.0) <= 0.5
-        assert spec.faa["sigma_scale"] == p["faa.sigma_scale"]
+        assert tq["faa_sigma_scale"] == p["faa.faa_sigma_scale"]
         assert tq["faa_window"] == p["faa.window"]
         assert len(tq["action_levels"]) <= p["actions.n_levels"] + 1
         theta_edges, q_edges = tq["obs_edges"]
@@ -294,11 +285,8 @@ def test_trim_centred_levels_hold_the_trim():
 
 # --------------------------------------------------------------------------- files, FAA
 def test_params_file_round_trip(tmp_path):
-    from sb3_tabq.presets import get_preset
-
-    preset = get_preset("paper_mdp")
-    path = save_params(tmp_path / "p.json", {"reward": "paper"}, preset, {"sigma_scale": 2.0},
-                       score=float("nan"))
+    preset = {**get_preset("paper_mdp"), "faa_sigma_scale": 1.0}
+    path = save_params(tmp_path / "p.json", {"reward": "paper"}, preset, score=float("nan"))
     doc = json.loads(path.read_text())
     assert doc["tabularq_kwargs"]["epsilon"] == {"schedule": "linear", "start": 0.1,
                                                  "end": 0.04, "end_fraction": 1.0}
@@ -306,31 +294,41 @@ def test_params_file_round_trip(tmp_path):
     task_kwargs, kw = load_params(path)
     assert task_kwargs == {"reward": "paper"}
     assert kw["learning_rate"](0.5) == pytest.approx(0.011)
+    assert kw["faa_sigma_scale"] == 1.0  # the FAA width is a TabularQ keyword like any other
     for a, b in zip(kw["obs_edges"], preset["obs_edges"], strict=True):
         np.testing.assert_array_equal(a, b)
     (tmp_path / "bad.json").write_text('{"task_kwargs": {}}')
     with pytest.raises(ValueError, match="schema"):
         load_params(tmp_path / "bad.json")
+    # a file with the FAA width outside tabularq_kwargs is refused, naming where it belongs
+    legacy = {**doc, "faa": {"sigma_scale": 2.0}}
+    (tmp_path / "legacy.json").write_text(json.dumps(legacy))
+    with pytest.raises(ValueError, match="faa_sigma_scale"):
+        load_params(tmp_path / "legacy.json")
 
 
-def test_faa_sigma_scale_narrow_memberships_give_the_greedy_action():
+def test_faa_group_width_reaches_the_faa_policy():
     import envs
     from sb3_tabq import TabularQ
-    from sb3_tabq.presets import get_preset
 
-    model = TabularQ(env=envs.ChakaPitchVecEnv(2, seed=0), seed=0, **get_preset("paper_mdp"))
-    rng = np.random.default_rng(0)
-    model.q_table[:] = rng.normal(size=model.q_table.shape)
-    centres, _ = model.policy.indexer.membership_params()
+    spec = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"))
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    drawn = suggest(study.ask(), spec, ("faa",)).tabularq_kwargs["faa_sigma_scale"]
+    assert 0.125 <= drawn <= 2.0
+
+    def model_with(width: float | None) -> TabularQ:
+        kw = get_preset("paper_mdp") if width is None else {
+            **get_preset("paper_mdp"), "faa_sigma_scale": width}
+        m = TabularQ(env=envs.ChakaPitchVecEnv(2, seed=0), seed=0, **kw)
+        m.q_table[:] = np.random.default_rng(0).normal(size=m.q_table.shape)
+        return m
+
+    paper, narrow = model_with(None), model_with(5e-4)
+    centres, _ = paper.policy.indexer.membership_params()
     obs = np.array([[centres[0][i], centres[1][j]] for i in (3, 14, 20) for j in (1, 4)])
-    greedy, _ = model.policy.predict(obs)
-    narrow, _ = faa_controller(model, {"sigma_scale": 1e-3}).predict(obs)
-    np.testing.assert_allclose(narrow, greedy, atol=1e-6)
-    paper, _ = faa_controller(model, {}).predict(obs)
-    np.testing.assert_array_equal(paper, model.faa_policy().predict(obs)[0])
-    assert not np.allclose(paper, greedy)  # the paper's sigma does blend neighbours
-    with pytest.raises(ValueError, match="sigma_scale"):
-        faa_controller(model, {"sigma_scale": 0.0})
+    greedy, _ = paper.policy.predict(obs)
+    np.testing.assert_allclose(narrow.faa_policy().predict(obs)[0], greedy, atol=1e-6)
+    assert not np.allclose(paper.faa_policy().predict(obs)[0], greedy)  # the paper blends
 
 
 def _itae_deg_s2(trajs):
@@ -386,7 +384,7 @@ class _DivergeTwo:
 
 
 def test_a_terminated_episode_makes_the_score_worse():
-    from envs.evaluation import rollout
+    from envs.evaluation import TERMINATED_PENALTY, rollout
 
     trajs = rollout(_DivergeTwo(), "tracking")
     np.testing.assert_array_equal(trajs.terminated, [True, True, False, False, False])
@@ -396,8 +394,8 @@ def test_a_terminated_episode_makes_the_score_worse():
     assert part["itae_deg_s2"] == pytest.approx(_itae_deg_s2(trajs).mean(), rel=1e-12)
     # each terminated initial condition adds the penalty: 1000 * 2/5 on top of ITAE + effort
     penalty = score - part["itae_deg_s2"] - part["control_effort_rad"]
-    assert penalty == pytest.approx(objective_module.TERMINATED_PENALTY * 2 / 5)
-    assert objective_module.TERMINATED_PENALTY > 0.0
+    assert penalty == pytest.approx(TERMINATED_PENALTY * 2 / 5)
+    assert TERMINATED_PENALTY > 0.0
     assert score == part["score"] > part["itae_deg_s2"] + part["control_effort_rad"]
 
 
@@ -418,3 +416,14 @@ def test_readme_block_is_rendered_from_the_results():
     text = render_markdown(results)
     assert "| tuned | 4.5 ± 0.25 | 3.12 / 0.0625 |" in text
     assert "7 trials (5 complete, 1 pruned, 1 failed) in 1.5 min" in text
+
+
+def test_episodes_count_the_tasks_own_steps():
+    """--episodes is episodes of the base task: 5 s at dt 0.01 s is 500 steps, at 0.1 s 50."""
+    paper = optimize.objective_config(optimize.build_parser().parse_args(
+        ["--episodes", "10", "--n-envs", "8"]))
+    fast = optimize.objective_config(optimize.build_parser().parse_args(
+        ["--episodes", "10", "--n-envs", "8", "--task", '{"dt_s": 0.1}']))
+    assert (paper.total_timesteps, fast.total_timesteps) == (5_000, 500)
+    with pytest.raises(ValueError, match="episodes"):
+        optimize.objective_config(optimize.build_parser().parse_args(["--episodes", "0"]))
