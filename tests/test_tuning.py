@@ -75,7 +75,8 @@ def test_three_trial_study_writes_loadable_best_params_and_resumes(tmp_path):
     assert [t.number for t in again.trials] == [0, 1, 2, 3, 4]
     # a continued study explores on: it does not replay the parameters of its first trials
     first = [t.params for t in again.trials[:3]]
-    assert all(t.params not in first for t in again.trials[3:])
+    replayed = [t.number for t in again.trials[3:] if t.params in first]
+    assert not replayed, f"trials {replayed} replay the parameters of an earlier trial"
     # and its best-parameter file is the best of all five trials
     redone = load_param_file(resumed["best_params"])
     finished = [t for t in again.trials if t.state == optuna.trial.TrialState.COMPLETE]
