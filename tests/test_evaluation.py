@@ -135,18 +135,22 @@ def test_plot_rollouts_writes_png(tmp_path, pid_nominal):
 
 
 def _trajectories(time_s, theta_deg, theta_des_deg, delta_e_rad, valid):
+    """Hand-made :class:`Trajectories`; the recorded signals not given here are zeros."""
+    import dataclasses
+
     from envs.evaluation import Trajectories
 
-    rad = np.deg2rad
-    n, _ = time_s.shape
-    nan = np.where(valid, 0.0, np.nan)
-    return Trajectories(
-        time_s=time_s + nan, theta_rad=rad(theta_deg) + nan, theta_des_rad=rad(theta_des_deg),
-        q_radps=np.zeros_like(time_s), alpha_rad=np.zeros_like(time_s),
-        delta_e_rad=delta_e_rad + nan, reward=np.zeros_like(time_s),
-        error_rad=rad(theta_deg - theta_des_deg) + nan, action_clipped=np.zeros_like(valid),
-        valid=valid, terminated=~valid[:, -1], diverged=~valid[:, -1],
-        theta0_deg=theta_deg[:, 0])
+    nan = np.where(valid, 0.0, np.nan)  # invalid samples are NaN, as a rollout leaves them
+    given = {
+        "time_s": time_s + nan, "theta_rad": np.deg2rad(theta_deg) + nan,
+        "theta_des_rad": np.deg2rad(theta_des_deg), "delta_e_rad": delta_e_rad + nan,
+        "error_rad": np.deg2rad(theta_deg - theta_des_deg) + nan,
+        "action_clipped": np.zeros_like(valid), "valid": valid,
+        "terminated": ~valid[:, -1], "diverged": ~valid[:, -1], "theta0_deg": theta_deg[:, 0],
+    }
+    names = [f.name for f in dataclasses.fields(Trajectories)
+             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    return Trajectories(**{k: given.get(k, np.zeros_like(time_s)) for k in names})
 
 
 def test_batch_metrics_weight_by_time_since_the_first_sample():
