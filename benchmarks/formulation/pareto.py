@@ -49,6 +49,7 @@ def sac_points(results_dir: Path, set_name: str) -> list[dict[str, Any]]:
 
 
 def plot(results_dir: Path, out: Path, highlight: tuple[str, ...] = ()) -> Path:
+    """Draw the two panels and write ``out``; the rungs in ``highlight`` get larger markers."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -59,7 +60,7 @@ def plot(results_dir: Path, out: Path, highlight: tuple[str, ...] = ()) -> Path:
     front = load_json(results_dir / "pid_front.json")["points"]
     form_path = results_dir / "formulation.json"
     formulation = load_json(form_path) if form_path.exists() else {}
-    fig, axes = plt.subplots(1, 2, figsize=(12.5, 5))
+    fig, axes = plt.subplots(1, 2, figsize=(12.5, 6.2))
     rungs = list(formulation.get("rungs", {}))
     colours = {r: f"C{i % 10}" for i, r in enumerate(rungs)}
     for ax, (set_name, title) in zip(axes, PANELS, strict=True):
@@ -79,8 +80,8 @@ def plot(results_dir: Path, out: Path, highlight: tuple[str, ...] = ()) -> Path:
                        s=60 if big else 25, zorder=6 if big else 4,
                        label=None if key in seen else f"{p['rung']} ({p['policy']})")
             seen.add(key)
-        for p in sac_points(results_dir, set_name):
-            ax.scatter(p["effort"], p["itae"], marker="s", color="grey", s=30,
+        for p, marker in zip(sac_points(results_dir, set_name), "s^v", strict=False):
+            ax.scatter(p["effort"], p["itae"], marker=marker, color="grey", s=30,
                        label=p["label"].replace("_", " "))
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -88,9 +89,11 @@ def plot(results_dir: Path, out: Path, highlight: tuple[str, ...] = ()) -> Path:
         ax.set_ylabel("ITAE [deg s^2], mean over ICs")
         ax.set_title(title)
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].legend(fontsize=6.5, loc="upper right", ncol=1)
-    fig.suptitle("ITAE against elevator activity: tabular policies (each seed) and the PID front")
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=5, fontsize=7, frameon=False)
+    fig.suptitle("ITAE against elevator activity: tabular policies (x greedy, o FAA; each seed), "
+                 "SAC and the PID front")
+    fig.tight_layout(rect=(0, 0.17, 1, 1))
     fig.savefig(out, dpi=110)
     plt.close(fig)
     print(out)
@@ -104,7 +107,10 @@ def main(argv: list[str] | None = None) -> Path:
     p.add_argument("--results", type=Path, default=RESULTS_DIR)
     p.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
-    return plot(args.results, args.out or args.results / "pareto.png")
+    from experiments.formulations import DEFAULT_FORMULATION
+
+    return plot(args.results, args.out or args.results / "pareto.png",
+                highlight=(DEFAULT_FORMULATION,))
 
 
 if __name__ == "__main__":
