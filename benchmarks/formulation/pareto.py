@@ -62,7 +62,7 @@ def plot(results_dir: Path, out: Path, highlight: tuple[str, ...] = ()) -> Path:
     formulation = load_json(form_path) if form_path.exists() else {}
     fig, axes = plt.subplots(1, 2, figsize=(12.5, 6.2))
     rungs = list(formulation.get("rungs", {}))
-    colours = {r: f"C{i % 10}" for i, r in enumerate(rungs)}
+    colours = {r: "crimson" if r in highlight else f"C{i % 7}" for i, r in enumerate(rungs)}
     for ax, (set_name, title) in zip(axes, PANELS, strict=True):
         pts = sorted((p[set_name]["control_effort_rad"], p[set_name]["itae_deg_s2"],
                       p["effort_weight"]) for p in front)
