@@ -189,3 +189,17 @@ def test_off_design_sets_give_every_controller_the_design_trim_only():
     pid = evaluate(PIDController.tuned(trim_delta_e_rad=design), sets=(name,))[name]
     assert pid["n_terminated"] == 0
     assert pid["aggregate"]["steady_state_error_deg"]["min"] > 0.05
+
+
+def test_benchmark_pid_gets_the_trim_the_tables_get_on_every_set():
+    """The benchmarks' PID (and no control) hold the trim a trim-offset table is given:
+    the design point's on the off-design sets, never the flown condition's."""
+    from benchmarks.common import no_control, pid_controller
+    from envs.evaluation import given_trim_delta_e_rad
+
+    pid, idle = pid_controller(), no_control()
+    for name, s in EVALUATION_SETS.items():
+        phase = s.task_kwargs.get("phase", "cruise")
+        given = given_trim_delta_e_rad(name)
+        assert pid.for_phase(phase).trim_delta_e_rad == pytest.approx(given, abs=1e-12), name
+        assert idle.for_phase(phase).action_value == pytest.approx(given, abs=1e-12), name
