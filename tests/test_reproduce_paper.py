@@ -119,7 +119,7 @@ def test_smoke_saves_every_model_and_logs_evaluation_beside_the_pid(smoke):
     model, record = common.load_model(out / f"{DEFAULT}.zip")
     assert record["formulation"] == DEFAULT and record["task_kwargs"]["dt_s"] == 0.1
     assert record["flight"] == dict(get_formulation(DEFAULT).flight)
-    acc = _tb_scalars(next((out / "tb").glob(f"{DEFAULT}_*")))
+    acc = _tb_scalars(next((out / "tb").glob(f"{DEFAULT}_[0-9]*")))  # not _takeoff_
     tags = set(acc.Tags()["scalars"])
     for metric in ("itae_deg_s2", "control_effort_rad"):
         assert {f"eval/nominal/{metric}_{p}" for p in ("faa", "greedy", "pid")} <= tags
