@@ -2,7 +2,7 @@
 # (experiments/formulations.py): do not edit; change the registry and regenerate.
 # rl-zoo3 hyper-parameters of TabularQ (`python -m sb3_tabq.zoo --algo tabq`).
 
-# formulation 'tracking': + wider start (theta0 in [-1, 3] deg) and Dryden turbulence (sigma_w 5 m/s) in training; flown at 100 Hz
+# formulation 'flyable': + the elevator servo (tau 0.05 s, 40 deg/s) in training; flown with a 0.05 s low-pass on the FAA output
 ChakaPitch-v0:
   n_timesteps: 16000000
   n_envs: 1
@@ -17,6 +17,8 @@ ChakaPitch-v0:
     action_mode: trim_offset
     dt_s: 0.1
     turbulence_sigma_mps: 5.0
+    servo_time_constant_s: 0.05
+    servo_rate_limit_dps: 40.0
   learning_rate_initial: 0.2
   learning_rate_final: 0.002
   learning_rate_fraction: 1.0
