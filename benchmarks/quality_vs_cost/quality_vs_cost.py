@@ -225,9 +225,7 @@ def build(formulation: str, results_dir: Path) -> dict[str, Any]:
 
     :raises FileNotFoundError: when the SAC summary or every TabularQ source is missing.
     """
-    from benchmarks.sac.sac_report import summary_path
-
-    sac_file = summary_path(formulation, results_dir)
+    sac_file = Path(results_dir) / f"sac_{formulation}.json"  # sac_report.summary_path
     if not sac_file.exists():
         raise FileNotFoundError(f"{sac_file} missing: run benchmarks/sac/sac_baseline.py per "
                                 "seed, then benchmarks/sac/sac_report.py")

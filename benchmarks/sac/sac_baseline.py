@@ -42,7 +42,6 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.common import RESULTS_DIR, jsonable, machine_load, write_json
-from benchmarks.sac.sac_report import sac_table_markdown
 from benchmarks.sac.sac_scaling import (
     DEFAULT_REWARD_SCALES,
     EVAL_TASK_OVERRIDES,
@@ -76,7 +75,6 @@ __all__ = [
     "resolve_device",
     "result_path",
     "run",
-    "sac_table_markdown",
     "train_sac",
 ]
 
