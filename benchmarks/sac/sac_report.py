@@ -313,12 +313,7 @@ def main(argv: list[str] | None = None) -> Path:
     data["learning_curves_png"] = png.name
     if not a.no_responses:
         data["response_pngs"] = plot_responses(data, a.results_dir)
-    path = write_json(out, data)
-    if a.results_dir == RESULTS_DIR:
-        from benchmarks.tables import refresh_pages
-
-        refresh_pages()
-    return path
+    return write_json(out, data)  # then python benchmarks/tables.py renders the pages
 
 
 if __name__ == "__main__":
