@@ -15,7 +15,8 @@ from tuning import objective as objective_module
 from tuning import optimize
 from tuning.search_space import parse_groups, suggest, trim_centred_levels
 
-TINY = ["--timesteps", "2048", "--n-envs", "64", "--n-evals", "2"]
+TINY = ["--timesteps", "2048", "--n-envs", "64", "--n-evals", "2", "--train-seeds", "1",
+        "--eval-sets", "nominal"]
 
 
 def _argv(tmp_path, name="s", *extra):
@@ -46,7 +47,7 @@ def test_three_trial_study_writes_loadable_best_params_and_resumes(tmp_path):
     assert doc["study"]["trial"] == best.number
     assert doc["study"]["optuna_params"] == best.params
     assert doc["task_kwargs"] == best.user_attrs["params"]["task_kwargs"]
-    assert doc["training"] == {"total_timesteps": 2048, "n_envs": 64, "seed": 0}
+    assert doc["training"] == {"total_timesteps": 2048, "n_envs": 64, "seed": 0, "seeds": [0]}
     # each trial reported after each of its training chunks, at env-step counts, the same
     # score as it returns (the pruner compares these, in the study's direction)
     steps = sorted(study.best_trial.intermediate_values)
@@ -151,8 +152,10 @@ def test_bad_options_are_rejected(tmp_path):
         optimize.main(_argv(tmp_path, "b", "--eval-sets", "nominal,moon"))
     assert optimize.split_trials(5, 2) == [3, 2]
     assert parse_groups("all") == ("reward", "bins", "schedules", "faa", "gamma", "actions",
-                                   "training", "elevator_cost")
-    assert parse_groups("training, faa,training") == ("training", "faa")
+                                   "training", "elevator_cost", "state")
+    # canonical order: the order on the command line does not make another configuration
+    assert parse_groups("training, faa,training") == ("faa", "training")
+    assert parse_groups("bins,reward") == parse_groups("reward,bins")
 
 
 # --------------------------------------------------------------------------- families
@@ -221,7 +224,22 @@ DOCUMENTED_RANGES = {
     "training.turbulence_sigma_mps": (0.0, 10.0, False),
     "training.theta0_margin_deg": (0.0, 2.0, False),
     "reward.elevator_offset_weight": (0.1, 100.0, True),
+    "actions.spacing": ["uniform", "geometric"],
+    "actions.geometric_growth": (1.3, 3.0, False),
+    "training.sensor_noise": (0.0, 0.1, False),
+    "state.observe_previous_action": [False, True],
+    "state.observe_error_integral": [False, True],
+    "bins.integral_n_per_side": (2, 6, False),
+    "bins.integral_growth": (1.0, 3.0, False),
+    "bins.integral_span_rads": (0.002, 0.05, True),
+    "bins.previous_action_n_per_side": (2, 6, False),
+    "bins.previous_action_growth": (1.0, 3.0, False),
+    "bins.previous_action_span_rad": (0.01, 0.2, True),
 }
+# sampled only in some branches (uniform absolute levels; the state's extra dimensions)
+CONDITIONAL = {"actions.trim_centred", "bins.integral_n_per_side", "bins.integral_growth",
+               "bins.integral_span_rads", "bins.previous_action_n_per_side",
+               "bins.previous_action_growth", "bins.previous_action_span_rad"}
 
 
 def test_sampled_values_stay_inside_the_documented_ranges():
@@ -230,10 +248,14 @@ def test_sampled_values_stay_inside_the_documented_ranges():
     paper = get_reward_config("paper")
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=5))
     seen = {name: set() for name in DOCUMENTED_RANGES}
-    for _ in range(60):
+    sampled: set[str] = set()
+    for _ in range(80):
         trial = study.ask()
         spec = suggest(trial, base, parse_groups("all"))
-        assert set(trial.params) == set(DOCUMENTED_RANGES)  # nothing undocumented is tuned
+        # nothing undocumented is tuned, and every unconditional parameter every time
+        assert set(DOCUMENTED_RANGES) - CONDITIONAL <= set(trial.params) <= set(
+            DOCUMENTED_RANGES)
+        sampled |= set(trial.params)
         for name, value in trial.params.items():
             doc, dist = DOCUMENTED_RANGES[name], trial.distributions[name]
             if isinstance(doc, list):
@@ -255,7 +277,15 @@ def test_sampled_values_stay_inside_the_documented_ranges():
         assert tq["faa_sigma_scale"] == p["faa.faa_sigma_scale"]
         assert tq["faa_window"] == p["faa.window"]
         assert len(tq["action_levels"]) <= p["actions.n_levels"] + 1
-        theta_edges, q_edges = tq["obs_edges"]
+        theta_edges, q_edges = tq["obs_edges"][:2]
+        # one edge list per observed dimension, the state's own dimensions binned as documented
+        dims = 2 + p["state.observe_error_integral"] + p["state.observe_previous_action"]
+        assert len(tq["obs_edges"]) == dims
+        if p["state.observe_previous_action"]:
+            prev = tq["obs_edges"][-1]
+            assert len(prev) == 2 * p["bins.previous_action_n_per_side"] + 2
+            assert prev[0] == -10 and prev[-1] == 10 and np.all(np.diff(prev) > 0)
+        assert task["sensor_noise"] == p["training.sensor_noise"]
         assert len(theta_edges) == 2 * p["bins.theta_n_per_side"] + 3
         assert theta_edges[-2] == pytest.approx(p["bins.theta_span_rad"])
         assert len(q_edges) == 2 * p["bins.q_n_per_side"] + 2
@@ -270,6 +300,7 @@ def test_sampled_values_stay_inside_the_documented_ranges():
         margin = p["training.theta0_margin_deg"]
         assert task["theta0_range_deg"] == pytest.approx((-margin, 2.0 + margin))
         study.tell(trial, 0.0)
+    assert sampled == set(DOCUMENTED_RANGES)  # every documented parameter is reachable
     for name, values in seen.items():  # every documented choice is reachable
         if isinstance(DOCUMENTED_RANGES[name], list):
             assert values == set(DOCUMENTED_RANGES[name]), name

@@ -10,7 +10,13 @@ from typing import Any
 
 import optuna
 
-__all__ = ["render_markdown", "save_study_plots"]
+__all__ = ["REFERENCE_POINTS_FILE", "load_reference_points", "render_markdown",
+           "save_pareto_plot", "save_study_plots"]
+
+#: (ITAE, effort) points of the PID front and the hand-made presets on some evaluation
+#: sets, written by ``benchmarks/tuning_study/tuning_benchmark.py``
+REFERENCE_POINTS_FILE = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / \
+    "results" / "tuning_reference_points.json"
 
 
 
@@ -54,6 +60,65 @@ def save_study_plots(study: optuna.Study, out_dir: str | pathlib.Path,
         plt.close(fig)
         written[name] = str(path)
     return written
+
+
+def load_reference_points(config: Any, path: str | pathlib.Path | None = None
+                          ) -> dict[str, list[tuple[float, float]]]:
+    """The reference points of :data:`REFERENCE_POINTS_FILE` measured on the study's
+    evaluation sets and effort weight: ``{label: [(itae, effort), ...]}`` (empty when the
+    file is missing or was measured on other sets)."""
+    path = pathlib.Path(path or REFERENCE_POINTS_FILE)
+    if not path.is_file():
+        return {}
+    import json
+
+    doc = json.loads(path.read_text())
+    if list(doc.get("eval_sets", [])) != list(config.eval_sets):
+        return {}
+    return {label: [tuple(pt) for pt in pts] for label, pts in doc["points"].items()}
+
+
+def save_pareto_plot(study: optuna.Study, path: str | pathlib.Path, config: Any,
+                     references: Mapping[str, Any] | None = None) -> str:
+    """The Pareto front of a two-objective study (``plot_pareto_front``), with the
+    ``references`` points (PID front, hand presets) drawn beside it.
+
+    :param study: the study (objectives ``config.objectives``)
+    :param path: PNG file
+    :param config: the study's ``ObjectiveConfig``
+    :param references: ``{label: [(itae, effort), ...]}``
+    :return: the path written
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from optuna.visualization import matplotlib as ovm
+
+    names = {"itae": "ITAE + penalty (deg s²)", "effort": "control effort Σ|ΔδE| (rad)"}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ax = ovm.plot_pareto_front(study, target_names=[names[o] for o in config.objectives])
+    itae_first = config.objectives[0] == "itae"
+    markers = iter("sD^vP*X")
+    for label, pts in (references or {}).items():
+        pts = sorted(pts, key=lambda p: p[1])  # (itae, effort), along the effort
+        xs = [p[0] if itae_first else p[1] for p in pts]
+        ys = [p[1] if itae_first else p[0] for p in pts]
+        ax.plot(xs, ys, marker=next(markers, "o"), linestyle="-" if len(pts) > 1 else "",
+                label=label)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.legend(fontsize=7)
+    ax.set_title(f"Pareto front on {', '.join(config.eval_sets)}", fontsize=9)
+    fig = ax.get_figure()
+    fig.set_size_inches(8, 5)
+    fig.tight_layout()
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)
 
 
 def _fmt(x: Any, digits: int = 3) -> str:

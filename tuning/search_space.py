@@ -31,16 +31,34 @@ Groups (``--groups``; the four first are the default):
 ``gamma`` (optional)
     the discount factor, ``1 - gamma`` log-uniform in [0.001, 0.1].
 ``actions`` (optional)
-    the number of elevator levels (11, 21, 31 or 41) and whether the grid is shifted so that
-    one level sits at the cruise trim elevator (Table 5's 21 levels miss it).
+    the number of elevator levels (11, 21, 31 or 41), their spacing (``uniform``: Table 5's
+    even grid; ``geometric``: offsets from trim ``+-limit g^(k - m)``, k = 1 ... m, finest
+    near trim, growth ``g`` uniform 1.3 ... 3, plus the limits themselves) and, for the
+    uniform grid of absolute actions, whether it is shifted so that one level sits at the
+    cruise trim (Table 5's 21 levels miss it). With ``action_mode="trim_offset"`` the
+    levels are offsets from trim and 0 is always one of them.
 ``training`` (optional)
     the training conditions that made the improved formulation track: the decision step in
     training ``dt_s`` (0.01, 0.05 or 0.1 s; the table is always flown at 0.01 s), Dryden
-    turbulence in training ``turbulence_sigma_mps`` (uniform 0 ... 10 m/s) and a margin
-    widening the initial pitch range ``theta0_range_deg`` on both sides (uniform 0 ... 2 deg).
+    turbulence in training ``turbulence_sigma_mps`` (uniform 0 ... 10 m/s), relative sensor
+    noise in training ``sensor_noise`` (uniform 0 ... 0.1; the evaluation sets' is 0.1) and
+    a margin widening the initial pitch range ``theta0_range_deg`` on both sides (uniform
+    0 ... 2 deg).
 ``elevator_cost`` (optional)
     the reward's ``elevator_offset_weight`` (log-uniform 0.1 ... 100 1/rad): a cost on the
-    elevator's distance from trim.
+    elevator's distance from trim. (The cost on the elevator *rate* is the reward group's
+    ``delta_e_change_weight``.)
+``state`` (optional)
+    what the table sees beyond the error and pitch rate: ``observe_previous_action`` and
+    ``observe_error_integral`` (each on or off). An added dimension gets its bins from the
+    ``bins`` group when that is tuned (previous action: ``n`` 2 ... 6 cells per side of
+    growth 1 ... 3 spanning log-uniform 0.01 ... 0.2 rad around the trim elevator, central
+    cell; error integral: ``n`` 2 ... 6, growth 1 ... 3, span log-uniform 0.002 ... 0.05
+    rad s, edge at 0), else fixed ones (4 cells per side, growth 2, spans 0.1 rad and
+    0.02 rad s).
+
+The groups are applied in the order of :data:`GROUPS` (``state`` before ``bins``, which
+bins the state's dimensions), whatever order ``--groups`` lists them in.
 
 Every ``suggest_*`` function takes an Optuna trial and a
 :class:`experiments.params.TrialSpec` to modify, so a group that is not tuned keeps the base
@@ -60,7 +78,10 @@ from experiments.presets import geometric_edges
 from sb3_tabq.schedules import linear_schedule
 
 GROUPS = ("reward", "bins", "schedules", "faa", "gamma", "actions", "training",
-          "elevator_cost")
+          "elevator_cost", "state")
+#: the order in which the groups are applied (``state`` decides the dimensions ``bins`` bins)
+APPLY_ORDER = ("state", "reward", "bins", "schedules", "faa", "gamma", "actions", "training",
+               "elevator_cost")
 DEFAULT_GROUPS = ("reward", "bins", "schedules", "faa")
 ELEVATOR_LIMIT_RAD = 0.25
 
@@ -74,7 +95,9 @@ __all__ = [
 
 
 def parse_groups(spec: str | Sequence[str]) -> tuple[str, ...]:
-    """``"reward,bins"`` (or a list) -> validated group names; ``"all"`` is every group.
+    """``"reward,bins"`` (or a list) -> validated group names in the canonical order of
+    :data:`GROUPS` (so ``"bins,reward"`` and ``"reward,bins"`` are one configuration);
+    ``"all"`` is every group.
 
     :raises ValueError: naming unknown groups
     """
@@ -85,7 +108,7 @@ def parse_groups(spec: str | Sequence[str]) -> tuple[str, ...]:
     unknown = sorted(set(names) - set(GROUPS))
     if unknown:
         raise ValueError(f"unknown tuning group(s) {unknown}; valid: {list(GROUPS)} or 'all'")
-    return tuple(dict.fromkeys(names))
+    return tuple(g for g in GROUPS if g in names)
 
 
 def trim_centred_levels(n_levels: int, trim_rad: float,
@@ -143,10 +166,6 @@ def suggest_reward(trial: optuna.Trial, spec: TrialSpec) -> None:
 def suggest_bins(trial: optuna.Trial, spec: TrialSpec) -> None:
     """Geometric theta-error edges (edge at 0) and q edges (central cell)."""
     obs = spec.task_kwargs.get("observation", "mdp")
-    extra = [k for k in ("observe_error_integral", "observe_previous_action")
-             if spec.task_kwargs.get(k)]
-    if extra:
-        raise ValueError(f"the bins group covers theta error and q only; {extra} add dimensions")
     theta = geometric_edges(
         trial.suggest_int("bins.theta_n_per_side", 3, 14),
         trial.suggest_float("bins.theta_growth", 1.0, 2.0),
@@ -161,6 +180,49 @@ def suggest_bins(trial: optuna.Trial, spec: TrialSpec) -> None:
             span=trial.suggest_float("bins.q_span_radps", 0.01, 0.5, log=True),
             zero_edge=False,
         ))
+    if spec.task_kwargs.get("observe_error_integral"):
+        edges.append(geometric_edges(
+            trial.suggest_int("bins.integral_n_per_side", 2, 6),
+            trial.suggest_float("bins.integral_growth", 1.0, 3.0),
+            span=trial.suggest_float("bins.integral_span_rads", 0.002, 0.05, log=True),
+            zero_edge=True,
+        ))
+    if spec.task_kwargs.get("observe_previous_action"):
+        edges.append(_previous_action_edges(
+            spec,
+            trial.suggest_int("bins.previous_action_n_per_side", 2, 6),
+            trial.suggest_float("bins.previous_action_growth", 1.0, 3.0),
+            trial.suggest_float("bins.previous_action_span_rad", 0.01, 0.2, log=True),
+        ))
+    spec.tabularq_kwargs["obs_edges"] = edges
+
+
+def _trim_rad(spec: TrialSpec) -> float:
+    from envs.trim import trim
+
+    return float(trim(spec.task_kwargs.get("phase", "cruise")).delta_e_rad)
+
+
+def _previous_action_edges(spec: TrialSpec, n: int, growth: float, span: float) -> np.ndarray:
+    """Edges of the previous elevator (rad, absolute), a central cell at the trim elevator."""
+    edges = geometric_edges(n, growth, span=span, zero_edge=False)
+    edges[1:-1] += _trim_rad(spec)  # the catch-all cells keep the outer limits
+    return edges
+
+
+def suggest_state(trial: optuna.Trial, spec: TrialSpec) -> None:
+    """Previous action and error integral in the state, with fixed bins for new dimensions
+    (the bins group, applied after this one, replaces them when it is tuned)."""
+    prev = trial.suggest_categorical("state.observe_previous_action", [False, True])
+    integral = trial.suggest_categorical("state.observe_error_integral", [False, True])
+    spec.task_kwargs["observe_previous_action"] = prev
+    spec.task_kwargs["observe_error_integral"] = integral
+    n_base = 2 if spec.task_kwargs.get("observation", "mdp") == "mdp" else 1
+    edges = list(spec.tabularq_kwargs["obs_edges"])[:n_base]
+    if integral:
+        edges.append(geometric_edges(4, 2.0, span=0.02, zero_edge=True))
+    if prev:
+        edges.append(_previous_action_edges(spec, 4, 2.0, 0.1))
     spec.tabularq_kwargs["obs_edges"] = edges
 
 
@@ -189,16 +251,28 @@ def suggest_gamma(trial: optuna.Trial, spec: TrialSpec) -> None:
 
 
 def suggest_actions(trial: optuna.Trial, spec: TrialSpec) -> None:
-    """Number of elevator levels, and whether one sits at the cruise trim."""
-    from envs.trim import trim
-
+    """Number of elevator levels, their spacing, and whether one sits at the cruise trim."""
     n = trial.suggest_categorical("actions.n_levels", [11, 21, 31, 41])
-    if trial.suggest_categorical("actions.trim_centred", [False, True]):
-        phase = spec.task_kwargs.get("phase", "cruise")
-        levels = trim_centred_levels(n, trim(phase).delta_e_rad)
+    spacing = trial.suggest_categorical("actions.spacing", ["uniform", "geometric"])
+    growth = trial.suggest_float("actions.geometric_growth", 1.3, 3.0)
+    offsets_mode = spec.task_kwargs.get("action_mode", "absolute") == "trim_offset"
+    if spacing == "geometric":
+        m = (n - 1) // 2
+        half = ELEVATOR_LIMIT_RAD * growth ** (np.arange(1, m + 1) - float(m))
+        offsets = np.r_[-half[::-1], 0.0, half]
+        if offsets_mode:
+            levels = offsets
+        else:
+            # around trim, and the full authority at both limits
+            inside = np.clip(offsets + _trim_rad(spec), -ELEVATOR_LIMIT_RAD, ELEVATOR_LIMIT_RAD)
+            levels = np.unique(np.r_[-ELEVATOR_LIMIT_RAD, inside, ELEVATOR_LIMIT_RAD])
+    elif offsets_mode:
+        levels = np.linspace(-ELEVATOR_LIMIT_RAD, ELEVATOR_LIMIT_RAD, n)
+    elif trial.suggest_categorical("actions.trim_centred", [False, True]):
+        levels = trim_centred_levels(n, _trim_rad(spec))
     else:
-        levels = np.round(np.linspace(-ELEVATOR_LIMIT_RAD, ELEVATOR_LIMIT_RAD, n), 12)
-    spec.tabularq_kwargs["action_levels"] = levels
+        levels = np.linspace(-ELEVATOR_LIMIT_RAD, ELEVATOR_LIMIT_RAD, n)
+    spec.tabularq_kwargs["action_levels"] = np.round(levels, 12)
 
 
 def suggest_training(trial: optuna.Trial, spec: TrialSpec) -> None:
@@ -206,6 +280,7 @@ def suggest_training(trial: optuna.Trial, spec: TrialSpec) -> None:
     spec.task_kwargs["dt_s"] = trial.suggest_categorical("training.dt_s", [0.01, 0.05, 0.1])
     spec.task_kwargs["turbulence_sigma_mps"] = trial.suggest_float(
         "training.turbulence_sigma_mps", 0.0, 10.0)
+    spec.task_kwargs["sensor_noise"] = trial.suggest_float("training.sensor_noise", 0.0, 0.1)
     margin = trial.suggest_float("training.theta0_margin_deg", 0.0, 2.0)
     low, high = spec.task_kwargs.get("theta0_range_deg", (0.0, 2.0))
     spec.task_kwargs["theta0_range_deg"] = (float(low) - margin, float(high) + margin)
@@ -231,6 +306,7 @@ SUGGESTERS: dict[str, Callable[[optuna.Trial, TrialSpec], None]] = {
     "actions": suggest_actions,
     "training": suggest_training,
     "elevator_cost": suggest_elevator_cost,
+    "state": suggest_state,
 }
 
 
@@ -242,6 +318,8 @@ def suggest(trial: optuna.Trial, base: TrialSpec, groups: Sequence[str]) -> Tria
     :param groups: group names (see :data:`GROUPS`)
     """
     spec = base.copy()
-    for name in parse_groups(groups):
-        SUGGESTERS[name](trial, spec)
+    chosen = parse_groups(groups)
+    for name in APPLY_ORDER:
+        if name in chosen:
+            SUGGESTERS[name](trial, spec)
     return spec

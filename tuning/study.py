@@ -11,6 +11,23 @@ A study is opened with ``load_if_exists=True``: rerunning with the same name and
 continues it. The trial configuration (groups, budget, base, evaluation sets) is stored as
 study user attributes, and a rerun with another configuration is refused, because its
 scores would not compare with the earlier trials'.
+
+Crash safety. A trial whose process died is marked ``FAIL`` and retried once more (up to
+``max_retry`` times) with the same parameters, through
+``optuna.storages.RetryHeartbeatStaleTrialCallback``:
+
+- on RDB storages (SQLite, PostgreSQL, ...) by Optuna's heartbeat: the storage is an
+  ``RDBStorage(heartbeat_interval=..., grace_period=...)`` and every worker fails the
+  trials whose heartbeat is older than the grace period when it starts a trial;
+- on every storage (the journal file has no heartbeat in Optuna) by :func:`fail_stale_trials`:
+  each running trial records its worker (host, pid, process start time) and, every
+  ``heartbeat_interval`` seconds, a ``heartbeat_unix`` time; a trial is stale when its
+  worker ran on this host and is gone, or its last heartbeat is older than the grace
+  period. Every worker applies the rule when it opens the study and before each trial.
+
+No wasted trials. Each process gets its own sampler seed (:func:`process_sampler_seed`), and
+a trial whose parameters equal those of a completed trial is not trained again: it
+returns the stored value(s) and records ``duplicate_of``.
 """
 
 from __future__ import annotations
@@ -19,54 +36,217 @@ import dataclasses
 import importlib.util
 import json
 import logging
+import math
+import os
 import pathlib
+import socket
+import threading
+import time
 import warnings
+from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
 import optuna
 
 from experiments.params import save_params
 from tuning import objective as objective_module
 from tuning.search_space import suggest
 
-SAMPLERS = ("tpe", "random", "cmaes")
+SAMPLERS = ("tpe", "random", "cmaes", "nsga2")
+#: samplers that handle two objectives (TPE is Optuna's multi-objective TPE there)
+MULTI_OBJECTIVE_SAMPLERS = ("tpe", "random", "nsga2")
 PRUNERS = ("median", "none")
+HEARTBEAT_INTERVAL_S = 60
+MAX_RETRY = 2
 _CONFIG_ATTR = "tuning_config"
+_WORKER_ATTR = "worker"
+_HEARTBEAT_ATTR = "heartbeat_unix"
+_log = logging.getLogger(__name__)
 
 __all__ = [
+    "MULTI_OBJECTIVE_SAMPLERS",
     "PRUNERS",
     "SAMPLERS",
     "config_fingerprint",
     "export_best",
+    "export_pareto",
+    "fail_stale_trials",
     "make_objective",
     "make_pruner",
     "make_sampler",
     "make_storage",
     "open_study",
+    "pareto_choice",
+    "process_sampler_seed",
+    "retry_callback",
 ]
 
 
-def make_storage(storage: str | None, run_dir: str | pathlib.Path) -> Any:
+def retry_callback(max_retry: int = MAX_RETRY) -> Callable[[optuna.Study, Any], None]:
+    """Optuna's ``RetryHeartbeatStaleTrialCallback``: it enqueues a failed trial's
+    parameters again (at most ``max_retry`` times per original trial)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=max_retry)
+
+
+def check_storage(storage: str | None) -> None:
+    """Check ``--storage`` without touching it: a journal file path, or a database URL whose
+    driver is installed.
+
+    :raises ValueError: naming what is wrong
+    """
+    if storage is None:
+        return
+    if storage.startswith("journal:"):
+        if not pathlib.Path(storage[len("journal:"):]).name:
+            raise ValueError(f"--storage journal: needs a file path, got {storage!r}")
+        return
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        url = make_url(storage)
+    except ArgumentError as exc:
+        raise ValueError(f"--storage {storage!r} is neither journal:<file> nor a database "
+                         f"URL ({exc})") from None
+    if url.get_backend_name() == "postgresql" and url.get_driver_name() == "psycopg2" \
+            and importlib.util.find_spec("psycopg2") is None:
+        raise ValueError("a postgresql:// storage needs psycopg2: pip install -e '.[postgres]'")
+
+
+def make_storage(storage: str | None, run_dir: str | pathlib.Path,
+                 heartbeat_interval: int | None = HEARTBEAT_INTERVAL_S,
+                 grace_period: int | None = None, max_retry: int = MAX_RETRY) -> Any:
     """An Optuna storage from ``--storage`` (see the module docstring).
 
     :param storage: None, ``journal:<path>`` or an Optuna storage URL
     :param run_dir: folder of the default SQLite file
+    :param heartbeat_interval: seconds between heartbeats of a running trial (RDB: Optuna's);
+        None: no heartbeat
+    :param grace_period: seconds without heartbeat after which a running trial is failed
+        (None: twice the interval)
+    :param max_retry: retries of a failed (killed) trial
     """
+    check_storage(storage)
     if storage is None:
         path = pathlib.Path(run_dir) / "studies.db"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        return f"sqlite:///{path}"
+        storage = f"sqlite:///{path}"
     if storage.startswith("journal:"):
         from optuna.storages.journal import JournalFileBackend, JournalStorage
 
         path = pathlib.Path(storage[len("journal:"):])
-        if not path.name:
-            raise ValueError(f"journal storage needs a file path, got {storage!r}")
         path.parent.mkdir(parents=True, exist_ok=True)
         return JournalStorage(JournalFileBackend(str(path)))
     if storage.startswith("sqlite:///"):
         pathlib.Path(storage[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
-    return storage
+    if heartbeat_interval is None:
+        return optuna.storages.RDBStorage(storage)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.storages.RDBStorage(
+            storage, heartbeat_interval=heartbeat_interval, grace_period=grace_period,
+            heartbeat_stale_trial_callback=retry_callback(max_retry))
+
+
+# ------------------------------------------------------------------ crash safety
+def _process_start(pid: int) -> str | None:
+    """The start time of process ``pid`` (Linux: /proc field 22), None where unknown."""
+    try:
+        stat = pathlib.Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return stat.rsplit(")", 1)[1].split()[19]
+
+
+def _process_alive(pid: int, start: str | None) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    now = _process_start(pid)
+    return start is None or now is None or now == start  # a reused pid is another process
+
+
+def worker_identity() -> dict[str, Any]:
+    """What identifies this process across hosts and pid reuse."""
+    pid = os.getpid()
+    return {"host": socket.gethostname(), "pid": pid, "start": _process_start(pid)}
+
+
+def fail_stale_trials(study: optuna.Study, grace_period_s: float,
+                      callback: Callable[[optuna.Study, Any], None] | None = None) -> list[int]:
+    """Mark ``FAIL`` the running trials whose worker is gone (see the module docstring) and
+    hand each to ``callback`` (the retry); returns their numbers.
+
+    :param study: the study
+    :param grace_period_s: seconds without a heartbeat after which a trial is stale
+    :param callback: ``(study, failed frozen trial)``, e.g. :func:`retry_callback`'s
+    """
+    storage = study._storage
+    host, now = socket.gethostname(), time.time()
+    failed = []
+    for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        worker = t.user_attrs.get(_WORKER_ATTR)
+        if not isinstance(worker, dict) or worker.get("trial") != t.number:
+            worker = None  # a retried trial inherits its original's attributes
+        last = t.user_attrs.get(_HEARTBEAT_ATTR) if worker else None
+        if last is None:
+            last = t.datetime_start.timestamp() if t.datetime_start else now
+        gone = worker is not None and worker.get("host") == host and not _process_alive(
+            int(worker["pid"]), worker.get("start"))
+        if not (gone or now - float(last) > grace_period_s):
+            continue
+        try:
+            if storage.set_trial_state_values(t._trial_id, state=optuna.trial.TrialState.FAIL):
+                failed.append(t.number)
+        except optuna.exceptions.UpdateFinishedTrialError:
+            continue  # another worker was first
+        _log.warning("trial %d: its worker is gone; marked FAIL", t.number)
+        if callback is not None:
+            callback(study, storage.get_trial(t._trial_id))
+    return failed
+
+
+class _Heartbeat:
+    """Records this worker on a trial and refreshes ``heartbeat_unix`` from a thread."""
+
+    def __init__(self, trial: optuna.Trial, interval_s: float | None):
+        self.trial, self.interval_s = trial, interval_s
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def __enter__(self) -> _Heartbeat:
+        self.trial.set_user_attr(_WORKER_ATTR, {**worker_identity(), "trial": self.trial.number})
+        self.trial.set_user_attr(_HEARTBEAT_ATTR, time.time())
+        if self.interval_s:
+            self._thread = threading.Thread(target=self._beat, daemon=True)
+            self._thread.start()
+        return self
+
+    def _beat(self) -> None:
+        while not self._stop.wait(self.interval_s):
+            try:
+                self.trial.set_user_attr(_HEARTBEAT_ATTR, time.time())
+            except Exception:  # the trial finished meanwhile, or the storage is busy
+                return
+
+    def __exit__(self, *exc: Any) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+
+
+def process_sampler_seed(seed: int, worker_index: int, n_trials_before: int) -> int:
+    """A sampler seed of its own for this process: from ``--seed``, the worker index, the
+    trials already stored and a process-unique part (pid and time), so that N processes on
+    one study, and every continuation of it, propose different points. (The sampler is
+    therefore not reproducible from ``--seed``; the training seeds are.)"""
+    entropy = [seed, worker_index, n_trials_before, os.getpid(), time.time_ns() % 2**63]
+    return int(np.random.SeedSequence(entropy).generate_state(1)[0])
 
 
 def storage_label(storage: str | None, run_dir: str | pathlib.Path) -> str:
@@ -75,10 +255,13 @@ def storage_label(storage: str | None, run_dir: str | pathlib.Path) -> str:
 
 
 def make_sampler(name: str, seed: int | None = None) -> optuna.samplers.BaseSampler:
-    """``tpe`` (default), ``random`` or ``cmaes`` (needs the ``cmaes`` package).
+    """``tpe`` (default; multi-objective TPE for two objectives), ``random``, ``nsga2``
+    (NSGA-II) or ``cmaes`` (single objective; needs the ``cmaes`` package).
 
     :raises ValueError: for an unknown name or a missing ``cmaes`` package
     """
+    if name == "nsga2":
+        return optuna.samplers.NSGAIISampler(seed=seed)
     if name == "tpe":
         # multivariate TPE models the interactions of e.g. bin widths and reward weights
         with warnings.catch_warnings():
@@ -111,11 +294,13 @@ def make_pruner(name: str, n_startup_trials: int = 5,
 
 
 def config_fingerprint(config: objective_module.ObjectiveConfig) -> dict[str, Any]:
-    """What must stay the same for the trials of one study to be comparable (JSON)."""
+    """What must stay the same for the trials of one study to be comparable (JSON; the
+    groups sorted, so their order never matters)."""
     data = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
             if f.name not in ("base", "extra")}
     data["eval_sets"] = list(data["eval_sets"])
-    data["groups"] = list(data["groups"])
+    data["groups"] = sorted(data["groups"])
+    data["objectives"] = list(data["objectives"])
     data["base"] = config.base.to_json() if config.base is not None else None
     return json.loads(json.dumps(data))
 
@@ -123,14 +308,17 @@ def config_fingerprint(config: objective_module.ObjectiveConfig) -> dict[str, An
 def open_study(name: str, storage: Any, config: objective_module.ObjectiveConfig,
                sampler: optuna.samplers.BaseSampler | None = None,
                pruner: optuna.pruners.BasePruner | None = None) -> optuna.Study:
-    """Create or continue the study ``name`` (minimising the score).
+    """Create or continue the study ``name`` (minimising the score, or both objectives).
 
     :raises ValueError: if the stored study was run with another configuration
     """
+    directions = ["minimize"] * len(config.objectives)
     study = optuna.create_study(study_name=name, storage=storage, sampler=sampler,
-                                pruner=pruner, direction="minimize", load_if_exists=True)
+                                pruner=pruner, directions=directions, load_if_exists=True)
     fingerprint = config_fingerprint(config)
     stored = study.user_attrs.get(_CONFIG_ATTR)
+    if stored is not None and isinstance(stored.get("groups"), list):
+        stored = {**stored, "groups": sorted(stored["groups"])}
     if stored is None:
         study.set_user_attr(_CONFIG_ATTR, fingerprint)
     elif stored != fingerprint:
@@ -141,58 +329,161 @@ def open_study(name: str, storage: Any, config: objective_module.ObjectiveConfig
     return study
 
 
-def make_objective(config: objective_module.ObjectiveConfig,
-                   trial_log_dir: str | pathlib.Path | None = None):
-    """The Optuna objective: suggest, train with intermediate reports, return the score.
+def _find_duplicate(trial: optuna.Trial) -> Any:
+    """A completed trial of the study with exactly this trial's parameters, or None."""
+    for t in trial.study.get_trials(deepcopy=False,
+                                    states=(optuna.trial.TrialState.COMPLETE,)):
+        if t.number != trial.number and t.params == trial.params:
+            return t
+    return None
 
-    :param config: budget, base, groups, evaluation sets
-    :param trial_log_dir: TensorBoard logs go to ``<trial_log_dir>/trial_<n>`` (None: none)
+
+def make_objective(config: objective_module.ObjectiveConfig,
+                   trial_log_dir: str | pathlib.Path | None = None,
+                   heartbeat_interval: float | None = HEARTBEAT_INTERVAL_S,
+                   grace_period: float | None = None, max_retry: int = MAX_RETRY,
+                   sampler_seed: int | None = None):
+    """The Optuna objective: drop stale trials, suggest, skip a duplicate, train on each
+    training seed (intermediate reports on the first), return the mean value(s).
+
+    :param config: budget, base, groups, evaluation sets, seeds, objectives
+    :param trial_log_dir: TensorBoard logs go to ``<trial_log_dir>/trial_<n>[_seed<k>]``
+        (None: none)
+    :param heartbeat_interval: seconds between this worker's heartbeats (None: none)
+    :param grace_period: seconds without a heartbeat that make a trial stale
+    :param max_retry: retries of a trial whose worker died
+    :param sampler_seed: recorded on each trial
     """
     base = config.base
+    # without a heartbeat only a dead worker on this host makes a trial stale
+    grace = math.inf if heartbeat_interval is None else (grace_period or 2 * heartbeat_interval)
+    retry = retry_callback(max_retry)
 
-    def objective(trial: optuna.Trial) -> float:
-        spec = suggest(trial, base, config.groups)
-        trial.set_user_attr("params", spec.to_json())
+    def train(trial: optuna.Trial, spec: Any) -> list[list[float]]:
+        per_seed, parts_per_seed = [], []
+        for k, seed in enumerate(config.train_seeds):
+            first = k == 0
+            report = None
+            if first and not config.multi_objective:
+                def report(score: float, step: int) -> bool:
+                    trial.report(score, step)
+                    return trial.should_prune()
+            run_config = config if first else dataclasses.replace(config, n_evals=1)
+            tb = None if trial_log_dir is None else str(
+                pathlib.Path(trial_log_dir)
+                / (f"trial_{trial.number}" if first else f"trial_{trial.number}_seed{seed}"))
+            _, info, _ = objective_module.train_and_score(spec, run_config, report, tb,
+                                                          seed=seed)
+            if info["stopped"]:
+                raise optuna.TrialPruned(f"pruned at {info['history'][-1][0]} env steps")
+            per_seed.append(objective_module.objective_values(info["parts"],
+                                                              config.objectives))
+            parts_per_seed.append(info["parts"])
+        trial.set_user_attr("parts", _mean_parts(parts_per_seed))
+        return per_seed
 
-        def report(score: float, step: int) -> bool:
-            trial.report(score, step)
-            return trial.should_prune()
-
-        tb = None if trial_log_dir is None else str(
-            pathlib.Path(trial_log_dir) / f"trial_{trial.number}")
-        score, info, _ = objective_module.train_and_score(spec, config, report, tb)
-        trial.set_user_attr("parts", info["parts"])
-        if info["stopped"]:
-            raise optuna.TrialPruned(f"pruned at {info['history'][-1][0]} env steps")
-        return score
+    def objective(trial: optuna.Trial) -> float | list[float]:
+        fail_stale_trials(trial.study, grace, retry)
+        with _Heartbeat(trial, heartbeat_interval):
+            spec = suggest(trial, base, config.groups)
+            trial.set_user_attr("params", spec.to_json())
+            if sampler_seed is not None:
+                trial.set_user_attr("sampler_seed", sampler_seed)
+            twin = _find_duplicate(trial)
+            if twin is not None:  # the same parameters were trained: their value holds
+                trial.set_user_attr("duplicate_of", twin.number)
+                for key in ("parts", "values_mean", "values_worst", "values_per_seed"):
+                    if key in twin.user_attrs:
+                        trial.set_user_attr(key, twin.user_attrs[key])
+                return list(twin.values) if config.multi_objective else twin.value
+            per_seed = train(trial, spec)
+        arr = np.asarray(per_seed)
+        mean, worst = arr.mean(axis=0).tolist(), arr.max(axis=0).tolist()
+        trial.set_user_attr("values_per_seed", arr.tolist())
+        trial.set_user_attr("values_mean", mean)
+        trial.set_user_attr("values_worst", worst)
+        return mean if config.multi_objective else mean[0]
 
     return objective
+
+
+def _mean_parts(runs: Sequence[dict[str, dict[str, float]]]) -> dict[str, dict[str, float]]:
+    return {s: {k: float(np.mean([r[s][k] for r in runs])) for k in runs[0][s]}
+            for s in runs[0]}
+
+
+def pareto_choice(study: optuna.Study, effort_weight: float) -> Any:
+    """The Pareto-front trial a single parameter file stands for: the smallest weighted
+    score ``itae + effort_weight * effort`` (the single objective's score) on the front."""
+    names = study.user_attrs.get(_CONFIG_ATTR, {}).get("objectives", ["itae", "effort"])
+    i_itae, i_effort = names.index("itae"), names.index("effort")
+    return min(study.best_trials,
+               key=lambda t: t.values[i_itae] + effort_weight * t.values[i_effort])
+
+
+def _states(study: optuna.Study) -> dict[str, int]:
+    trials = study.get_trials(deepcopy=False)
+    states = [t.state.name for t in trials]
+    retried = sum("failed_trial" in t.system_attrs for t in trials)
+    return {"n_trials": len(states), "n_complete": states.count("COMPLETE"),
+            "n_pruned": states.count("PRUNED"), "n_failed": states.count("FAIL"),
+            "n_retried": retried,
+            "n_duplicates": sum("duplicate_of" in t.user_attrs for t in trials)}
 
 
 def export_best(study: optuna.Study, path: str | pathlib.Path,
                 config: objective_module.ObjectiveConfig,
                 storage_name: str) -> pathlib.Path | None:
-    """Write the best trial's parameter file (``experiments.params`` schema), or None if no trial
-    completed."""
+    """Write the best trial's parameter file (``experiments.params`` schema), or None if no
+    trial completed. With two objectives, the best trial is :func:`pareto_choice`'s."""
     completed = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     if not completed:
-        logging.getLogger(__name__).warning("no completed trial: no best parameters written")
+        _log.warning("no completed trial: no best parameters written")
         return None
-    best = study.best_trial
+    if config.multi_objective:
+        best = pareto_choice(study, config.effort_weight)
+        values = dict(zip(config.objectives, best.values, strict=True))
+        score = values["itae"] + config.effort_weight * values["effort"]
+    else:
+        best, score, values = study.best_trial, study.best_trial.value, None
     p = best.user_attrs["params"]
-    states = [t.state.name for t in study.get_trials(deepcopy=False)]
     return save_params(
         path, p["task_kwargs"], p["tabularq_kwargs"],
         training={"total_timesteps": config.total_timesteps, "n_envs": config.n_envs,
-                  "seed": config.seed},
-        score=best.value,
+                  "seed": config.seed, "seeds": config.train_seeds},
+        score=score,
         study={"name": study.study_name, "storage": storage_name, "trial": best.number,
-               "n_trials": len(states),
-               "n_complete": states.count("COMPLETE"), "n_pruned": states.count("PRUNED"),
-               "n_failed": states.count("FAIL"), "groups": list(config.groups),
-               "eval_sets": list(config.eval_sets),
-               "metric": "mean ITAE (deg s^2) + effort_weight * mean sum|d dE| (rad) "
-                         "+ 1000 * terminated fraction, FAA policy",
+               **_states(study), "groups": list(config.groups),
+               "eval_sets": list(config.eval_sets), "objectives": list(config.objectives),
+               "values": values,
+               "metric": "mean over sets and training seeds of mean ITAE (deg s^2) + "
+                         "effort_weight * mean sum|d dE| (rad) + 1000 * terminated "
+                         "fraction, FAA policy",
                "effort_weight": config.effort_weight,
+               "values_worst_seed": best.user_attrs.get("values_worst"),
                "optuna_params": best.params},
     )
+
+
+def export_pareto(study: optuna.Study, path: str | pathlib.Path,
+                  config: objective_module.ObjectiveConfig) -> pathlib.Path | None:
+    """Write the Pareto front of a two-objective study as JSON (None for one objective or
+    no completed trial): per front trial its number, values, worst-seed values, Optuna
+    parameters and parameter spec."""
+    if not config.multi_objective or not study.get_trials(
+            deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
+        return None
+    front = [{"trial": t.number, "values": dict(zip(config.objectives, t.values, strict=True)),
+              "values_worst_seed": t.user_attrs.get("values_worst"),
+              "optuna_params": t.params, "params": t.user_attrs.get("params")}
+             for t in sorted(study.best_trials, key=lambda t: t.number)]
+    chosen = pareto_choice(study, config.effort_weight).number
+    doc = {"study": study.study_name, "objectives": list(config.objectives),
+           "eval_sets": list(config.eval_sets), "effort_weight": config.effort_weight,
+           "chosen_trial": chosen, "front": front, **_states(study)}
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=2) + "\n")
+    os.replace(tmp, path)
+    return path
