@@ -151,13 +151,19 @@ def make_storage(storage: str | None, run_dir: str | pathlib.Path,
 
 
 # ------------------------------------------------------------------ crash safety
-def _process_start(pid: int) -> str | None:
-    """The start time of process ``pid`` (Linux: /proc field 22), None where unknown."""
+def _proc_stat(pid: int) -> list[str] | None:
+    """Fields 3... of ``/proc/<pid>/stat`` (Linux), None where unknown."""
     try:
         stat = pathlib.Path(f"/proc/{pid}/stat").read_text()
     except OSError:
         return None
-    return stat.rsplit(")", 1)[1].split()[19]
+    return stat.rsplit(")", 1)[1].split()
+
+
+def _process_start(pid: int) -> str | None:
+    """The start time of process ``pid`` (Linux: /proc field 22), None where unknown."""
+    fields = _proc_stat(pid)
+    return None if fields is None else fields[19]
 
 
 def _process_alive(pid: int, start: str | None) -> bool:
@@ -167,8 +173,12 @@ def _process_alive(pid: int, start: str | None) -> bool:
         return False
     except PermissionError:
         return True
-    now = _process_start(pid)
-    return start is None or now is None or now == start  # a reused pid is another process
+    fields = _proc_stat(pid)
+    if fields is None:
+        return True  # not Linux: the signal test is all there is
+    if fields[0] in ("Z", "X"):  # killed, not yet reaped
+        return False
+    return start is None or fields[19] == start  # a reused pid is another process
 
 
 def worker_identity() -> dict[str, Any]:
