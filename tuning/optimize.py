@@ -103,6 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", default="{}", help="JSON task keywords fixed for every trial")
     p.add_argument("--best-out", default=None,
                    help="best parameters JSON (default <run-dir>/<study>/best.json)")
+    p.add_argument("--reference-points", default=None,
+                   help="JSON of (ITAE, effort) points drawn beside the Pareto front "
+                        "(default benchmarks/results/tuning_reference_points.json, used "
+                        "when it was measured on the study's sets)")
     p.add_argument("--workers", type=int, default=1,
                    help="worker processes sharing the study (use a journal or server "
                         "storage for more than one)")
@@ -210,6 +214,8 @@ def _check_options(args: argparse.Namespace) -> None:
     w = args.effort_weight
     if w is not None and not (math.isfinite(w) and w >= 0.0):
         raise ValueError(f"--effort-weight must be finite and >= 0, got {w}")
+    if args.reference_points is not None and not pathlib.Path(args.reference_points).is_file():
+        raise ValueError(f"--reference-points: no file {args.reference_points!r}")
     if not args.study_name.strip():
         raise ValueError("--study-name must not be empty")
     objectives = parse_objectives(args.objectives)
@@ -359,7 +365,8 @@ def write_outputs(args: argparse.Namespace, config: ObjectiveConfig) -> dict[str
     plots = save_study_plots(study, out_dir)
     if config.multi_objective and pareto_path is not None:
         plots["pareto"] = save_pareto_plot(study, out_dir / "pareto.png", config,
-                                           load_reference_points(config))
+                                           load_reference_points(config,
+                                                                 args.reference_points))
     trials = study.get_trials(deepcopy=False)
     states = [t.state.name for t in trials]
     best_value = None

@@ -1,14 +1,25 @@
-"""The tuning study: a study of a useful budget, then its best parameters against the presets.
+"""The tuning study: a two-objective robust study, then its chosen front point retrained
+against the hand-made default formulation and the PID front.
 
-    nice -n 10 python benchmarks/tuning_study/tuning_benchmark.py --minutes 25 --timesteps 10000000
+    nice -n 10 python benchmarks/tuning_study/tuning_benchmark.py --minutes 40
 
-1. runs (or continues) a study with ``tuning/optimize.py`` for ``--minutes``;
-2. retrains the best parameters and each ``--compare-presets`` reward preset (with the
-   paper's TabularQ preset and FAA sigma) with the same budget, on seeds other than the
-   tuning seed, and scores them with the study's metric; the tuned PID is scored too;
-3. writes ``benchmarks/results/tuning.json`` (+ the best parameters as
-   ``tuning_best_params.json`` and the study's PNGs as ``tuning_*.png`` beside it);
-   ``python benchmarks/tables.py`` renders the documentation's block from it.
+1. retrains the default formulation (``experiments.formulations.DEFAULT_FORMULATION``) on
+   ``--seeds`` with the study's budget, scores the PID front (the effort-weight scan of
+   ``benchmarks/results/pid.json``) and the tuned PID on the study's sets, and writes their
+   (ITAE, effort) points to ``tuning_reference_points.json`` (the study's Pareto plot draws
+   them);
+2. runs (or continues) a study with ``tuning/optimize.py`` for ``--minutes``: objectives
+   ITAE and effort (multi-objective TPE by default), the robust sets, every trial on 2
+   training seeds, every group of the search space on top of the default formulation;
+3. retrains the chosen front point (smallest ITAE + effort_weight * effort) on the same
+   fresh seeds and says whether it dominates the default formulation on (ITAE, effort)
+   averaged over the robust sets, and by how much it falls short where it does not;
+4. writes ``--out`` (default ``benchmarks/results/tuning_study.json``) with the trials,
+   wall time, failed / retried / duplicate counts, the front, the rows, and copies the
+   Pareto PNG and the parameter files beside it.
+
+A smoke run (a couple of minutes): ``--smoke`` (tiny budget, 3 trials, nominal set,
+results under ``runs/tuning_smoke/``).
 """
 
 from __future__ import annotations
@@ -23,123 +34,176 @@ from typing import Any
 import numpy as np
 
 from benchmarks.common import RESULTS_DIR
-from envs.task import make_task_config
-from experiments.params import TrialSpec, encode_tabularq_kwargs, load_param_file
+from experiments.formulations import DEFAULT_FORMULATION
+from experiments.params import TrialSpec, load_param_file
 from tuning import optimize
-from tuning.objective import ObjectiveConfig, score_controller, train_and_score
+from tuning.objective import (
+    ObjectiveConfig,
+    objective_values,
+    score_controller,
+    train_and_score,
+)
 
-METRIC = ("mean ITAE (deg s²) + effort_weight · mean Σ|ΔδE| (rad) + 1000 · terminated "
-          "fraction of the FAA policy")
+METRIC = ("itae = mean over sets of [mean ITAE (deg s²) + 1000 · terminated fraction]; "
+          "effort = mean over sets of mean Σ|ΔδE| (rad); FAA policy of the learned table")
 
 
-def _mean_parts(runs: list[dict[str, dict[str, float]]]) -> dict[str, dict[str, float]]:
-    return {s: {k: float(np.mean([r[s][k] for r in runs])) for k in runs[0][s]}
-            for s in runs[0]}
+def _point(parts: dict[str, dict[str, float]]) -> list[float]:
+    return objective_values(parts, ("itae", "effort"))
 
 
-def evaluate_spec(spec: TrialSpec, config: ObjectiveConfig, seeds: list[int],
-                  sets: tuple[str, ...]) -> dict[str, Any]:
-    """Retrain ``spec`` on each seed; score on the study's sets, report ``sets``."""
-    scores, parts = [], []
+def retrain(spec: TrialSpec, config: ObjectiveConfig, seeds: list[int]) -> dict[str, Any]:
+    """Retrain ``spec`` on each seed with the study's budget and score its FAA policy."""
+    runs = []
     for seed in seeds:
         t0 = time.time()
-        score, _, model = train_and_score(spec, config, seed=seed)
-        _, p = score_controller(model.faa_policy(), sets, spec.task_kwargs,
-                                config.effort_weight)
-        scores.append(score)
-        parts.append(p)
-        print(f"  seed {seed}: score {score:.4g} ({time.time() - t0:.0f} s)", flush=True)
-    return {"scores": scores, "score_mean": float(np.mean(scores)),
-            "score_std": float(np.std(scores)), "parts_mean": _mean_parts(parts),
-            "parts_per_seed": parts}
+        _, info, _ = train_and_score(spec, config, seed=seed)
+        itae, effort = _point(info["parts"])
+        runs.append({"seed": seed, "itae": itae, "effort": effort, "parts": info["parts"]})
+        print(f"  seed {seed}: itae {itae:.4g}, effort {effort:.4g} "
+              f"({time.time() - t0:.0f} s)", flush=True)
+    return {"itae": float(np.mean([r["itae"] for r in runs])),
+            "effort": float(np.mean([r["effort"] for r in runs])),
+            "itae_sd": float(np.std([r["itae"] for r in runs])),
+            "effort_sd": float(np.std([r["effort"] for r in runs])), "per_seed": runs}
 
 
-def pid_row(config: ObjectiveConfig, sets: tuple[str, ...]) -> dict[str, Any]:
-    from envs.pid import PIDController
+def pid_front(config: ObjectiveConfig) -> list[dict[str, Any]]:
+    """The tuned PID and the PIDs of the effort-weight scan, scored on the study's sets."""
+    from envs.pid import TUNED_GAINS, PIDController
 
-    score, _ = score_controller(PIDController.tuned(), config.eval_sets, None,
-                                config.effort_weight)
-    _, parts = score_controller(PIDController.tuned(), sets, None, config.effort_weight)
-    return {"scores": [score], "score_mean": score, "score_std": 0.0, "parts_mean": parts,
-            "note": "tuned PID (envs.pid.PIDController.tuned()), no training"}
+    gains = [("tuned", dict(TUNED_GAINS))]
+    pid_file = RESULTS_DIR / "pid.json"
+    if pid_file.is_file():
+        for entry in json.loads(pid_file.read_text()).get("weight_scan", []):
+            gains.append((f"weight {entry['effort_weight']}", entry["gains"]))
+    rows = []
+    for label, g in gains:
+        _, parts = score_controller(PIDController(**g), config.eval_sets, None,
+                                    config.effort_weight)
+        itae, effort = _point(parts)
+        rows.append({"label": label, "gains": g, "itae": itae, "effort": effort})
+    return rows
 
 
-def main(argv: list[str] | None = None) -> None:
+def dominance(tuned: dict[str, float], ref: dict[str, float]) -> dict[str, Any]:
+    """Whether ``tuned`` dominates ``ref`` on (itae, effort), and the ratios tuned / ref."""
+    ratios = {k: tuned[k] / ref[k] if ref[k] else float("inf") for k in ("itae", "effort")}
+    better_or_equal = all(tuned[k] <= ref[k] for k in ("itae", "effort"))
+    strictly = any(tuned[k] < ref[k] for k in ("itae", "effort"))
+    return {"dominates": bool(better_or_equal and strictly), "ratio": ratios,
+            "shortfall": {k: max(0.0, r - 1.0) for k, r in ratios.items()}}
+
+
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--minutes", type=float, default=25.0, help="study wall-time limit")
-    p.add_argument("--timesteps", type=int, default=10_000_000, help="env steps per trial")
+    p.add_argument("--minutes", type=float, default=40.0, help="study wall-time limit")
+    p.add_argument("--timesteps", type=int, default=8_000_000,
+                   help="env steps per trial and training seed (and per retraining)")
+    p.add_argument("--n-envs", type=int, default=4096)
     p.add_argument("--n-trials", type=int, default=1000, help="upper bound on trials")
-    p.add_argument("--study-name", default="benchmark")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--study-name", default="robust_pareto")
+    p.add_argument("--storage", default=None, help="default: a journal file in --run-dir")
     p.add_argument("--run-dir", default="runs/tuning")
-    p.add_argument("--groups", default="reward,bins,schedules,faa,actions")
-    p.add_argument("--eval-sets", default="nominal")
-    p.add_argument("--n-evals", type=int, default=8)
-    p.add_argument("--prune-warmup-evals", type=int, default=4)
-    p.add_argument("--report-sets", default="nominal,turbulence_noise",
-                   help="sets whose ITAE/effort the comparison reports")
-    p.add_argument("--seeds", default="1,2,3", help="retraining seeds of the comparison")
-    p.add_argument("--compare-presets", default="paper,tracking",
-                   help="envs.reward presets retrained with the paper's TabularQ preset")
-    p.add_argument("--out", default=str(RESULTS_DIR / "tuning.json"))
+    p.add_argument("--formulation", default=DEFAULT_FORMULATION,
+                   help="the hand-made base and the row the tuned point must dominate")
+    p.add_argument("--groups", default="all")
+    p.add_argument("--eval-sets", default="robust")
+    p.add_argument("--sampler", default="tpe", help="tpe (multi-objective TPE) or nsga2")
+    p.add_argument("--n-evals", type=int, default=4)
+    p.add_argument("--seeds", default="100,101,102", help="fresh retraining seeds")
+    p.add_argument("--out", default=str(RESULTS_DIR / "tuning_study.json"))
     p.add_argument("--skip-study", action="store_true", help="only redo the comparison")
-    args = p.parse_args(argv)
+    p.add_argument("--smoke", action="store_true",
+                   help="a couple of minutes: tiny budget, 3 trials, nominal set, output "
+                        "under runs/tuning_smoke/")
+    return p
 
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    args = build_parser().parse_args(argv)
+    if args.smoke:
+        args.minutes, args.timesteps, args.n_envs, args.n_trials = 3.0, 20480, 256, 3
+        args.eval_sets, args.seeds, args.n_evals = "nominal", "100,101", 2
+        args.run_dir, args.study_name = "runs/tuning_smoke", "smoke"
+        args.out = "runs/tuning_smoke/tuning_study.json"
     out = pathlib.Path(args.out)
-    best_out = out.with_name("tuning_best_params.json")
-    opt_argv = ["--n-trials", str(args.n_trials), "--timeout", str(args.minutes * 60),
-                "--timesteps", str(args.timesteps), "--study-name", args.study_name,
-                "--run-dir", args.run_dir, "--groups", args.groups,
-                "--eval-sets", args.eval_sets, "--best-out", str(best_out),
-                "--n-evals", str(args.n_evals),
-                "--prune-warmup-evals", str(args.prune_warmup_evals)]
-    t0 = time.time()
-    # --skip-study: zero new trials, but the outputs (best, plots) are rewritten
-    summary = optimize.main(opt_argv + (["--n-trials", "0"] if args.skip_study else []))
-    wall_s = time.time() - t0
-    if args.skip_study and out.exists():
-        wall_s = json.loads(out.read_text())["study"]["wall_s"]
-    config = optimize.objective_config(optimize.build_parser().parse_args(opt_argv))
-    best_doc = load_param_file(best_out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    storage = args.storage or f"journal:{pathlib.Path(args.run_dir) / args.study_name}.log"
+    best_out = out.with_name(out.stem + "_best_params.json")
+    opt_argv = ["--objectives", "itae,effort", "--sampler", args.sampler,
+                "--n-trials", str(args.n_trials), "--timeout", str(args.minutes * 60),
+                "--timesteps", str(args.timesteps), "--n-envs", str(args.n_envs),
+                "--study-name", args.study_name, "--storage", storage,
+                "--run-dir", args.run_dir, "--formulation", args.formulation,
+                "--groups", args.groups, "--eval-sets", args.eval_sets,
+                "--n-evals", str(args.n_evals), "--best-out", str(best_out),
+                "--workers", str(args.workers), "--no-tensorboard"]
+    config = optimize.check_args(optimize.build_parser().parse_args(opt_argv))
     seeds = [int(s) for s in args.seeds.split(",")]
-    sets = tuple(dict.fromkeys([*config.eval_sets, *args.report_sets.split(",")]))
+    t_start = time.time()
 
-    rows: dict[str, Any] = {}
-    print("best parameters:", flush=True)
-    best_spec = TrialSpec(best_doc["task_kwargs"], best_doc["tabularq_kwargs"])
-    rows["tuned (best trial)"] = evaluate_spec(best_spec, config, seeds, sets)
-    for preset in args.compare_presets.split(","):
-        print(f"reward preset {preset!r} + paper_mdp:", flush=True)
-        spec = optimize.base_spec(preset, "paper_mdp", {})
-        rows[f"preset: reward '{preset}' + paper_mdp"] = evaluate_spec(spec, config, seeds, sets)
-    rows["PID (tuned)"] = pid_row(config, sets)
+    print(f"default formulation {args.formulation!r}, seeds {seeds}:", flush=True)
+    preset = retrain(config.base, config, seeds)
+    pids = pid_front(config)
+    refs = {"eval_sets": list(config.eval_sets), "effort_weight": config.effort_weight,
+            "points": {"PID front": [[r["itae"], r["effort"]] for r in pids],
+                       f"hand-made '{args.formulation}' (retrained)":
+                           [[preset["itae"], preset["effort"]]]}}
+    refs_path = out.with_name("tuning_reference_points.json")
+    refs_path.write_text(json.dumps(refs, indent=2) + "\n")  # the Pareto plot draws these
+    opt_argv += ["--reference-points", str(refs_path)]
 
-    plots = {}
-    for name, path in summary["plots"].items():
-        dst = out.with_name(f"tuning_{name}.png")
-        shutil.copyfile(path, dst)
-        plots[name] = str(dst)
+    t0 = time.time()
+    extra = ["--outputs-only"] if args.skip_study else []
+    summary = optimize.main(opt_argv + extra)
+    study_wall_s = time.time() - t0
+    best_doc = load_param_file(best_out)
+    front = json.loads(pathlib.Path(summary["pareto"]).read_text())
+
+    print(f"chosen front point #{best_doc['study']['trial']}, seeds {seeds}:", flush=True)
+    tuned = retrain(TrialSpec(best_doc["task_kwargs"], best_doc["tabularq_kwargs"]), config,
+                    seeds)
+    vs_preset = dominance(tuned, preset)
+    dominating_pids = [r["label"] for r in pids if dominance(tuned, r)["dominates"]]
+    dominated_by_pids = [r["label"] for r in pids if dominance(r, tuned)["dominates"]]
+
+    pareto_png = out.with_name("tuning_pareto.png")
+    shutil.copyfile(summary["plots"]["pareto"], pareto_png)
     st = best_doc["study"]
     results = {
         "metric": METRIC,
+        "command": "python benchmarks/tuning_study/tuning_benchmark.py " + " ".join(argv or []),
         "study": {"name": st["name"], "storage": st["storage"], "n_trials": st["n_trials"],
                   "n_complete": st["n_complete"], "n_pruned": st["n_pruned"],
-                  "n_failed": st["n_failed"], "best_trial": st["trial"],
-                  "best_value": best_doc["score"], "wall_s": wall_s,
-                  "sampler": "tpe", "pruner": "median", "groups": st["groups"],
+                  "n_failed": st["n_failed"], "n_retried": st["n_retried"],
+                  "n_duplicates": st["n_duplicates"], "wall_s": study_wall_s,
+                  "sampler": args.sampler, "workers": args.workers, "groups": st["groups"],
                   "eval_sets": st["eval_sets"], "effort_weight": st["effort_weight"],
                   "total_timesteps": config.total_timesteps, "n_envs": config.n_envs,
-                  "episode_steps": make_task_config(**config.base.task_kwargs).episode_steps,
-                  "seed": config.seed},
-        "best_params": {"task_kwargs": best_doc["task_kwargs"],
-                        "tabularq_kwargs": encode_tabularq_kwargs(best_doc["tabularq_kwargs"]),
-                        "optuna_params": st["optuna_params"]},
+                  "training_seeds_per_trial": config.train_seeds,
+                  "base_formulation": args.formulation,
+                  "front_size": len(front["front"]), "chosen_trial": st["trial"],
+                  "chosen_values_in_study": st["values"]},
+        "front": [{"trial": p["trial"], **p["values"]} for p in front["front"]],
+        "retrained": {"seeds": seeds, "tuned": tuned, "default_formulation": preset,
+                      "pid_front": pids},
+        "tuned_vs_default": vs_preset,
+        "tuned_dominates_pids": dominating_pids,
+        "pids_dominating_tuned": dominated_by_pids,
         "best_params_file": str(best_out),
-        "comparison": {"seeds": seeds, "eval_sets": list(sets), "rows": rows},
-        "plots": plots,
+        "plots": {"pareto": str(pareto_png)},
+        "wall_s": time.time() - t_start,
     }
-    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2) + "\n")
+    verdict = ("dominates" if vs_preset["dominates"] else
+               "does not dominate (ratios tuned/default: itae "
+               f"{vs_preset['ratio']['itae']:.3g}, effort {vs_preset['ratio']['effort']:.3g})")
+    print(f"tuned point {verdict} the default formulation; PIDs it dominates: "
+          f"{dominating_pids}; PIDs that dominate it: {dominated_by_pids}")
     print(out)
+    return results
 
 
 if __name__ == "__main__":
