@@ -350,6 +350,7 @@ def test_two_objective_study_keeps_the_pareto_front(tmp_path, monkeypatch):
     assert best["study"]["trial"] == chosen.number == front["chosen_trial"]
     assert best["score"] == pytest.approx(chosen.values[0] + w * chosen.values[1])
     assert (tmp_path / "runs" / "mo" / "pareto.png").is_file()
+    assert (tmp_path / "runs" / "mo" / "history_effort.png").is_file()
     assert summary["plots"]["pareto"].endswith("pareto.png")
     assert report.load_reference_points(
         optimize.objective_config(optimize.build_parser().parse_args(

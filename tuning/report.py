@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 import pathlib
 import warnings
@@ -41,6 +42,11 @@ def save_study_plots(study: optuna.Study, out_dir: str | pathlib.Path,
     complete = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,))
     plots = {"history": ovm.plot_optimization_history,
              "intermediate": ovm.plot_intermediate_values}
+    if len(study.directions) > 1:  # one history per objective; no intermediate values
+        names = study.user_attrs.get("tuning_config", {}).get("objectives", ["itae", "effort"])
+        plots = {f"history_{name}": functools.partial(
+            ovm.plot_optimization_history, target=lambda t, i=i: t.values[i], target_name=name)
+            for i, name in enumerate(names)}
     if len(complete) > 1:
         plots["importance"] = ovm.plot_param_importances
     written: dict[str, str] = {}
