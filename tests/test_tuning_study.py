@@ -122,8 +122,8 @@ def test_bad_configuration_exits_non_zero_naming_it(tmp_path):
 
 def test_group_order_does_not_make_another_configuration(tmp_path):
     parse = optimize.build_parser().parse_args
-    a = optimize.check_args(parse(_argv(tmp_path, "g", "--groups", "reward,bins")))
-    b = optimize.check_args(parse(_argv(tmp_path, "g", "--groups", "bins,reward")))
+    a = optimize.objective_config(parse(_argv(tmp_path, "g", "--groups", "reward,bins")))
+    b = optimize.objective_config(parse(_argv(tmp_path, "g", "--groups", "bins,reward")))
     assert study_lib.config_fingerprint(a) == study_lib.config_fingerprint(b)
     study_lib.open_study("g", None, a)
     storage = optuna.storages.InMemoryStorage()
