@@ -33,7 +33,9 @@ registered without ``max_episode_steps`` (a TimeLimit wrapper would ignore
 ### Info
 Floats of the true (noise-free) aircraft after the step: ``theta_rad``, ``q_radps``,
 ``u_mps``, ``w_mps``, ``alpha_rad``, ``altitude_m``, ``theta_des_rad``,
-``error_rad`` (= theta - theta_des), ``delta_e_rad`` (applied elevator), ``time_s``; after
+``error_rad`` (= theta - theta_des), ``delta_e_rad`` (applied elevator: the surface
+position), ``delta_e_command_rad`` (the commanded elevator; equal to the applied one unless
+the elevator servo, ``servo_time_constant_s`` / ``servo_rate_limit_dps``, is on), ``time_s``; after
 a step also ``gust_w_mps``, ``action_clipped``, ``diverged`` and ``reward_terms``
 (``rate_penalty``, ``bonus``, ``quadratic``, ``alive``: they sum to the reward).
 """
@@ -48,8 +50,9 @@ import numpy as np
 
 from envs.dynamics import THETA
 from envs.task import PitchTrackingTask, make_task_config
+from envs.task_config import RESET_OPTIONS, check_reset_options
 
-RESET_OPTIONS = ("theta0_deg",)
+__all__ = ["RESET_OPTIONS", "ChakaPitchEnv"]
 
 
 class ChakaPitchEnv(gym.Env):
@@ -78,19 +81,17 @@ class ChakaPitchEnv(gym.Env):
         """Start an episode.
 
         :param seed: seeds the env's generator (gymnasium's rules: ``None`` continues it).
-        :param options: ``{"theta0_deg": x}`` fixes the initial pitch angle (deg); the
-            random draw still happens, so the generator stays on the same stream.
+        :param options: ``{"theta0_deg": x}`` fixes the initial pitch angle (deg, inside the
+            envelope's +-60 deg); the random draw still happens, so the generator stays on
+            the same stream. Unknown keys raise ``ValueError``.
         """
         super().reset(seed=seed)
         # The task draws from the env's own generator, so seeding follows gymnasium's rules.
         self.task.generators[0] = self.np_random
         theta0 = None
-        if options:
-            unknown = sorted(set(options) - set(RESET_OPTIONS))
-            if unknown:
-                raise ValueError(f"unknown reset option(s) {unknown}; valid: {RESET_OPTIONS}")
-            if options.get("theta0_deg") is not None:
-                theta0 = math.radians(float(options["theta0_deg"]))
+        check_reset_options(options)
+        if options and options.get("theta0_deg") is not None:
+            theta0 = math.radians(float(options["theta0_deg"]))
         obs = self.task.reset(theta0_rad=theta0)
         self._history = []
         self._record()
@@ -115,6 +116,7 @@ class ChakaPitchEnv(gym.Env):
                 "alpha_rad": math.atan2(w, u), "altitude_m": -z,
                 "theta_des_rad": theta_des, "error_rad": theta - theta_des,
                 "delta_e_rad": task.delta_e_rad.item(),
+                "delta_e_command_rad": task.delta_e_command_rad.item(),
                 "time_s": task.step_count.item() * task.dt_s}
 
     def _record(self) -> None:

@@ -11,14 +11,21 @@ One step, for every aircraft at once
    action space and turned into an absolute elevator angle by the action mode:
    ``"absolute"`` (the paper: the action *is* delta_e), ``"trim_offset"``
    (delta_e = trim delta_e + action) or ``"incremental"`` (delta_e = previous delta_e +
-   action). delta_e is then limited to +-0.25 rad. ``action_clipped`` is True when the
-   applied delta_e differs from the commanded one (action outside its space, or the
-   command beyond the elevator's travel).
-2. The Dryden vertical gust (if on) advances one step with the current airspeed; RK4
-   integrates the rigid body over dt with elevator, thrust (fixed at trim) and gust held.
+   action; with the servo, the previous *command*). The trim is that of the flown condition,
+   or of the design point with ``trim_reference="design"``. The command is then limited to
+   +-0.25 rad. ``action_clipped`` is True when the limited command differs from the one
+   the action asked for (action outside its space, or the command beyond the elevator's
+   travel); the servo's lag does not count as clipping.
+2. The elevator servo (if on, :mod:`envs.servo`) moves the surface toward the command,
+   solved exactly over dt; without it the surface is at the command at once. The Dryden
+   vertical gust (if on) advances one step with the current airspeed; RK4 integrates the
+   rigid body over dt with the elevator (the surface's mean position over the step),
+   thrust (fixed at trim) and gust held.
 3. The reference theta_des(t) is evaluated; the tracking error is ``theta - theta_des``
    (the paper's "virtual desired pitch angle").
-4. The reward (:mod:`envs.reward`) uses the true (noise-free) error and pitch rate.
+4. The reward (:mod:`envs.reward`) uses the true (noise-free) error and pitch rate, and
+   the elevator *command* and its change (the servo's position lags it; without the servo
+   they are the same).
 5. The observation is the *measured* tracking error and pitch rate: each sensor reads
    ``true * (1 + sensor_noise * n)``, n ~ N(0, 1) (multiplicative noise), and the
    error is formed from the measured theta. The observed error integral integrates the
@@ -34,10 +41,16 @@ One step, for every aircraft at once
 Initial state: trimmed level flight at the configured airspeed and altitude, with the
 pitch angle replaced by theta0 ~ U(theta0_range_deg) (the paper's "random theta0 in
 [0, 2] deg"; body velocities and hence alpha stay at trim). Thrust stays at its trim value.
+The elevator (surface and last command) starts at the reference trim: the flown
+condition's, or with ``trim_reference="design"`` the design point's, so that off design
+the controller takes over a mistrimmed aircraft and must find the trim itself. With
+``trim_error_deg`` > 0 that given trim is also off by an error drawn per episode, uniform in
++-``trim_error_deg`` (training for off-design flight without flying off design).
 
 Randomness: each aircraft has its own generator (:mod:`envs.random_streams`); at reset it
 draws, in this order, theta0, the reference's episode parameters, the gust's stationary
-initial state, then a block of white noise for the gust and the sensors.
+initial state, the trim error (only when ``trim_error_deg`` is set), then a block of white
+noise for the gust and the sensors.
 
 One aircraft: for N = 1 the step runs on Python floats (:meth:`PitchTrackingTask.step_single`,
 about 4x faster than numpy on length-1 arrays). It calls the same functions as the batched
@@ -49,12 +62,13 @@ core) and the tests check both paths against each other; they agree to rounding
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
-from envs.aircraft import ELEVATOR_LIMIT_RAD
+from envs.aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
 from envs.dynamics import THETA, Q, U, W, Z, make_flight_model, rk4_step, rk4_step_scalar
 from envs.random_streams import NoiseBlocks, make_generators
 from envs.references import Reference, make_reference
@@ -65,13 +79,18 @@ from envs.reward import (
     get_reward_config,
     reward_single,
 )
+from envs.servo import servo_step, servo_step_scalar
 from envs.task_config import (
     ACTION_MODES,
+    AIRSPEED_RANGE_MPS,
+    ALTITUDE_LIMIT_M,
     DEFAULT_SENSOR_NOISE,
     DEFAULT_TURBULENCE_SIGMA_MPS,
     ERROR_LIMIT_RAD,
     OBSERVATIONS,
     Q_LIMIT_RADPS,
+    THETA_LIMIT_DEG,
+    TRIM_REFERENCES,
     TaskConfig,
     make_task_config,
 )
@@ -84,6 +103,7 @@ __all__ = [
     "DEFAULT_TURBULENCE_SIGMA_MPS",
     "OBSERVATIONS",
     "PitchTrackingTask",
+    "TRIM_REFERENCES",
     "TaskConfig",
     "inside_envelope",
     "make_task_config",
@@ -91,9 +111,50 @@ __all__ = [
 
 ALPHA_LIMIT_RAD = math.radians(30.0)
 _TAN_ALPHA_LIMIT = math.tan(ALPHA_LIMIT_RAD)
-THETA_LIMIT_RAD = math.radians(60.0)
-AIRSPEED_RANGE_MPS = (40.0, 400.0)
-ALTITUDE_LIMIT_M = 20000.0
+THETA_LIMIT_RAD = math.radians(THETA_LIMIT_DEG)
+#: memory of one aircraft besides its noise blocks (bytes): its numpy Generator (~0.9 kB) and
+#: its rows of the batch arrays and of a step's temporaries (~1.2 kB, VecEnv infos included)
+GENERATOR_BYTES = 900
+STATE_AND_STEP_BYTES = 1200
+
+
+def estimated_bytes(num_envs: int, config: TaskConfig, block_steps: int = 128) -> int:
+    """Memory a batch of ``num_envs`` aircraft takes (within a factor 2; tests check it).
+
+    :param num_envs: batch size N
+    :param config: the task configuration (turbulence and sensor noise add noise blocks)
+    :param block_steps: steps per white-noise block (see :class:`NoiseBlocks`)
+    """
+    channels = (2 if config.turbulence_sigma_mps > 0.0 else 0) + (2 if config.sensor_noise else 0)
+    per_env = GENERATOR_BYTES + STATE_AND_STEP_BYTES + 8 * block_steps * channels
+    return int(num_envs) * per_env
+
+
+def available_memory_bytes() -> int | None:
+    """Memory the system can give this process now (Linux ``MemAvailable``; else the free
+    physical pages; ``None`` if unknown). Also in ``sb3_tabq``, which must not import envs."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def check_batch_fits(num_envs: int, config: TaskConfig) -> None:
+    """Refuse, before allocating anything, a batch the available memory cannot hold."""
+    needed = estimated_bytes(num_envs, config)
+    available = available_memory_bytes()
+    if available is not None and needed > available:
+        raise ValueError(
+            f"{num_envs:,} envs need about {needed / 1e9:.1f} GB ({needed // num_envs:,} bytes "
+            f"each), but only {available / 1e9:.1f} GB are available: use fewer envs"
+        )
 
 
 def inside_envelope(u, w, q, theta, z):
@@ -134,6 +195,7 @@ class PitchTrackingTask:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = n = int(num_envs)
         self.config = cfg = config or TaskConfig()
+        check_batch_fits(n, cfg)
         self.dt_s = cfg.dt_s
         self.model = make_flight_model(cfg.phase)
         self.trim_point = trim(cfg.phase, cfg.airspeed_mps, cfg.altitude_m)
@@ -148,7 +210,12 @@ class PitchTrackingTask:
                                     strict=True))
         self._action_limit = cfg.resolved_action_limit_rad
         self._thrust_n = float(self.trim_point.thrust_n)
-        self._trim_delta_e_rad = float(self.trim_point.delta_e_rad)
+        # the trim a controller is given (trim-offset actions, elevator at reset)
+        self._trim_delta_e_rad = self._reference_trim_delta_e_rad()
+        self._servo_on = cfg.servo_enabled
+        self._servo_tau_s = float(cfg.servo_time_constant_s or 0.0)
+        rate = cfg.servo_rate_limit_dps
+        self._servo_rate_radps = math.inf if rate is None else math.radians(rate)
         if scalar_path and n != 1:
             raise ValueError("scalar_path needs num_envs == 1")
         self.scalar_path = (n == 1) if scalar_path is None else bool(scalar_path)
@@ -160,7 +227,11 @@ class PitchTrackingTask:
         self.noise = NoiseBlocks(self.generators, noise_channels)
         # Batch state; filled by reset().
         self.state = np.tile(self.trim_point.state, (n, 1))
-        self.delta_e_rad = np.full(n, self._trim_delta_e_rad)
+        # the trim each aircraft's controller is given: the reference trim, plus a random
+        # error per episode when trim_error_deg is set
+        self.given_trim_rad = np.full(n, self._trim_delta_e_rad)
+        self.delta_e_rad = np.full(n, self._trim_delta_e_rad)  # surface position
+        self.delta_e_command_rad = self.delta_e_rad.copy()  # last (limited) command
         self.error_integral_rads = np.zeros(n)
         self.step_count = np.zeros(n, dtype=np.int64)
         self.theta_des_rad = np.zeros(n)
@@ -172,6 +243,18 @@ class PitchTrackingTask:
         if seed is None:
             return [None] * self.num_envs
         return [int(seed) + i for i in range(self.num_envs)]
+
+    def _reference_trim_delta_e_rad(self) -> float:
+        """Trim elevator of the flown condition, or of the design point (``trim_reference``)."""
+        cfg = self.config
+        if cfg.trim_reference == "design":
+            return float(trim(cfg.phase, REFERENCE_AIRSPEED_MPS, None).delta_e_rad)
+        return float(self.trim_point.delta_e_rad)
+
+    @property
+    def trim_delta_e_rad(self) -> float:
+        """The trim elevator the controller is given (rad): see ``trim_reference``."""
+        return self._trim_delta_e_rad
 
     def _observed_fields(self) -> tuple[str, ...]:
         """The observation's columns, in order (the one place that decides them)."""
@@ -216,6 +299,8 @@ class PitchTrackingTask:
         ids = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
         fixed = None if theta0_rad is None else np.broadcast_to(
             np.asarray(theta0_rad, dtype=np.float64), ids.shape)
+        # only finite here: the faces refuse starts outside the envelope (check_theta0_deg),
+        # while tests of the diverged path may start the task outside on purpose
         if fixed is not None and not np.all(np.isfinite(fixed)):
             raise ValueError(f"theta0_rad must be finite, got {theta0_rad}")
         low, high = np.deg2rad(self.config.theta0_range_deg)
@@ -228,9 +313,13 @@ class PitchTrackingTask:
             self.reference_params[i] = self.reference.sample(rng, 1)[0]
             if self.gust.enabled:
                 gust_init[k] = rng.standard_normal(2)
+            if self.config.trim_error_deg:  # drawn only when on: other streams unchanged
+                bound = math.radians(self.config.trim_error_deg)
+                self.given_trim_rad[i] = self._trim_delta_e_rad + rng.uniform(-bound, bound)
         self.gust.reset_from_noise(ids, gust_init)
         self.noise.restart(ids)
-        self.delta_e_rad[ids] = self._trim_delta_e_rad
+        self.delta_e_rad[ids] = self.given_trim_rad[ids]
+        self.delta_e_command_rad[ids] = self.given_trim_rad[ids]
         self.error_integral_rads[ids] = 0.0
         self.step_count[ids] = 0
         self.theta_des_rad[ids] = self.reference.value(
@@ -256,7 +345,8 @@ class PitchTrackingTask:
         :param action: ``(N, 1)`` or ``(N,)`` actions in the action space.
         :return: ``obs (N, d), reward (N,), terminated (N,), truncated (N,), info`` where
             info holds ``(N,)`` arrays (``(N, 6)`` for ``state``): ``state``,
-            ``theta_des_rad``, ``error_rad``, ``delta_e_rad``, ``gust_w_mps``,
+            ``theta_des_rad``, ``error_rad``, ``delta_e_rad`` (surface position at the end
+            of the step), ``delta_e_command_rad`` (the limited command), ``gust_w_mps``,
             ``action_clipped``, ``diverged`` and the reward terms.
         """
         if self.scalar_path:
@@ -266,13 +356,20 @@ class PitchTrackingTask:
         action = self._check_action(action)
         limit = self._action_limit
         clipped = (action < -limit) | (action > limit)
-        prev = self.delta_e_rad
-        command = self._elevator_command(np.clip(action, -limit, limit), prev)
+        prev = self.delta_e_command_rad
+        command = self._elevator_command(np.clip(action, -limit, limit), prev,
+                                         self.given_trim_rad)
         delta_e = np.clip(command, -ELEVATOR_LIMIT_RAD, ELEVATOR_LIMIT_RAD)
         clipped |= delta_e != command
+        if self._servo_on:
+            surface, surface_mean = servo_step(self.delta_e_rad, delta_e, self.dt_s,
+                                               self._servo_tau_s, self._servo_rate_radps)
+        else:
+            surface = surface_mean = delta_e
         white = self.noise.draw()
         gust = self._advance_gust(white)
-        new_state = rk4_step(self.state, delta_e, self._thrust_n, gust, self.model, self.dt_s)
+        new_state = rk4_step(self.state, surface_mean, self._thrust_n, gust, self.model,
+                             self.dt_s)
         diverged = ~inside_envelope(new_state[:, U], new_state[:, W], new_state[:, Q],
                                     new_state[:, THETA], new_state[:, Z])
         if diverged.any():
@@ -291,11 +388,12 @@ class PitchTrackingTask:
                                            -limit, limit)
         reward, terms = compute_reward(self.reward_config, error, q, delta_e, prev,
                                        self.error_integral_rads, self.trim_point.delta_e_rad)
-        self.delta_e_rad = delta_e
+        self.delta_e_rad = surface
+        self.delta_e_command_rad = delta_e
         truncated = (self.step_count >= self.config.episode_steps) & ~diverged
         info = {"state": new_state, "theta_des_rad": self.theta_des_rad,
-                "error_rad": error, "delta_e_rad": delta_e, "gust_w_mps": gust,
-                "action_clipped": clipped, "diverged": diverged, **terms}
+                "error_rad": error, "delta_e_rad": surface, "delta_e_command_rad": delta_e,
+                "gust_w_mps": gust, "action_clipped": clipped, "diverged": diverged, **terms}
         return self._observe(m_err, m_q), reward, diverged, truncated, info
 
     def step_single(self, action: Any) -> tuple[list[float], float, bool, bool, dict[str, Any]]:
@@ -310,17 +408,24 @@ class PitchTrackingTask:
         a = self._check_action_single(action)
         limit = self._action_limit
         clipped = a < -limit or a > limit
-        prev = self.delta_e_rad.item()
-        command = self._elevator_command(min(max(a, -limit), limit), prev)
+        prev = self.delta_e_command_rad.item()
+        command = self._elevator_command(min(max(a, -limit), limit), prev,
+                                         self.given_trim_rad.item())
         delta_e = min(max(command, -ELEVATOR_LIMIT_RAD), ELEVATOR_LIMIT_RAD)
         clipped = clipped or delta_e != command
+        if self._servo_on:
+            surface, surface_mean = servo_step_scalar(self.delta_e_rad.item(), delta_e,
+                                                      self.dt_s, self._servo_tau_s,
+                                                      self._servo_rate_radps)
+        else:
+            surface = surface_mean = delta_e
         white = self.noise.draw_env(0) if self.noise.n_channels else None
         old = self.state[0].tolist()
         gust = 0.0
         if self.gust.enabled:
             airspeed = math.sqrt(old[U] * old[U] + old[W] * old[W])
             gust = self.gust.step_from_noise(airspeed, white[0], white[1]).item()
-        new = rk4_step_scalar(old, delta_e, self._thrust_n, gust, self.model, self.dt_s)
+        new = rk4_step_scalar(old, surface_mean, self._thrust_n, gust, self.model, self.dt_s)
         diverged = not inside_envelope(new[U], new[W], new[Q], new[THETA], new[Z])
         if diverged:
             new = tuple(old)
@@ -341,10 +446,12 @@ class PitchTrackingTask:
         cfg = self.reward_config
         reward, rate_term, bonus, quadratic = reward_single(
             cfg, theta - theta_des, q, delta_e, prev, integral, self.trim_point.delta_e_rad)
-        self.delta_e_rad[0] = delta_e
+        self.delta_e_rad[0] = surface
+        self.delta_e_command_rad[0] = delta_e
         truncated = k >= self.config.episode_steps and not diverged
         info = {"state": new, "theta_des_rad": theta_des, "error_rad": theta - theta_des,
-                "delta_e_rad": delta_e, "gust_w_mps": gust, "action_clipped": clipped,
+                "delta_e_rad": surface, "delta_e_command_rad": delta_e,
+                "gust_w_mps": gust, "action_clipped": clipped,
                 "diverged": diverged, "rate_penalty": float(rate_term), "bonus": float(bonus),
                 "quadratic": float(quadratic), "alive": cfg.alive_bonus}
         return (self._observe_single(m_err, m_q, integral, delta_e), float(reward), diverged,
@@ -373,13 +480,13 @@ class PitchTrackingTask:
             raise ValueError(f"action must be finite, got {a} (NaN or inf)")
         return a
 
-    def _elevator_command(self, action, prev):
+    def _elevator_command(self, action, prev, given_trim):
         """Absolute elevator command of the action mode (arrays or floats)."""
         mode = self.config.action_mode
         if mode == "absolute":
             return action
         if mode == "trim_offset":
-            return self._trim_delta_e_rad + action
+            return given_trim + action
         return prev + action
 
     def _advance_gust(self, white: np.ndarray) -> np.ndarray:
@@ -390,7 +497,7 @@ class PitchTrackingTask:
 
     def _observe(self, m_err: np.ndarray, m_q: np.ndarray) -> np.ndarray:
         values = {"error": m_err, "q": m_q, "error_integral": self.error_integral_rads,
-                  "previous_action": self.delta_e_rad}
+                  "previous_action": self.delta_e_command_rad}
         cols = [values[f] for f in self._obs_fields]
         return np.clip(np.stack(cols, axis=1), self._obs_low, self._obs_high)
 

@@ -37,6 +37,13 @@ def test_sets_are_fixed_and_named():
         "takeoff",
         "tracking",
         "tracking_disturbed",
+        "servo",
+        "servo_turbulence_noise",
+        "servo_tracking_disturbed",
+        "offdesign_altitude_3km",
+        "offdesign_altitude_6km",
+        "offdesign_airspeed_145",
+        "offdesign_airspeed_175",
     }
     assert expected <= set(EVALUATION_SETS)
     nominal = EVALUATION_SETS["nominal"]
@@ -135,18 +142,22 @@ def test_plot_rollouts_writes_png(tmp_path, pid_nominal):
 
 
 def _trajectories(time_s, theta_deg, theta_des_deg, delta_e_rad, valid):
+    """Hand-made :class:`Trajectories`; the recorded signals not given here are zeros."""
+    import dataclasses
+
     from envs.evaluation import Trajectories
 
-    rad = np.deg2rad
-    n, _ = time_s.shape
-    nan = np.where(valid, 0.0, np.nan)
-    return Trajectories(
-        time_s=time_s + nan, theta_rad=rad(theta_deg) + nan, theta_des_rad=rad(theta_des_deg),
-        q_radps=np.zeros_like(time_s), alpha_rad=np.zeros_like(time_s),
-        delta_e_rad=delta_e_rad + nan, reward=np.zeros_like(time_s),
-        error_rad=rad(theta_deg - theta_des_deg) + nan, action_clipped=np.zeros_like(valid),
-        valid=valid, terminated=~valid[:, -1], diverged=~valid[:, -1],
-        theta0_deg=theta_deg[:, 0])
+    nan = np.where(valid, 0.0, np.nan)  # invalid samples are NaN, as a rollout leaves them
+    given = {
+        "time_s": time_s + nan, "theta_rad": np.deg2rad(theta_deg) + nan,
+        "theta_des_rad": np.deg2rad(theta_des_deg), "delta_e_rad": delta_e_rad + nan,
+        "error_rad": np.deg2rad(theta_deg - theta_des_deg) + nan,
+        "action_clipped": np.zeros_like(valid), "valid": valid,
+        "terminated": ~valid[:, -1], "diverged": ~valid[:, -1], "theta0_deg": theta_deg[:, 0],
+    }
+    names = [f.name for f in dataclasses.fields(Trajectories)
+             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    return Trajectories(**{k: given.get(k, np.zeros_like(time_s)) for k in names})
 
 
 def test_batch_metrics_weight_by_time_since_the_first_sample():
@@ -165,3 +176,67 @@ def test_batch_metrics_weight_by_time_since_the_first_sample():
         m = trajectory_metrics(trajs, i)
         for key in ("itae_deg_s2", "iae_deg_s", "control_effort_rad"):
             assert batch[key][i] == pytest.approx(m[key], rel=1e-12), key
+
+
+def test_servo_sets_fly_through_the_actuator():
+    """The PID on the servo set: the surface lags its command, never moves faster than
+    40 deg/s, and travels less than the command does; the conditions are otherwise nominal."""
+    from envs.evaluation import SERVO, SERVO_SETS
+
+    assert set(SERVO_SETS) == {"servo", "servo_turbulence_noise", "servo_tracking_disturbed"}
+    for name in SERVO_SETS:
+        assert {k: EVALUATION_SETS[name].task_kwargs[k] for k in SERVO} == SERVO
+    tr = rollout(PIDController.tuned(), "servo")
+    rate_degps = np.rad2deg(np.abs(np.diff(tr.delta_e_rad, axis=1))) / 0.01
+    assert rate_degps.max() <= 40.0 * (1 + 1e-9)
+    assert rate_degps.max() > 39.0  # the first kick of a 1 deg error hits the limit
+    lag = np.abs(tr.delta_e_command_rad - tr.delta_e_rad)[:, 1:]
+    assert lag.max() > 1e-3
+    m = trajectory_metrics(tr, 0)
+    assert m["control_effort_rad"] < m["command_effort_rad"]
+    nominal = rollout(PIDController.tuned(), "nominal")
+    np.testing.assert_array_equal(nominal.delta_e_rad, nominal.delta_e_command_rad)
+
+
+def test_off_design_sets_give_every_controller_the_design_trim_only():
+    from envs.evaluation import OFF_DESIGN_SETS, given_trim_delta_e_rad
+    from envs.trim import cruise_trim_delta_e_rad, trim
+
+    assert len(OFF_DESIGN_SETS) == 4
+    design = cruise_trim_delta_e_rad()
+    for name in OFF_DESIGN_SETS:
+        kw = EVALUATION_SETS[name].task_kwargs
+        flown = trim("cruise", kw.get("airspeed_mps", 160.0), kw["altitude_m"]).delta_e_rad
+        assert abs(flown - design) > np.deg2rad(0.3), name  # really off design
+        assert given_trim_delta_e_rad(name) == design
+    assert given_trim_delta_e_rad("nominal") == design
+    # An absolute-action controller given the design trim and a trim-offset one flying a
+    # zero offset hold exactly the same elevator: nobody reads the flown trim.
+    name = "offdesign_airspeed_175"
+    held = rollout(NoControl(given_trim_delta_e_rad(name)), name)
+    offset = rollout(NoControl(action_mode="trim_offset"), name,
+                     task_overrides={"action_mode": "trim_offset"})
+    np.testing.assert_array_equal(held.delta_e_rad, offset.delta_e_rad)
+    np.testing.assert_allclose(held.delta_e_rad, design)
+    np.testing.assert_array_equal(held.theta_rad, offset.theta_rad)
+    # holding the design trim off design does not hold theta: the aircraft drifts
+    drift = np.abs(np.rad2deg(held.theta_rad[:, -1] - held.theta_rad[:, 0]))
+    assert drift.min() > 0.5
+    # the PID's proportional action leaves an offset there that integral action must remove
+    pid = evaluate(PIDController.tuned(trim_delta_e_rad=design), sets=(name,))[name]
+    assert pid["n_terminated"] == 0
+    assert pid["aggregate"]["steady_state_error_deg"]["min"] > 0.05
+
+
+def test_benchmark_pid_gets_the_trim_the_tables_get_on_every_set():
+    """The benchmarks' PID (and no control) hold the trim a trim-offset table is given:
+    the design point's on the off-design sets, never the flown condition's."""
+    from benchmarks.common import no_control, pid_controller
+    from envs.evaluation import given_trim_delta_e_rad
+
+    pid, idle = pid_controller(), no_control()
+    for name, s in EVALUATION_SETS.items():
+        phase = s.task_kwargs.get("phase", "cruise")
+        given = given_trim_delta_e_rad(name)
+        assert pid.for_phase(phase).trim_delta_e_rad == pytest.approx(given, abs=1e-12), name
+        assert idle.for_phase(phase).action_value == pytest.approx(given, abs=1e-12), name

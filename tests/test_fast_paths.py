@@ -13,8 +13,14 @@ from experiments.presets import (
     TRACKING_THETA_EDGES_RAD,
     get_preset,
 )
-from sb3_tabq import BoxDiscretizer, TabularQ, fast_paths, tabular_q
-from sb3_tabq.fast_paths import batched_update, row_greedy, row_max
+from sb3_tabq import BoxDiscretizer, TabularQ, fast_paths
+from sb3_tabq.fast_paths import (
+    TieTable,
+    batched_update,
+    greedy_one,
+    row_greedy,
+    row_max,
+)
 
 
 def _searchsorted_index(disc: BoxDiscretizer, obs: np.ndarray) -> np.ndarray:
@@ -61,6 +67,24 @@ def test_row_greedy_is_argmax_and_max_with_lowest_index_ties():
     np.testing.assert_array_equal(greedy, q.argmax(axis=1))
     np.testing.assert_array_equal(vmax, q.max(axis=1))
     assert row_max(q, 3) == q[3].max()
+
+
+def test_tie_table_picks_the_j_th_maximal_action_as_the_scalar_version_does():
+    rng = np.random.default_rng(5)
+    q = rng.integers(0, 3, size=(40, 6)).astype(float)  # many ties, some rows all equal
+    q[7] = 1.0
+    q[8] = np.arange(6.0)  # no tie
+    vmax = q.max(axis=1)
+    ties = TieTable.of(q, vmax)
+    np.testing.assert_array_equal(ties.n, (q == vmax[:, None]).sum(axis=1))
+    assert TieTable.of(q[8:9], vmax[8:9]) is None
+    cells = rng.integers(0, 40, 500)
+    v = rng.random(500)
+    got = ties.pick(cells, v)
+    for i, c in enumerate(cells):
+        maximal = np.flatnonzero(q[c] == q[c].max())
+        want = maximal[min(int(v[i] * len(maximal)), len(maximal) - 1)]
+        assert got[i] == want == greedy_one(q[c].tolist(), float(v[i]))
 
 
 @pytest.mark.parametrize("compound", [True, False])
@@ -116,8 +140,7 @@ def test_one_env_scalar_loop_equals_the_batched_loop_bit_for_bit(monkeypatch):
         return model
 
     fast = train(envs.ChakaPitchEnv(), 1200)  # 2 episodes and a bit: truncation bootstraps
-    monkeypatch.setattr(tabular_q, "learn_one_env",
-                        lambda model, *args: model._learn_batched(*args))
+    monkeypatch.setattr(TabularQ, "_learn_one_env", TabularQ._learn_batched)
     slow = train(envs.ChakaPitchEnv(), 1200)
     np.testing.assert_array_equal(fast.q_table, slow.q_table)
     np.testing.assert_array_equal(fast.policy.visited_np, slow.policy.visited_np)
@@ -132,6 +155,5 @@ def test_one_env_scalar_loop_handles_discrete_observations(monkeypatch):
         return model.learn(3000).q_table.copy()
 
     fast = train()
-    monkeypatch.setattr(tabular_q, "learn_one_env",
-                        lambda model, *args: model._learn_batched(*args))
+    monkeypatch.setattr(TabularQ, "_learn_one_env", TabularQ._learn_batched)
     np.testing.assert_array_equal(fast, train())

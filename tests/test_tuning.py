@@ -227,6 +227,7 @@ DOCUMENTED_RANGES = {
     "actions.spacing": ["uniform", "geometric"],
     "actions.geometric_growth": (1.3, 3.0, False),
     "training.sensor_noise": (0.0, 0.1, False),
+    "training.servo": [False, True],
     "state.observe_previous_action": [False, True],
     "state.observe_error_integral": [False, True],
     "bins.integral_n_per_side": (2, 6, False),
@@ -286,6 +287,8 @@ def test_sampled_values_stay_inside_the_documented_ranges():
             assert len(prev) == 2 * p["bins.previous_action_n_per_side"] + 2
             assert prev[0] == -10 and prev[-1] == 10 and np.all(np.diff(prev) > 0)
         assert task["sensor_noise"] == p["training.sensor_noise"]
+        assert (task["servo_time_constant_s"], task["servo_rate_limit_dps"]) == (
+            (0.05, 40.0) if p["training.servo"] else (None, None))
         assert len(theta_edges) == 2 * p["bins.theta_n_per_side"] + 3
         assert theta_edges[-2] == pytest.approx(p["bins.theta_span_rad"])
         assert len(q_edges) == 2 * p["bins.q_n_per_side"] + 2

@@ -43,7 +43,9 @@ Groups (``--groups``; the four first are the default):
     turbulence in training ``turbulence_sigma_mps`` (uniform 0 ... 10 m/s), relative sensor
     noise in training ``sensor_noise`` (uniform 0 ... 0.1; the evaluation sets' is 0.1) and
     a margin widening the initial pitch range ``theta0_range_deg`` on both sides (uniform
-    0 ... 2 deg).
+    0 ... 2 deg), and whether training flies through the elevator servo
+    (``training.servo``: the regional-jet actuator of ``envs.evaluation.SERVO``, tau 0.05 s
+    and 40 deg/s, as the servo sets fly it; or none).
 ``elevator_cost`` (optional)
     the reward's ``elevator_offset_weight`` (log-uniform 0.1 ... 100 1/rad): a cost on the
     elevator's distance from trim. (The cost on the elevator *rate* is the reward group's
@@ -281,9 +283,18 @@ def suggest_training(trial: optuna.Trial, spec: TrialSpec) -> None:
     spec.task_kwargs["turbulence_sigma_mps"] = trial.suggest_float(
         "training.turbulence_sigma_mps", 0.0, 10.0)
     spec.task_kwargs["sensor_noise"] = trial.suggest_float("training.sensor_noise", 0.0, 0.1)
+    servo = trial.suggest_categorical("training.servo", [False, True])
+    spec.task_kwargs.update(_servo_keywords(servo))
     margin = trial.suggest_float("training.theta0_margin_deg", 0.0, 2.0)
     low, high = spec.task_kwargs.get("theta0_range_deg", (0.0, 2.0))
     spec.task_kwargs["theta0_range_deg"] = (float(low) - margin, float(high) + margin)
+
+
+def _servo_keywords(on: bool) -> dict[str, Any]:
+    """Task keywords of the evaluation sets' elevator servo (on) or of no servo (off)."""
+    from envs.evaluation import SERVO
+
+    return dict(SERVO) if on else {k: None for k in SERVO}
 
 
 def suggest_elevator_cost(trial: optuna.Trial, spec: TrialSpec) -> None:
