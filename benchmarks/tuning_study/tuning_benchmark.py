@@ -5,7 +5,7 @@ against the hand-made default formulation and the PID front.
 
 1. retrains the default formulation (``experiments.formulations.DEFAULT_FORMULATION``) on
    ``--seeds`` with the study's budget, scores the PID front (the effort-weight scan of
-   ``benchmarks/results/pid.json``) and the tuned PID on the study's sets, and writes their
+   ``benchmarks/results/pid_front.json``) and the tuned PID on the study's sets, and writes their
    (ITAE, effort) points to ``tuning_reference_points.json`` (the study's Pareto plot draws
    them);
 2. runs (or continues) a study with ``tuning/optimize.py`` for ``--minutes``: objectives
@@ -69,14 +69,20 @@ def retrain(spec: TrialSpec, config: ObjectiveConfig, seeds: list[int]) -> dict[
 
 
 def pid_front(config: ObjectiveConfig) -> list[dict[str, Any]]:
-    """The tuned PID and the PIDs of the effort-weight scan, scored on the study's sets."""
+    """The tuned PID and the PID front (the gains of ``pid_front.json``, else the weight
+    scan of ``pid.json``), scored again on the study's sets."""
     from envs.pid import TUNED_GAINS, PIDController
 
     gains = [("tuned", dict(TUNED_GAINS))]
-    pid_file = RESULTS_DIR / "pid.json"
-    if pid_file.is_file():
-        for entry in json.loads(pid_file.read_text()).get("weight_scan", []):
-            gains.append((f"weight {entry['effort_weight']}", entry["gains"]))
+    front_file, pid_file = RESULTS_DIR / "pid_front.json", RESULTS_DIR / "pid.json"
+    if front_file.is_file():
+        entries = json.loads(front_file.read_text())["points"]
+    elif pid_file.is_file():
+        entries = json.loads(pid_file.read_text()).get("weight_scan", [])
+    else:
+        entries = []
+    for entry in entries:
+        gains.append((f"weight {entry['effort_weight']}", entry["gains"]))
     rows = []
     for label, g in gains:
         _, parts = score_controller(PIDController(**g), config.eval_sets, None,
