@@ -24,9 +24,7 @@ control effort and steady-state error per rung) and prints the JSON path::
 from __future__ import annotations
 
 import argparse
-import math
 import time
-from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -45,6 +43,7 @@ from benchmarks.common import (  # noqa: E402
     train_formulation,
     write_json,
 )
+from benchmarks.pid.pid_front import front_itae_at  # noqa: E402
 from envs.evaluation import OFF_DESIGN_SETS, SERVO_SETS
 from experiments.formulations import DEFAULT_FORMULATION, get_formulation
 
@@ -120,26 +119,6 @@ def targets(best: dict[str, Any], pid: dict[str, Any], front: list[dict[str, Any
         if s in best:
             checks[f"{s}_rms_le_pid"] = _check(best[s]["rms_error_deg"], pid[s]["rms_error_deg"])
     return checks
-
-
-def front_itae_at(front: Sequence[dict[str, Any]], effort_rad: float,
-                  set_name: str = "nominal") -> float | None:
-    """The PID front's ITAE at an effort (``pid_front.json`` points), log-log interpolated.
-
-    Only points not dominated by one of less effort count. ``None`` outside the front's
-    effort range (no PID was tuned there).
-    """
-    pts = sorted((p[set_name]["control_effort_rad"], p[set_name]["itae_deg_s2"]) for p in front)
-    hull: list[tuple[float, float]] = []
-    for e, i in pts:
-        if not hull or i < hull[-1][1]:
-            hull.append((e, i))
-    if not hull or not (hull[0][0] <= effort_rad <= hull[-1][0]):
-        return None
-    if len(hull) == 1:
-        return hull[0][1]
-    le, li = np.log([e for e, _ in hull]), np.log([i for _, i in hull])
-    return float(math.exp(np.interp(math.log(effort_rad), le, li)))
 
 
 def run_rung(name: str, seed: int, episodes: int | None, n_envs: int, sets: list[Any],
