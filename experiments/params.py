@@ -19,6 +19,8 @@ is a spec written as plain JSON, schema ``"sb3_tabq-tuning-params/2"``::
         "faa_sigma_scale": 0.5,                     # FAA width, fraction of the cell width
         "faa_window": null, "q_init": 0.0, ...      # any other TabularQ keyword
       },
+      "flight": {"lowpass_tau_s": 0.05},   # how the FAA policy is flown (optional:
+                                           # envs.flight_policy.HeldFilteredPolicy keywords)
       "training": {"total_timesteps": 10000000, "n_envs": 4096},
       "score": 3.21,               # the tuning objective of this trial (lower is better)
       "study": {"name": ..., "storage": ..., "trial": ..., "metric": ..., ...}
@@ -42,7 +44,7 @@ import os
 import pathlib
 import tempfile
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -57,10 +59,14 @@ _SCHEDULE_KEYS = ("learning_rate", "epsilon")
 _ARRAY_LIST_KEYS = ("obs_edges",)
 _ARRAY_KEYS = ("action_levels",)
 _REQUIRED = ("task_kwargs", "tabularq_kwargs")
+#: keywords of envs.flight_policy.HeldFilteredPolicy a spec may set (the rest is the flight's)
+FLIGHT_KEYS = ("hold_steps", "lowpass_tau_s")
 
 __all__ = [
     "SCHEMA",
+    "FLIGHT_KEYS",
     "TrialSpec",
+    "check_flight",
     "decode_tabularq_kwargs",
     "encode_schedule",
     "encode_tabularq_kwargs",
@@ -78,18 +84,43 @@ class TrialSpec:
     :param task_kwargs: keywords of ``envs.ChakaPitchVecEnv`` (``reward`` a preset or dict)
     :param tabularq_kwargs: keywords of ``sb3_tabq.TabularQ`` (presets resolved; the FAA
         width is ``faa_sigma_scale``)
+    :param flight: how the FAA policy is flown: keywords of
+        :class:`envs.flight_policy.HeldFilteredPolicy` (:data:`FLIGHT_KEYS`; empty: as it is)
+    :raises ValueError: for a flight keyword outside :data:`FLIGHT_KEYS`
     """
 
     task_kwargs: dict[str, Any]
     tabularq_kwargs: dict[str, Any]
+    flight: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.flight = check_flight(self.flight)
 
     def copy(self) -> TrialSpec:
-        return TrialSpec(dict(self.task_kwargs), dict(self.tabularq_kwargs))
+        return TrialSpec(dict(self.task_kwargs), dict(self.tabularq_kwargs), dict(self.flight))
 
     def to_json(self) -> dict[str, Any]:
-        """The spec as the ``task_kwargs`` / ``tabularq_kwargs`` entries of a parameter file."""
+        """The spec as the ``task_kwargs`` / ``tabularq_kwargs`` / ``flight`` entries of a
+        parameter file."""
         return {"task_kwargs": dict(self.task_kwargs),
-                "tabularq_kwargs": encode_tabularq_kwargs(self.tabularq_kwargs)}
+                "tabularq_kwargs": encode_tabularq_kwargs(self.tabularq_kwargs),
+                "flight": dict(self.flight)}
+
+
+def check_flight(flight: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Flight keywords as a plain dict, checked by building the policy they configure.
+
+    :param flight: ``HeldFilteredPolicy`` keywords (:data:`FLIGHT_KEYS`) or None
+    :raises ValueError: for another key or a bad value (the message names it)
+    """
+    from envs.flight_policy import HeldFilteredPolicy
+
+    flight = dict(flight or {})
+    unknown = sorted(set(flight) - set(FLIGHT_KEYS))
+    if unknown:
+        raise ValueError(f"unknown flight keywords {unknown}; valid: {list(FLIGHT_KEYS)}")
+    HeldFilteredPolicy(None, **flight)  # ValueError names a bad value
+    return flight
 
 
 def encode_schedule(value: Any) -> float | dict[str, Any]:
@@ -179,6 +210,7 @@ def save_params(
     training: Mapping[str, Any] | None = None,
     score: float | None = None,
     study: Mapping[str, Any] | None = None,
+    flight: Mapping[str, Any] | None = None,
 ) -> pathlib.Path:
     """Write a parameter file atomically (temp file + ``os.replace``).
 
@@ -188,6 +220,7 @@ def save_params(
     :param training: ``{"total_timesteps", "n_envs"}``
     :param score: the objective value of these parameters
     :param study: where they came from (study name, storage, trial number, metric)
+    :param flight: how the FAA policy is flown (:data:`FLIGHT_KEYS`)
     :return: the path written
     """
     path = pathlib.Path(path)
@@ -195,6 +228,7 @@ def save_params(
         "schema": SCHEMA,
         "task_kwargs": dict(task_kwargs),
         "tabularq_kwargs": encode_tabularq_kwargs(tabularq_kwargs),
+        "flight": check_flight(flight),
         "training": dict(training or {}),
         "score": _clean_score(score),
         "study": dict(study or {}),
@@ -227,6 +261,12 @@ def load_param_file(path: str | os.PathLike[str]) -> dict[str, Any]:
     if missing:
         raise ValueError(f"{path}: missing or non-object entries {missing}")
     doc["tabularq_kwargs"] = decode_tabularq_kwargs(doc["tabularq_kwargs"])
+    if not isinstance(doc.setdefault("flight", {}), dict):
+        raise ValueError(f"{path}: 'flight' must be an object, got {doc['flight']!r}")
+    try:
+        doc["flight"] = check_flight(doc["flight"])
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
     doc.setdefault("training", {})
     return doc
 
@@ -261,4 +301,5 @@ def formulation_from_params(path: str | os.PathLike[str]) -> tuple[str, Formulat
     episodes = max(1, int(total) // steps) if total else DEFAULT_EPISODES
     stem = pathlib.Path(path).stem
     return f"params:{stem}", Formulation(task_kwargs, tabq_kwargs, episodes, stem,
-                                         f"tuned parameters from {path}")
+                                         f"tuned parameters from {path}",
+                                         flight=dict(doc["flight"]))

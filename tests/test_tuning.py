@@ -217,6 +217,7 @@ DOCUMENTED_RANGES = {
     "schedules.learning_rate_end_fraction": (0.01, 1.0, True),
     "faa.faa_sigma_scale": (0.125, 2.0, True),
     "faa.window": [None, 1, 2, 4],
+    "faa.lowpass_tau_s": (0.0, 0.2, False),
     "gamma.one_minus_gamma": (0.001, 0.1, True),
     "actions.n_levels": [11, 21, 31, 41],
     "actions.trim_centred": [False, True],
@@ -277,6 +278,7 @@ def test_sampled_values_stay_inside_the_documented_ranges():
         assert 0.002 * 0.01 <= tq["learning_rate"](0.0) <= tq["learning_rate"](1.0) <= 0.5
         assert tq["faa_sigma_scale"] == p["faa.faa_sigma_scale"]
         assert tq["faa_window"] == p["faa.window"]
+        assert spec.flight == {"lowpass_tau_s": p["faa.lowpass_tau_s"]}
         assert len(tq["action_levels"]) <= p["actions.n_levels"] + 1
         theta_edges, q_edges = tq["obs_edges"][:2]
         # one edge list per observed dimension, the state's own dimensions binned as documented
@@ -338,6 +340,48 @@ def test_params_file_round_trip(tmp_path):
     (tmp_path / "legacy.json").write_text(json.dumps(legacy))
     with pytest.raises(ValueError, match="faa_sigma_scale"):
         load_params(tmp_path / "legacy.json")
+
+
+def test_flight_settings_round_trip_and_bad_ones_are_refused(tmp_path):
+    from experiments.params import formulation_from_params
+
+    path = save_params(tmp_path / "p.json", {"reward": "paper"}, get_preset("paper_mdp"),
+                       flight={"lowpass_tau_s": 0.05})
+    doc = load_param_file(path)
+    assert doc["flight"] == {"lowpass_tau_s": 0.05}
+    assert formulation_from_params(path)[1].flight == {"lowpass_tau_s": 0.05}
+    # the default formulation's flight settings are the values of an untuned faa group
+    from experiments.formulations import DEFAULT_FORMULATION, get_formulation
+
+    base = optimize.formulation_spec(DEFAULT_FORMULATION, {})
+    assert base.flight == dict(get_formulation(DEFAULT_FORMULATION).flight)
+    assert base.copy().flight == base.flight and base.copy().flight is not base.flight
+    with pytest.raises(ValueError, match="unknown flight keywords.*lowpass_tau_s"):
+        TrialSpec({}, {}, {"lowpass_tau": 0.05})
+    with pytest.raises(ValueError, match="lowpass_tau_s"):
+        TrialSpec({}, {}, {"lowpass_tau_s": -1.0})
+    bad = {**json.loads(path.read_text()), "flight": {"hold_steps": 0}}
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    with pytest.raises(ValueError, match="bad.json.*hold_steps"):
+        load_param_file(tmp_path / "bad.json")
+
+
+def test_a_trial_is_scored_as_its_flight_settings_fly_it():
+    from envs.flight_policy import HeldFilteredPolicy
+    from tuning.objective import ObjectiveConfig, flown_policy, score_controller, train_and_score
+
+    plain = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"))
+    filtered = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"), {"lowpass_tau_s": 0.1})
+    config = ObjectiveConfig(total_timesteps=2048, n_envs=64, n_evals=1, eval_sets=("nominal",))
+    _, info, model = train_and_score(filtered, config)
+    assert not isinstance(flown_policy(model, plain), HeldFilteredPolicy)
+    # the trial's score is the table flown through its low-pass, not the bare FAA policy
+    _, through_filter = score_controller(
+        HeldFilteredPolicy(model.faa_policy(), lowpass_tau_s=0.1), ("nominal",),
+        filtered.task_kwargs)
+    _, bare = score_controller(model.faa_policy(), ("nominal",), plain.task_kwargs)
+    assert info["parts"] == through_filter
+    assert info["parts"]["nominal"]["itae_deg_s2"] != bare["nominal"]["itae_deg_s2"]
 
 
 def test_faa_group_width_reaches_the_faa_policy():

@@ -264,6 +264,17 @@ def eval_points(total_timesteps: int, n_envs: int, n_evals: int) -> list[int]:
     return sorted(set(steps))
 
 
+def flown_policy(model: Any, spec: TrialSpec) -> Any:
+    """The FAA policy of ``model`` as ``spec`` flies it: wrapped in
+    :class:`envs.flight_policy.HeldFilteredPolicy` with ``spec.flight`` (hold, output
+    low-pass), or as it is when the spec has no flight settings."""
+    if not spec.flight:
+        return model.faa_policy()
+    from envs.flight_policy import HeldFilteredPolicy
+
+    return HeldFilteredPolicy(model.faa_policy(), **spec.flight)
+
+
 def train_and_score(
     spec: TrialSpec,
     config: ObjectiveConfig,
@@ -290,7 +301,7 @@ def train_and_score(
     model = TabularQ(env=env, seed=seed, tensorboard_log=tensorboard_log, **kwargs)
 
     def score_fn(m: Any) -> tuple[float, dict]:
-        return score_controller(m.faa_policy(), config.eval_sets, spec.task_kwargs,
+        return score_controller(flown_policy(m, spec), config.eval_sets, spec.task_kwargs,
                                 config.effort_weight)
 
     cb = ScoreCallback(eval_points(config.total_timesteps, config.n_envs, config.n_evals),

@@ -128,11 +128,13 @@ def base_spec(reward_base: str, tabq_base: str, task: dict[str, Any]) -> TrialSp
 
 
 def formulation_spec(name: str, task: dict[str, Any]) -> TrialSpec:
-    """The values of untuned groups from a registered formulation, ``task`` on top."""
+    """The values of untuned groups from a registered formulation (its flight settings
+    included), ``task`` on top."""
     from experiments.formulations import get_formulation, resolve_tabularq_kwargs
 
     f = get_formulation(name)
-    return TrialSpec({**f.task_kwargs, **task}, resolve_tabularq_kwargs(f.tabularq_kwargs))
+    return TrialSpec({**f.task_kwargs, **task}, resolve_tabularq_kwargs(f.tabularq_kwargs),
+                     dict(f.flight))
 
 
 def _parse_task(text: str) -> dict[str, Any]:

@@ -25,9 +25,11 @@ Groups (``--groups``; the four first are the default):
     (log-uniform, epsilon 0.02 ... 1, learning rate 0.01 ... 1).
 ``faa``
     TabularQ's FAA membership width ``faa_sigma_scale`` (log-uniform 0.125 ... 2; sigma as
-    a fraction of the cell width, 0.5 is the paper's half a cell) and ``faa_window`` (one of
-    None = all cells, 1, 2, 4). Both only change how the learned table is read, not the
-    training (``train_with_faa`` stays False).
+    a fraction of the cell width, 0.5 is the paper's half a cell), ``faa_window`` (one of
+    None = all cells, 1, 2, 4) and the time constant of the first-order low-pass the FAA
+    output is flown through (``flight.lowpass_tau_s``, uniform 0 ... 0.2 s; 0 is none).
+    They only change how the learned table is flown, not the training (``train_with_faa``
+    stays False).
 ``gamma`` (optional)
     the discount factor, ``1 - gamma`` log-uniform in [0.001, 0.1].
 ``actions`` (optional)
@@ -239,11 +241,13 @@ def suggest_schedules(trial: optuna.Trial, spec: TrialSpec) -> None:
 
 
 def suggest_faa(trial: optuna.Trial, spec: TrialSpec) -> None:
-    """FAA membership width (fraction of the cell width) and neighbourhood window."""
+    """FAA membership width (fraction of the cell width), neighbourhood window, and the
+    time constant of the low-pass the FAA output is flown through (0: none)."""
     spec.tabularq_kwargs["faa_sigma_scale"] = trial.suggest_float(
         "faa.faa_sigma_scale", 0.125, 2.0, log=True)
     spec.tabularq_kwargs["faa_window"] = trial.suggest_categorical(
         "faa.window", [None, 1, 2, 4])
+    spec.flight["lowpass_tau_s"] = trial.suggest_float("faa.lowpass_tau_s", 0.0, 0.2)
 
 
 def suggest_gamma(trial: optuna.Trial, spec: TrialSpec) -> None:

@@ -458,7 +458,7 @@ def export_best(study: optuna.Study, path: str | pathlib.Path,
         best, score, values = study.best_trial, study.best_trial.value, None
     p = best.user_attrs["params"]
     return save_params(
-        path, p["task_kwargs"], p["tabularq_kwargs"],
+        path, p["task_kwargs"], p["tabularq_kwargs"], flight=p.get("flight"),
         training={"total_timesteps": config.total_timesteps, "n_envs": config.n_envs,
                   "seed": config.seed, "seeds": config.train_seeds},
         score=score,

@@ -11,8 +11,11 @@ against the hand-made default formulation and the PID front.
 2. runs (or continues) a study with ``tuning/optimize.py`` for ``--minutes``: objectives
    ITAE and effort (multi-objective TPE by default), the robust sets, every trial on 2
    training seeds, every group of the search space on top of the default formulation;
-3. retrains the chosen front point (smallest ITAE + effort_weight * effort) on the same
-   fresh seeds and says whether it dominates the default formulation on (ITAE, effort)
+3. chooses a front point by a rule fixed before the study (:func:`choose_front_point`):
+   of the front points whose study values dominate the default formulation's retrained
+   point, the one with the smallest ITAE + effort_weight * effort; when none does, the
+   smallest ITAE + effort_weight * effort of the whole front. It retrains that point on the
+   same fresh seeds and says whether it dominates the default formulation on (ITAE, effort)
    averaged over the robust sets, and by how much it falls short where it does not;
 4. writes ``--out`` (default ``benchmarks/results/tuning_study.json``) with the trials,
    wall time, failed / retried / duplicate counts, the front, the rows, and copies the
@@ -35,7 +38,7 @@ import numpy as np
 
 from benchmarks.common import RESULTS_DIR
 from experiments.formulations import DEFAULT_FORMULATION
-from experiments.params import TrialSpec, load_param_file
+from experiments.params import TrialSpec, decode_tabularq_kwargs, load_param_file, save_params
 from tuning import optimize
 from tuning.objective import (
     ObjectiveConfig,
@@ -99,6 +102,36 @@ def dominance(tuned: dict[str, float], ref: dict[str, float]) -> dict[str, Any]:
     strictly = any(tuned[k] < ref[k] for k in ("itae", "effort"))
     return {"dominates": bool(better_or_equal and strictly), "ratio": ratios,
             "shortfall": {k: max(0.0, r - 1.0) for k, r in ratios.items()}}
+
+
+def choose_front_point(front: list[dict[str, Any]], reference: dict[str, float],
+                       effort_weight: float) -> tuple[dict[str, Any], str]:
+    """The front point to retrain, and why it was chosen.
+
+    :param front: ``pareto.json``'s front entries (``values`` with ``itae`` and ``effort``)
+    :param reference: the default formulation's retrained ``itae`` and ``effort``
+    :param effort_weight: weight of the effort in the tie-breaking score
+    :return: ``(entry, reason)``: the smallest ``itae + effort_weight * effort`` among the
+        entries that dominate ``reference`` in the study, else among all entries
+    """
+    if not front:
+        raise ValueError("the study has no completed trial: no front point to choose")
+
+    def weighted(entry: dict[str, Any]) -> float:
+        return entry["values"]["itae"] + effort_weight * entry["values"]["effort"]
+
+    dominating = [e for e in front if dominance(e["values"], reference)["dominates"]]
+    if dominating:
+        return min(dominating, key=weighted), "dominates the default formulation in the study"
+    return min(front, key=weighted), "smallest weighted score (none dominates in the study)"
+
+
+def spec_of(entry: dict[str, Any]) -> TrialSpec:
+    """The :class:`TrialSpec` a front entry of ``pareto.json`` was trained with."""
+    params = entry["params"]
+    return TrialSpec(dict(params["task_kwargs"]),
+                     decode_tabularq_kwargs(params["tabularq_kwargs"]),
+                     dict(params.get("flight") or {}))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -165,19 +198,25 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     extra = ["--outputs-only"] if args.skip_study else []
     summary = optimize.main(opt_argv + extra)
     study_wall_s = time.time() - t0
-    best_doc = load_param_file(best_out)
     front = json.loads(pathlib.Path(summary["pareto"]).read_text())
+    chosen, reason = choose_front_point(front["front"], preset, config.effort_weight)
+    chosen_path = out.with_name(out.stem + "_chosen_params.json")
+    spec = spec_of(chosen)
+    save_params(chosen_path, spec.task_kwargs, spec.tabularq_kwargs, flight=spec.flight,
+                training={"total_timesteps": config.total_timesteps, "n_envs": config.n_envs,
+                          "seeds": seeds},
+                study={"name": args.study_name, "trial": chosen["trial"], "chosen": reason,
+                       "values": chosen["values"], "optuna_params": chosen["optuna_params"]})
 
-    print(f"chosen front point #{best_doc['study']['trial']}, seeds {seeds}:", flush=True)
-    tuned = retrain(TrialSpec(best_doc["task_kwargs"], best_doc["tabularq_kwargs"]), config,
-                    seeds)
+    print(f"chosen front point #{chosen['trial']} ({reason}), seeds {seeds}:", flush=True)
+    tuned = retrain(spec, config, seeds)
     vs_preset = dominance(tuned, preset)
     dominating_pids = [r["label"] for r in pids if dominance(tuned, r)["dominates"]]
     dominated_by_pids = [r["label"] for r in pids if dominance(r, tuned)["dominates"]]
 
     pareto_png = out.with_name("tuning_pareto.png")
     shutil.copyfile(summary["plots"]["pareto"], pareto_png)
-    st = best_doc["study"]
+    st = load_param_file(best_out)["study"]
     results = {
         "metric": METRIC,
         "command": "python benchmarks/tuning_study/tuning_benchmark.py " + " ".join(argv or []),
@@ -190,8 +229,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                   "total_timesteps": config.total_timesteps, "n_envs": config.n_envs,
                   "training_seeds_per_trial": config.train_seeds,
                   "base_formulation": args.formulation,
-                  "front_size": len(front["front"]), "chosen_trial": st["trial"],
-                  "chosen_values_in_study": st["values"]},
+                  "front_size": len(front["front"]), "chosen_trial": chosen["trial"],
+                  "chosen_because": reason, "chosen_values_in_study": chosen["values"],
+                  "chosen_values_worst_seed": chosen.get("values_worst_seed")},
         "front": [{"trial": p["trial"], **p["values"]} for p in front["front"]],
         "retrained": {"seeds": seeds, "tuned": tuned, "default_formulation": preset,
                       "pid_front": pids},
@@ -199,6 +239,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "tuned_dominates_pids": dominating_pids,
         "pids_dominating_tuned": dominated_by_pids,
         "best_params_file": str(best_out),
+        "chosen_params_file": str(chosen_path),
         "plots": {"pareto": str(pareto_png)},
         "wall_s": time.time() - t_start,
     }
