@@ -38,6 +38,7 @@ from benchmarks.reproduction import reproduction_report as report
 from benchmarks.sac.sac_report import sac_seeds_markdown, sac_table_markdown
 from benchmarks.throughput.throughput_report import throughput_markdown
 from benchmarks.trim.trim_report import trim_markdown
+from benchmarks.tuning_study.tuning_benchmark import study_markdown as tuning_study_markdown
 from experiments.formulations import DEFAULT_FORMULATION
 from tuning.report import render_markdown as render_tuning_markdown
 
@@ -77,6 +78,7 @@ TABLES.update({
     "quality-vs-cost": ("quality_vs_cost.json", quality_markdown),
     "quality-headline": ("quality_vs_cost.json", headline_markdown),
     "tuning": ("tuning.json", render_tuning_markdown),
+    "tuning-study": ("tuning_study.json", tuning_study_markdown),
     "throughput": ("throughput.json", throughput_markdown),
 })
 

@@ -504,3 +504,43 @@ def test_episodes_count_the_tasks_own_steps():
     assert (paper.total_timesteps, fast.total_timesteps) == (5_000, 500)
     with pytest.raises(ValueError, match="episodes"):
         optimize.objective_config(optimize.build_parser().parse_args(["--episodes", "0"]))
+
+
+def test_the_enqueued_first_trial_is_the_base_formulation_itself():
+    from experiments.formulations import DEFAULT_FORMULATION
+    from tuning.search_space import base_params
+
+    base = optimize.formulation_spec(DEFAULT_FORMULATION, {})
+    groups = ("faa", "gamma", "schedules")
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    study.enqueue_trial(base_params(base, groups))
+    spec = suggest(study.ask(), base, groups)
+    tq, want = spec.tabularq_kwargs, base.tabularq_kwargs
+    assert tq["gamma"] == pytest.approx(want["gamma"])
+    for key in ("epsilon", "learning_rate"):
+        for t in (1.0, 0.5, 0.0):
+            assert tq[key](t) == pytest.approx(want[key](t))
+    assert tq["faa_sigma_scale"] == want.get("faa_sigma_scale", 0.5)
+    assert tq["faa_window"] == want.get("faa_window")
+    assert spec.flight == base.flight
+    # the next trial is drawn by the sampler again
+    assert suggest(study.ask(), base, groups).flight != base.flight
+    # a base value outside its group's range is left to the sampler, not forced on it
+    odd = TrialSpec(base.task_kwargs, {**want, "gamma": 0.5}, base.flight)
+    assert "gamma.one_minus_gamma" not in base_params(odd, groups)
+
+
+def test_enqueue_base_makes_a_new_studys_first_trial_the_base(tmp_path):
+    from tuning.search_space import base_params
+
+    argv = _argv(tmp_path, "q", "--formulation", "flyable", "--groups", "faa,gamma",
+                 "--objectives", "itae,effort", "--enqueue-base", "--n-trials", "2",
+                 "--no-tensorboard")
+    optimize.main(argv)
+    trials = _study(tmp_path, "q").trials
+    want = base_params(optimize.formulation_spec("flyable", {}), ("faa", "gamma"))
+    assert trials[0].params == pytest.approx(want)
+    assert trials[1].params != trials[0].params
+    optimize.main(argv)  # a resumed study is not given the base again
+    assert [t.params == trials[0].params for t in _study(tmp_path, "q").trials] == [
+        True, False, False, False]

@@ -40,7 +40,7 @@ from experiments.params import TrialSpec
 from tuning import study as study_lib
 from tuning.objective import ObjectiveConfig, parse_eval_sets, parse_objectives
 from tuning.report import save_study_plots
-from tuning.search_space import DEFAULT_GROUPS, parse_groups, suggest
+from tuning.search_space import DEFAULT_GROUPS, base_params, parse_groups, suggest
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -101,6 +101,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reward-base", default="paper", help="envs.reward preset to start from")
     p.add_argument("--tabq-base", default="paper_mdp", help="experiments.presets preset")
     p.add_argument("--task", default="{}", help="JSON task keywords fixed for every trial")
+    p.add_argument("--enqueue-base", action="store_true",
+                   help="a new study's first trial is the base itself (its schedules, FAA "
+                        "and gamma values; see tuning.search_space.base_params)")
     p.add_argument("--best-out", default=None,
                    help="best parameters JSON (default <run-dir>/<study>/best.json)")
     p.add_argument("--reference-points", default=None,
@@ -403,7 +406,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any] | None:
         run_trials(args, config, args.n_trials)
         return None
     n_trials = 0 if args.outputs_only else args.n_trials
-    _open(args, config)  # create the study (and its tables) once, before any worker starts
+    study, _ = _open(args, config)  # create the study (and its tables) once, before workers
+    if args.enqueue_base and n_trials and not study.get_trials(deepcopy=False):
+        study.enqueue_trial(base_params(config.base, config.groups))
     shares = split_trials(n_trials, args.workers)
     t0 = time.time()
     procs = launch_workers(argv, shares) if args.workers > 1 and n_trials else []

@@ -91,6 +91,7 @@ ELEVATOR_LIMIT_RAD = 0.25
 
 __all__ = [
     "DEFAULT_GROUPS",
+    "base_params",
     "GROUPS",
     "parse_groups",
     "suggest",
@@ -323,6 +324,50 @@ SUGGESTERS: dict[str, Callable[[optuna.Trial, TrialSpec], None]] = {
     "elevator_cost": suggest_elevator_cost,
     "state": suggest_state,
 }
+
+
+def _linear_point(value: Any) -> tuple[float, float] | None:
+    """``(start, end / start)`` of a linear schedule over the whole run, else None."""
+    if all(hasattr(value, a) for a in ("start", "end", "end_fraction")):
+        if value.end_fraction == 1.0 and value.start > 0:
+            return float(value.start), float(value.end) / float(value.start)
+    return None
+
+
+def base_params(base: TrialSpec, groups: Sequence[str]) -> dict[str, Any]:
+    """The Optuna parameters of ``groups`` that reproduce ``base``, for
+    ``study.enqueue_trial``: the study's first trial is then the base itself.
+
+    Covered: ``schedules`` (linear schedules over the whole run), ``faa`` and ``gamma``;
+    other groups, and values outside a group's range, are left to the sampler.
+
+    :param base: the values of the untuned groups (e.g. a registered formulation's)
+    :param groups: the tuned groups
+    """
+    chosen, tq, point = parse_groups(groups), base.tabularq_kwargs, {}
+    if "schedules" in chosen:
+        for key in ("epsilon", "learning_rate"):
+            got = _linear_point(tq.get(key))
+            if got is not None:
+                point[f"schedules.{key}_start"], point[f"schedules.{key}_end_fraction"] = got
+    if "faa" in chosen:
+        point["faa.faa_sigma_scale"] = float(tq.get("faa_sigma_scale", 0.5))
+        point["faa.window"] = tq.get("faa_window")
+        point["faa.lowpass_tau_s"] = float(base.flight.get("lowpass_tau_s", 0.0))
+    if "gamma" in chosen and "gamma" in tq:
+        point["gamma.one_minus_gamma"] = 1.0 - float(tq["gamma"])
+    # the groups' own distributions, from one draw: a value outside its range is left out
+    trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask()
+    suggest(trial, base, groups)
+    dists = trial.distributions
+    return {k: v for k, v in point.items() if k in dists and _inside(dists[k], v)}
+
+
+def _inside(dist: optuna.distributions.BaseDistribution, value: Any) -> bool:
+    if isinstance(dist, optuna.distributions.CategoricalDistribution):
+        return value in dist.choices
+    rel = 1e-9 * max(1.0, abs(dist.high))  # round-off of end / start
+    return dist.low - rel <= value <= dist.high + rel
 
 
 def suggest(trial: optuna.Trial, base: TrialSpec, groups: Sequence[str]) -> TrialSpec:

@@ -90,9 +90,10 @@ class SACConfig:
       the paper's 100 Hz task; zoo's 0.99 looks 10 s ahead at 10 Hz, 1 s at 100 Hz.
     - ``net_arch`` [64, 64] (zoo [400, 300]): a 2-entry observation and a smooth control
       law; a gradient step on one CPU thread costs several times less.
-    - ``n_envs`` 4 aircraft per vectorised step with one gradient step each (zoo: one env):
-      one gradient step per 4 env steps, so that a few hundred thousand steps fit in the
-      wall-clock budget; the replay ratio is the lever ``gradient_steps`` sets.
+    - none for the replay ratio: one aircraft (``n_envs`` 1) and one gradient step per env
+      step, as zoo. (4 aircraft with one gradient step per vectorised step, a quarter of the
+      gradient steps, stalled at a nominal ITAE of 2.4-3.0 deg s^2 after 150,000 env steps;
+      ``n_envs`` and ``gradient_steps`` set the ratio.)
     - no gSDE (zoo uses it only for some envs): each action is held for 0.1 s at 10 Hz, so
       white exploration noise does not average out as it does at 100 Hz.
     - ``action_limit_rad`` 0.1 rad for trim-offset actions (the task's default is 0.25 rad):
@@ -134,7 +135,7 @@ class SACConfig:
     action_limit_rad: float | None = None
     timesteps: int = DEFAULT_TIMESTEPS
     minutes: float | None = None
-    n_envs: int = 4
+    n_envs: int = 1
     seed: int = 0
     device: str = "auto"
     torch_threads: int = 1
@@ -541,7 +542,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, SACCo
     p.add_argument("--minutes", type=float, default=0.0, help="wall-clock cap (0 = none)")
     p.add_argument("--device", default="auto", help="auto (GPU when present), cpu, cuda[:N]")
     p.add_argument("--torch-threads", type=int, default=1)
-    p.add_argument("--n-envs", type=int, default=4)
+    p.add_argument("--n-envs", type=int, default=1)
     p.add_argument("--action-limit", type=float, default=None,
                    help=f"action half-width (rad); default {TRIM_OFFSET_LIMIT_RAD} for "
                         "trim-offset actions, the formulation's otherwise")

@@ -10,7 +10,8 @@ against the hand-made default formulation and the PID front.
    them);
 2. runs (or continues) a study with ``tuning/optimize.py`` for ``--minutes``: objectives
    ITAE and effort (multi-objective TPE by default), the robust sets, every trial on 2
-   training seeds, every group of the search space on top of the default formulation;
+   training seeds, the ``--groups`` of the search space on top of the default formulation,
+   whose own values are the first trial (``--enqueue-base``);
 3. chooses a front point by a rule fixed before the study (:func:`choose_front_point`):
    of the front points whose study values dominate the default formulation's retrained
    point, the one with the smallest ITAE + effort_weight * effort; when none does, the
@@ -134,6 +135,65 @@ def spec_of(entry: dict[str, Any]) -> TrialSpec:
                      dict(params.get("flight") or {}))
 
 
+def _set_means(rows: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """Per evaluation set, the mean over the retraining seeds of ITAE and effort."""
+    runs = rows["per_seed"]
+    return {name: {k: float(np.mean([r["parts"][name][k] for r in runs]))
+                   for k in ("itae_deg_s2", "control_effort_rad")}
+            for name in runs[0]["parts"]}
+
+
+def _g(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def study_markdown(data: dict[str, Any]) -> str:
+    """The docs block of ``tuning_study.json``: the study, the verdict, the rows per set."""
+    st, ret, verdict = data["study"], data["retrained"], data["tuned_vs_default"]
+    tuned, default = ret["tuned"], ret["default_formulation"]
+    lines = [
+        f"Study `{st['name']}`: {st['n_trials']} trials ({st['n_complete']} complete, "
+        f"{st['n_failed']} failed, {st['n_retried']} retried, {st['n_duplicates']} duplicates "
+        f"not retrained) in {st['wall_s'] / 60:.1f} min, {st['workers']} worker(s), sampler "
+        f"{st['sampler']}, groups {', '.join(st['groups'])} on top of "
+        f"`{st['base_formulation']}`; {st['total_timesteps']:,} env steps per trial and seed "
+        f"on {st['n_envs']} envs, training seeds {st['training_seeds_per_trial']}; sets "
+        f"{', '.join(st['eval_sets'])}. Front: {st['front_size']} points; chosen trial "
+        f"#{st['chosen_trial']} ({st['chosen_because']}). Whole benchmark "
+        f"{data['wall_s'] / 60:.1f} min.",
+        "",
+        f"Retrained on fresh seeds {ret['seeds']} with the study's budget (mean ± sd over "
+        "seeds; ITAE and effort are the means over the sets):",
+        "",
+        "| controller | ITAE (deg s²) | effort (rad) |",
+        "|---|---:|---:|",
+        f"| tuned (trial #{st['chosen_trial']}) | {_g(tuned['itae'])} ± {_g(tuned['itae_sd'])} "
+        f"| {_g(tuned['effort'])} ± {_g(tuned['effort_sd'])} |",
+        f"| hand-made `{st['base_formulation']}` | {_g(default['itae'])} ± "
+        f"{_g(default['itae_sd'])} | {_g(default['effort'])} ± {_g(default['effort_sd'])} |",
+    ]
+    for row in ret["pid_front"]:
+        lines.append(f"| PID {row['label']} | {_g(row['itae'])} | {_g(row['effort'])} |")
+    word = "**dominates**" if verdict["dominates"] else "does **not** dominate"
+    lines += ["", f"The tuned point {word} the hand-made default on (ITAE, effort): ratios "
+              f"tuned / default {verdict['ratio']['itae']:.3f} (ITAE) and "
+              f"{verdict['ratio']['effort']:.3f} (effort). PID points it dominates: "
+              f"{', '.join(data['tuned_dominates_pids']) or 'none'}; PID points that dominate "
+              f"it: {', '.join(data['pids_dominating_tuned']) or 'none'}.", "",
+              "Per set (means over the retraining seeds):", "",
+              "| set | tuned ITAE | default ITAE | tuned effort | default effort |",
+              "|---|---:|---:|---:|---:|"]
+    t_sets, d_sets = _set_means(tuned), _set_means(default)
+    for name, t in t_sets.items():
+        d = d_sets[name]
+        lines.append(f"| {name} | {_g(t['itae_deg_s2'])} | {_g(d['itae_deg_s2'])} | "
+                     f"{_g(t['control_effort_rad'])} | {_g(d['control_effort_rad'])} |")
+    params = ", ".join(f"`{k}` {_g(v) if isinstance(v, float) else v}"
+                       for k, v in st.get("chosen_optuna_params", {}).items())
+    lines += ["", f"The chosen trial's parameters: {params}."]
+    return "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--minutes", type=float, default=40.0, help="study wall-time limit")
@@ -178,7 +238,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 "--run-dir", args.run_dir, "--formulation", args.formulation,
                 "--groups", args.groups, "--eval-sets", args.eval_sets,
                 "--n-evals", str(args.n_evals), "--best-out", str(best_out),
-                "--workers", str(args.workers), "--no-tensorboard"]
+                "--workers", str(args.workers), "--no-tensorboard", "--enqueue-base"]
     config = optimize.check_args(optimize.build_parser().parse_args(opt_argv))
     seeds = [int(s) for s in args.seeds.split(",")]
     t_start = time.time()
@@ -231,7 +291,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                   "base_formulation": args.formulation,
                   "front_size": len(front["front"]), "chosen_trial": chosen["trial"],
                   "chosen_because": reason, "chosen_values_in_study": chosen["values"],
-                  "chosen_values_worst_seed": chosen.get("values_worst_seed")},
+                  "chosen_values_worst_seed": chosen.get("values_worst_seed"),
+                  "chosen_optuna_params": chosen["optuna_params"]},
         "front": [{"trial": p["trial"], **p["values"]} for p in front["front"]],
         "retrained": {"seeds": seeds, "tuned": tuned, "default_formulation": preset,
                       "pid_front": pids},
