@@ -143,6 +143,20 @@ def test_task_keywords_follow_the_registry(monkeypatch):
     assert paper.gamma == pytest.approx(0.995) and paper.reward_scale == 1e-3
 
 
+def test_task_overrides_go_on_top_of_the_formulation():
+    cfg = SACConfig(task_overrides={"observe_error_integral": True})
+    form = get_formulation(DEFAULT_FORMULATION)
+    assert cfg.task_kwargs() == {**form.task_kwargs, "observe_error_integral": True,
+                                 "action_limit_rad": 0.1}
+    # the policy sees the integral, and the evaluator flies it with the same interface
+    assert cfg.scaling().fields == ("error", "q", "error_integral")
+    env = make_training_env(cfg, cfg.scaling(), seed=0, n_envs=2)
+    assert env.observation_space.shape == (3,)
+    assert SACConfig(task_overrides={"dt_s": 0.05}).gamma == pytest.approx(1.0 - 0.05 / 2.0)
+    with pytest.raises(ValueError, match="unknown task option.*foo"):
+        SACConfig(task_overrides={"foo": 1})
+
+
 def test_config_refuses_bad_values():
     with pytest.raises(ValueError, match="unknown formulation"):
         SACConfig(formulation="nope")
@@ -166,6 +180,9 @@ def test_config_refuses_bad_values():
     (["--minutes", "-1"], "--minutes"),
     (["--learning-starts", "-5"], "learning_starts"),
     (["--lr-schedule", "cosine"], "lr-schedule"),
+    (["--task", "{oops"], "--task is not JSON"),
+    (["--task", "[1]"], "--task must be a JSON object"),
+    (["--task", '{"foo": 1}'], "unknown task option"),
 ])
 def test_cli_refuses_bad_arguments_at_start_up(argv, message, capsys):
     with pytest.raises(SystemExit) as exc:

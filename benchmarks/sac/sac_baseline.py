@@ -37,7 +37,7 @@ import os
 import platform
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -101,6 +101,8 @@ class SACConfig:
     - fixed observation scaling (not ``VecNormalize``).
 
     :param formulation: registered formulation whose task keywords SAC trains on.
+    :param task_overrides: task keywords on top of the formulation's (e.g.
+        ``{"observe_error_integral": True}``: a lever beyond the formulation's; empty: none).
     :param action_limit_rad: half-width of the action range (rad); ``None``: the
         formulation's when it sets one, else :data:`TRIM_OFFSET_LIMIT_RAD` for trim-offset
         actions and the task's default (0.25 rad absolute) otherwise.
@@ -132,6 +134,7 @@ class SACConfig:
     """
 
     formulation: str = DEFAULT_FORMULATION
+    task_overrides: dict[str, Any] = field(default_factory=dict)
     action_limit_rad: float | None = None
     timesteps: int = DEFAULT_TIMESTEPS
     minutes: float | None = None
@@ -162,6 +165,9 @@ class SACConfig:
         from envs.task import make_task_config
 
         get_formulation(self.formulation)  # ValueError names the registered ones
+        if not isinstance(self.task_overrides, dict):
+            raise ValueError(f"task_overrides must be a dict, got {self.task_overrides!r}")
+        self.task_overrides = dict(self.task_overrides)
         for name in ("timesteps", "n_envs", "batch_size", "buffer_size", "train_freq",
                      "gradient_steps", "eval_every_steps", "torch_threads"):
             value = getattr(self, name)
@@ -210,7 +216,7 @@ class SACConfig:
 
     def task_kwargs(self) -> dict[str, Any]:
         """The training task: the formulation's keywords, and SAC's action range."""
-        kwargs = dict(get_formulation(self.formulation).task_kwargs)
+        kwargs = {**get_formulation(self.formulation).task_kwargs, **self.task_overrides}
         if self.action_limit_rad is not None:
             kwargs["action_limit_rad"] = float(self.action_limit_rad)
         elif (kwargs.get("action_limit_rad") is None
@@ -537,6 +543,9 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, SACCo
     p.add_argument("--formulation", default=DEFAULT_FORMULATION,
                    help=f"registered formulation to train on (default {DEFAULT_FORMULATION}; "
                         "paper_mdp: the paper's raw task)")
+    p.add_argument("--task", default="{}",
+                   help="JSON task keywords on top of the formulation's, e.g. "
+                        "'{\"observe_error_integral\": true}' (record it with --out)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--timesteps", type=int, default=DEFAULT_TIMESTEPS)
     p.add_argument("--minutes", type=float, default=0.0, help="wall-clock cap (0 = none)")
@@ -569,8 +578,15 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, SACCo
     if a.minutes < 0:
         p.error(f"--minutes must be >= 0, got {a.minutes}")
     try:
+        task = json.loads(a.task)
+    except json.JSONDecodeError as exc:
+        p.error(f"--task is not JSON ({exc}): {a.task!r}")
+    if not isinstance(task, dict):
+        p.error(f"--task must be a JSON object, got {a.task!r}")
+    try:
         cfg = SACConfig(
-            formulation=a.formulation, action_limit_rad=a.action_limit, timesteps=a.timesteps,
+            formulation=a.formulation, task_overrides=task, action_limit_rad=a.action_limit,
+            timesteps=a.timesteps,
             minutes=a.minutes or None, n_envs=a.n_envs, seed=a.seed, device=a.device,
             torch_threads=a.torch_threads, net_arch=tuple(a.net_arch),
             learning_rate=a.learning_rate, lr_schedule=a.lr_schedule,
