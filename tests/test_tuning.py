@@ -541,6 +541,9 @@ def test_enqueue_base_makes_a_new_studys_first_trial_the_base(tmp_path):
     want = base_params(optimize.formulation_spec("flyable", {}), ("faa", "gamma"))
     assert trials[0].params == pytest.approx(want)
     assert trials[1].params != trials[0].params
+    pareto = json.loads((tmp_path / "runs" / "q" / "pareto.json").read_text())
+    assert pareto["base_trial"] == {"trial": 0, "values": dict(zip(
+        ("itae", "effort"), trials[0].values, strict=True))}
     optimize.main(argv)  # a resumed study is not given the base again
     assert [t.params == trials[0].params for t in _study(tmp_path, "q").trials] == [
         True, False, False, False]

@@ -51,7 +51,7 @@ import optuna
 
 from experiments.params import save_params
 from tuning import objective as objective_module
-from tuning.search_space import suggest
+from tuning.search_space import base_params, suggest
 
 SAMPLERS = ("tpe", "random", "cmaes", "nsga2")
 #: samplers that handle two objectives (TPE is Optuna's multi-objective TPE there)
@@ -475,6 +475,18 @@ def export_best(study: optuna.Study, path: str | pathlib.Path,
     )
 
 
+def base_trial(study: optuna.Study,
+               config: objective_module.ObjectiveConfig) -> optuna.trial.FrozenTrial | None:
+    """The first completed trial that is the base itself (``--enqueue-base``): its
+    parameters are exactly :func:`tuning.search_space.base_params` and cover every tuned
+    parameter. None when the study has no such trial."""
+    point = base_params(config.base, config.groups)
+    for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
+        if t.params == point:
+            return t
+    return None
+
+
 def export_pareto(study: optuna.Study, path: str | pathlib.Path,
                   config: objective_module.ObjectiveConfig) -> pathlib.Path | None:
     """Write the Pareto front of a two-objective study as JSON (None for one objective or
@@ -488,9 +500,14 @@ def export_pareto(study: optuna.Study, path: str | pathlib.Path,
               "optuna_params": t.params, "params": t.user_attrs.get("params")}
              for t in sorted(study.best_trials, key=lambda t: t.number)]
     chosen = pareto_choice(study, config.effort_weight).number
+    base = base_trial(study, config)
     doc = {"study": study.study_name, "objectives": list(config.objectives),
            "eval_sets": list(config.eval_sets), "effort_weight": config.effort_weight,
-           "chosen_trial": chosen, "front": front, **_states(study)}
+           "chosen_trial": chosen, "front": front,
+           "base_trial": None if base is None else {
+               "trial": base.number,
+               "values": dict(zip(config.objectives, base.values, strict=True))},
+           **_states(study)}
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")

@@ -12,9 +12,10 @@ against the hand-made default formulation and the PID front.
    ITAE and effort (multi-objective TPE by default), the robust sets, every trial on 2
    training seeds, the ``--groups`` of the search space on top of the default formulation,
    whose own values are the first trial (``--enqueue-base``);
-3. chooses a front point by a rule fixed before the study (:func:`choose_front_point`):
-   of the front points whose study values dominate the default formulation's retrained
-   point, the one with the smallest ITAE + effort_weight * effort; when none does, the
+3. chooses a front point (:func:`choose_front_point`): of the front points whose study
+   values dominate the default formulation's own trial in the study (the enqueued first
+   trial, trained on the same seeds as every trial; the retrained point when the study has
+   none), the one with the smallest ITAE + effort_weight * effort; when none does, the
    smallest ITAE + effort_weight * effort of the whole front. It retrains that point on the
    same fresh seeds and says whether it dominates the default formulation on (ITAE, effort)
    averaged over the robust sets, and by how much it falls short where it does not;
@@ -110,7 +111,8 @@ def choose_front_point(front: list[dict[str, Any]], reference: dict[str, float],
     """The front point to retrain, and why it was chosen.
 
     :param front: ``pareto.json``'s front entries (``values`` with ``itae`` and ``effort``)
-    :param reference: the default formulation's retrained ``itae`` and ``effort``
+    :param reference: the default formulation's ``itae`` and ``effort`` (its own trial
+        in the study)
     :param effort_weight: weight of the effort in the tie-breaking score
     :return: ``(entry, reason)``: the smallest ``itae + effort_weight * effort`` among the
         entries that dominate ``reference`` in the study, else among all entries
@@ -161,6 +163,13 @@ def study_markdown(data: dict[str, Any]) -> str:
         f"{', '.join(st['eval_sets'])}. Front: {st['front_size']} points; chosen trial "
         f"#{st['chosen_trial']} ({st['chosen_because']}). Whole benchmark "
         f"{data['wall_s'] / 60:.1f} min.",
+        *([] if not st.get("base_trial") else [
+            "", f"In the study (training seeds {st['training_seeds_per_trial']}), the default "
+            f"formulation's own trial #{st['base_trial']['trial']} scored ITAE "
+            f"{_g(st['base_trial']['values']['itae'])}, effort "
+            f"{_g(st['base_trial']['values']['effort'])}; the chosen trial ITAE "
+            f"{_g(st['chosen_values_in_study']['itae'])}, effort "
+            f"{_g(st['chosen_values_in_study']['effort'])}."]),
         "",
         f"Retrained on fresh seeds {ret['seeds']} with the study's budget (mean ± sd over "
         "seeds; ITAE and effort are the means over the sets):",
@@ -259,7 +268,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     summary = optimize.main(opt_argv + extra)
     study_wall_s = time.time() - t0
     front = json.loads(pathlib.Path(summary["pareto"]).read_text())
-    chosen, reason = choose_front_point(front["front"], preset, config.effort_weight)
+    # the default's own trial was trained on the study's seeds, as every front point was
+    base = front.get("base_trial")
+    reference = base["values"] if base else preset
+    chosen, reason = choose_front_point(front["front"], reference, config.effort_weight)
     chosen_path = out.with_name(out.stem + "_chosen_params.json")
     spec = spec_of(chosen)
     save_params(chosen_path, spec.task_kwargs, spec.tabularq_kwargs, flight=spec.flight,
@@ -292,7 +304,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                   "front_size": len(front["front"]), "chosen_trial": chosen["trial"],
                   "chosen_because": reason, "chosen_values_in_study": chosen["values"],
                   "chosen_values_worst_seed": chosen.get("values_worst_seed"),
-                  "chosen_optuna_params": chosen["optuna_params"]},
+                  "chosen_optuna_params": chosen["optuna_params"],
+                  "base_trial": base},
         "front": [{"trial": p["trial"], **p["values"]} for p in front["front"]],
         "retrained": {"seeds": seeds, "tuned": tuned, "default_formulation": preset,
                       "pid_front": pids},
