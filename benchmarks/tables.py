@@ -79,6 +79,7 @@ TABLES.update({
     "quality-headline": ("quality_vs_cost.json", headline_markdown),
     "tuning": ("tuning.json", render_tuning_markdown),
     "tuning-study": ("tuning_study.json", tuning_study_markdown),
+    "tuning-study-faa": ("tuning_study_faa.json", tuning_study_markdown),
     "throughput": ("throughput.json", throughput_markdown),
 })
 

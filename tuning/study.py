@@ -431,14 +431,19 @@ def pareto_choice(study: optuna.Study, effort_weight: float) -> Any:
                key=lambda t: t.values[i_itae] + effort_weight * t.values[i_effort])
 
 
-def _states(study: optuna.Study) -> dict[str, int]:
+def _states(study: optuna.Study) -> dict[str, Any]:
     trials = study.get_trials(deepcopy=False)
     states = [t.state.name for t in trials]
     retried = sum("failed_trial" in t.system_attrs for t in trials)
+    starts = [t.datetime_start for t in trials if t.datetime_start is not None]
+    ends = [t.datetime_complete for t in trials if t.datetime_complete is not None]
+    # first trial started to last trial finished, over every run of the study
+    span = (max(ends) - min(starts)).total_seconds() if starts and ends else None
     return {"n_trials": len(states), "n_complete": states.count("COMPLETE"),
             "n_pruned": states.count("PRUNED"), "n_failed": states.count("FAIL"),
             "n_retried": retried,
-            "n_duplicates": sum("duplicate_of" in t.user_attrs for t in trials)}
+            "n_duplicates": sum("duplicate_of" in t.user_attrs for t in trials),
+            "span_s": span}
 
 
 def export_best(study: optuna.Study, path: str | pathlib.Path,

@@ -33,12 +33,13 @@ import argparse
 import json
 import pathlib
 import shutil
+import sys
 import time
 from typing import Any
 
 import numpy as np
 
-from benchmarks.common import RESULTS_DIR
+from benchmarks.common import REPO_ROOT, RESULTS_DIR
 from experiments.formulations import DEFAULT_FORMULATION
 from experiments.params import TrialSpec, decode_tabularq_kwargs, load_param_file, save_params
 from tuning import optimize
@@ -135,6 +136,14 @@ def spec_of(entry: dict[str, Any]) -> TrialSpec:
     return TrialSpec(dict(params["task_kwargs"]),
                      decode_tabularq_kwargs(params["tabularq_kwargs"]),
                      dict(params.get("flight") or {}))
+
+
+def _shown(path: pathlib.Path) -> str:
+    """``path`` relative to the repository when it lies inside it (results stay portable)."""
+    try:
+        return str(pathlib.Path(path).resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        return str(path)
 
 
 def _set_means(rows: dict[str, Any]) -> dict[str, dict[str, float]]:
@@ -286,16 +295,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     dominating_pids = [r["label"] for r in pids if dominance(tuned, r)["dominates"]]
     dominated_by_pids = [r["label"] for r in pids if dominance(r, tuned)["dominates"]]
 
-    pareto_png = out.with_name("tuning_pareto.png")
+    pareto_png = out.with_name(out.stem + "_pareto.png")
     shutil.copyfile(summary["plots"]["pareto"], pareto_png)
     st = load_param_file(best_out)["study"]
     results = {
         "metric": METRIC,
-        "command": "python benchmarks/tuning_study/tuning_benchmark.py " + " ".join(argv or []),
+        "command": " ".join(["python benchmarks/tuning_study/tuning_benchmark.py",
+                             *(sys.argv[1:] if argv is None else argv)]),
         "study": {"name": st["name"], "storage": st["storage"], "n_trials": st["n_trials"],
                   "n_complete": st["n_complete"], "n_pruned": st["n_pruned"],
                   "n_failed": st["n_failed"], "n_retried": st["n_retried"],
-                  "n_duplicates": st["n_duplicates"], "wall_s": study_wall_s,
+                  "n_duplicates": st["n_duplicates"],
+                  # this run's study time; with --skip-study, the stored trials' span
+                  "wall_s": st.get("span_s") if args.skip_study else study_wall_s,
                   "sampler": args.sampler, "workers": args.workers, "groups": st["groups"],
                   "eval_sets": st["eval_sets"], "effort_weight": st["effort_weight"],
                   "total_timesteps": config.total_timesteps, "n_envs": config.n_envs,
@@ -312,9 +324,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "tuned_vs_default": vs_preset,
         "tuned_dominates_pids": dominating_pids,
         "pids_dominating_tuned": dominated_by_pids,
-        "best_params_file": str(best_out),
-        "chosen_params_file": str(chosen_path),
-        "plots": {"pareto": str(pareto_png)},
+        "best_params_file": _shown(best_out),
+        "chosen_params_file": _shown(chosen_path),
+        "plots": {"pareto": _shown(pareto_png)},
         "wall_s": time.time() - t_start,
     }
     out.write_text(json.dumps(results, indent=2) + "\n")
