@@ -1,7 +1,9 @@
 """The tuning study: a two-objective robust study, then its chosen front point retrained
 against the hand-made default formulation and the PID front.
 
-    nice -n 10 python benchmarks/tuning_study/tuning_benchmark.py --minutes 40
+    python benchmarks/tuning_study/tuning_benchmark.py     # about 55 min
+
+(the defaults are the recorded run: ``--minutes 45 --groups faa,gamma,schedules``)
 
 1. retrains the default formulation (``experiments.formulations.DEFAULT_FORMULATION``) on
    ``--seeds`` with the study's budget, scores the PID front (the effort-weight scan of
@@ -214,7 +216,7 @@ def study_markdown(data: dict[str, Any]) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--minutes", type=float, default=40.0, help="study wall-time limit")
+    p.add_argument("--minutes", type=float, default=45.0, help="study wall-time limit")
     p.add_argument("--timesteps", type=int, default=8_000_000,
                    help="env steps per trial and training seed (and per retraining)")
     p.add_argument("--n-envs", type=int, default=4096)
@@ -225,7 +227,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run-dir", default="runs/tuning")
     p.add_argument("--formulation", default=DEFAULT_FORMULATION,
                    help="the hand-made base and the row the tuned point must dominate")
-    p.add_argument("--groups", default="all")
+    p.add_argument("--groups", default="faa,gamma,schedules",
+                   help="tuned groups (all: every group; see tuning/search_space.py)")
     p.add_argument("--eval-sets", default="robust")
     p.add_argument("--sampler", default="tpe", help="tpe (multi-objective TPE) or nsga2")
     p.add_argument("--n-evals", type=int, default=4)
