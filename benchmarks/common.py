@@ -88,6 +88,15 @@ def write_json(path: str | Path, data: Mapping[str, Any]) -> Path:
     return path
 
 
+def repo_relative(path: str | Path) -> str:
+    """``path`` relative to the repository when it lies inside it, else as given (result
+    files then name their companions portably)."""
+    try:
+        return str(Path(path).resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        return str(path)
+
+
 def load_json(path: str | Path) -> dict[str, Any]:
     """Read a result file."""
     with open(path) as fh:

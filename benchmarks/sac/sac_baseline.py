@@ -41,7 +41,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS_DIR, jsonable, machine_load, write_json
+from benchmarks.common import (
+    RESULTS_DIR,
+    jsonable,
+    machine_load,
+    repo_relative,
+    write_json,
+)
 from benchmarks.sac.sac_scaling import (
     DEFAULT_REWARD_SCALES,
     EVAL_TASK_OVERRIDES,
@@ -520,7 +526,7 @@ def run(
         "hyperparameters_from": "rl-zoo3 hyperparams/sac.yml, LunarLanderContinuous "
                                 "(changes: see SACConfig and the docs' SAC page)",
         "scaling": cfg.scaling().to_dict(),
-        "model_path": _shown(model_file),
+        "model_path": repo_relative(model_file),
         "command": command,
         "training": record,
         "evaluation_wall_time_s": round(time.perf_counter() - t0, 3),
@@ -528,13 +534,6 @@ def run(
     }
     write_json(out_json, result)
     return result
-
-
-def _shown(path: Path) -> str:
-    try:
-        return str(Path(path).resolve().relative_to(RESULTS_DIR.parent.parent))
-    except ValueError:
-        return str(path)
 
 
 def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, SACConfig]:

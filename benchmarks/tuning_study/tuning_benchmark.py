@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import REPO_ROOT, RESULTS_DIR
+from benchmarks.common import RESULTS_DIR, repo_relative
 from experiments.formulations import DEFAULT_FORMULATION
 from experiments.params import TrialSpec, decode_tabularq_kwargs, load_param_file, save_params
 from tuning import optimize
@@ -138,14 +138,6 @@ def spec_of(entry: dict[str, Any]) -> TrialSpec:
     return TrialSpec(dict(params["task_kwargs"]),
                      decode_tabularq_kwargs(params["tabularq_kwargs"]),
                      dict(params.get("flight") or {}))
-
-
-def _shown(path: pathlib.Path) -> str:
-    """``path`` relative to the repository when it lies inside it (results stay portable)."""
-    try:
-        return str(pathlib.Path(path).resolve().relative_to(REPO_ROOT))
-    except ValueError:
-        return str(path)
 
 
 def _set_means(rows: dict[str, Any]) -> dict[str, dict[str, float]]:
@@ -327,9 +319,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "tuned_vs_default": vs_preset,
         "tuned_dominates_pids": dominating_pids,
         "pids_dominating_tuned": dominated_by_pids,
-        "best_params_file": _shown(best_out),
-        "chosen_params_file": _shown(chosen_path),
-        "plots": {"pareto": _shown(pareto_png)},
+        "best_params_file": repo_relative(best_out),
+        "chosen_params_file": repo_relative(chosen_path),
+        "plots": {"pareto": repo_relative(pareto_png)},
         "wall_s": time.time() - t_start,
     }
     out.write_text(json.dumps(results, indent=2) + "\n")
