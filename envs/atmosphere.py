@@ -11,9 +11,9 @@ T = 216.65 K, and the density decays exponentially::
 
     rho(h) = rho(11 km) exp(-g0 (h - 11 km) / (R T11))
 
-Both layers are written as one branch-free formula (``min``/``max`` of the altitude), so the
-same expression serves plain floats and numpy arrays, and a diverging aircraft that
-climbs past 11 km still gets a finite, physical density. The isothermal layer is exact ISA
+Both layers are written as one branch-free formula (``min``/``max`` of the altitude),
+:func:`isa_density_scalar`, compiled by numba and called per aircraft; a diverging aircraft
+that climbs past 11 km still gets a finite, physical density. The isothermal layer is exact ISA
 up to 20 km and an extrapolation above. Below sea level the troposphere formula is simply
 continued. Altitudes are geopotential; the difference from geometric altitude (< 0.2 %
 at 11 km) is ignored.
@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 SEA_LEVEL_DENSITY_KGPM3 = 1.225
@@ -39,21 +40,23 @@ _TROPOPAUSE_TEMPERATURE_K = SEA_LEVEL_TEMPERATURE_K - LAPSE_RATE_KPM * TROPOPAUS
 _STRATOSPHERE_DECAY_PM = STANDARD_GRAVITY_MPS2 / (GAS_CONSTANT_JPKGK * _TROPOPAUSE_TEMPERATURE_K)
 
 
-def density_components(altitude_m, exp, minimum, maximum):
-    """ISA density written on plain operations, for floats *or* arrays.
+@njit(cache=True)
+def isa_density_scalar(altitude_m: float) -> float:
+    """ISA density for one altitude (m), in kg/m^3: the formula, written once.
 
-    The dynamics call this directly in their hot loop with either ``math.exp, min, max``
-    (one aircraft, Python floats) or ``np.exp, np.minimum, np.maximum`` (a batch).
-
-    :param altitude_m: altitude h = -z, m.
-    :param exp: exponential function matching the type of ``altitude_m``.
-    :param minimum: element-wise minimum of two values.
-    :param maximum: element-wise maximum of two values.
-    :return: density, kg/m^3.
+    Compiled by numba (the aircraft's step calls it in its RK4 loop); Python callers get the
+    compiled function too, and ``NUMBA_DISABLE_JIT=1`` runs the same source as plain Python.
     """
-    ratio = 1.0 - _LAPSE_OVER_T0 * minimum(altitude_m, TROPOPAUSE_ALTITUDE_M)
-    above = maximum(altitude_m - TROPOPAUSE_ALTITUDE_M, 0.0)
-    return SEA_LEVEL_DENSITY_KGPM3 * ratio**_DENSITY_EXPONENT * exp(-_STRATOSPHERE_DECAY_PM * above)
+    ratio = 1.0 - _LAPSE_OVER_T0 * min(altitude_m, TROPOPAUSE_ALTITUDE_M)
+    above = max(altitude_m - TROPOPAUSE_ALTITUDE_M, 0.0)
+    return SEA_LEVEL_DENSITY_KGPM3 * ratio**_DENSITY_EXPONENT * math.exp(
+        -_STRATOSPHERE_DECAY_PM * above)
+
+
+@njit(cache=True)
+def _density_batch(altitude_m: np.ndarray, out: np.ndarray) -> None:
+    for i in range(altitude_m.size):
+        out[i] = isa_density_scalar(altitude_m[i])
 
 
 def _as_output(value: np.ndarray, like: ArrayLike):
@@ -67,7 +70,9 @@ def isa_density_kgpm3(altitude_m: ArrayLike):
     :return: density in kg/m^3, a float for a float input, else an array.
     """
     h = np.asarray(altitude_m, dtype=np.float64)
-    return _as_output(density_components(h, np.exp, np.minimum, np.maximum), altitude_m)
+    out = np.empty(h.shape)
+    _density_batch(np.ascontiguousarray(h).reshape(-1), out.reshape(-1))
+    return _as_output(out, altitude_m)
 
 
 def isa_temperature_k(altitude_m: ArrayLike):
@@ -80,7 +85,3 @@ def isa_temperature_k(altitude_m: ArrayLike):
     temp = SEA_LEVEL_TEMPERATURE_K - LAPSE_RATE_KPM * np.minimum(h, TROPOPAUSE_ALTITUDE_M)
     return _as_output(temp, altitude_m)
 
-
-def isa_density_scalar(altitude_m: float) -> float:
-    """ISA density for one float altitude, on ``math`` only (no numpy overhead)."""
-    return density_components(altitude_m, math.exp, min, max)

@@ -50,11 +50,12 @@ written as ``rho S V (-CD u + CL w_a)/2`` etc.: no division by V, so V = 0 is fi
 Integration
 -----------
 Classical fixed-step RK4 (dt = 0.01 s by default) with thrust, elevator and gust held
-constant over the step (zero-order hold). The derivative is written once, on the state
-components with the math functions passed in (:func:`_derivative_components`): the batched
-path calls it with numpy columns and ``np.sin``..., the one-aircraft path
-(:func:`rk4_step_scalar`) with Python floats and ``math.sin``...; a test checks that both
-agree to 1e-12.
+constant over the step (zero-order hold). The equations are written once, for one aircraft
+on floats (:func:`derivative_one`, :func:`rk4_one`), and compiled by numba
+(``@njit(cache=True)``: compiled on first use, cached on disk); the batched functions
+(:func:`rk4_step`, :func:`state_derivative`, and the task's step in
+:mod:`envs.step_kernel`) are compiled loops over the batch calling them. With
+``NUMBA_DISABLE_JIT=1`` the same source runs as plain Python (the tests compare both).
 """
 
 from __future__ import annotations
@@ -63,6 +64,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 from envs.aircraft import (
@@ -73,16 +75,11 @@ from envs.aircraft import (
     Derivatives,
     get_derivatives,
 )
-from envs.atmosphere import STANDARD_GRAVITY_MPS2, density_components
+from envs.atmosphere import STANDARD_GRAVITY_MPS2, isa_density_scalar
 
 U, W, Q, THETA, X, Z = range(6)
 N_STATES = 6
 STATE_NAMES = ("u_mps", "w_mps", "q_radps", "theta_rad", "x_m", "z_m")
-
-# (sin, cos, sqrt, atan2, exp, minimum, maximum, abs) for each path.
-_NUMPY_OPS = (np.sin, np.cos, np.sqrt, np.arctan2, np.exp, np.minimum, np.maximum, np.abs)
-_MATH_OPS = (math.sin, math.cos, math.sqrt, math.atan2, math.exp, min, max, abs)
-
 
 @dataclass(frozen=True)
 class FlightModel:
@@ -101,6 +98,8 @@ class FlightModel:
     # Constants folded once for the hot loop (not part of equality or hashing).
     state_constants: tuple = field(init=False, repr=False, compare=False)
     control_constants: tuple = field(init=False, repr=False, compare=False)
+    #: ``state_constants + control_constants`` as one float64 array, for the compiled step
+    constants: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.reference_airspeed_mps <= 0.0:
@@ -131,6 +130,9 @@ class FlightModel:
         # fmt: on
         object.__setattr__(self, "state_constants", tuple(float(c) for c in state))
         object.__setattr__(self, "control_constants", tuple(float(c) for c in control))
+        constants = np.array(self.state_constants + self.control_constants)
+        constants.flags.writeable = False
+        object.__setattr__(self, "constants", constants)
 
     def with_phase(self, phase: str) -> FlightModel:
         """The same model with another phase's derivatives (``"cruise"``/``"takeoff"``)."""
@@ -142,43 +144,84 @@ def make_flight_model(phase: str = "cruise") -> FlightModel:
     return FlightModel(derivatives=get_derivatives(phase))
 
 
-def _control_terms(delta_e, thrust, gust, model: FlightModel, abs_):
-    """The parts of the derivative that are constant over one step (zero-order hold)."""
-    cl0, clde, cd0, cdde, cm0, cmde, inv_m = model.control_constants
-    return (
-        cl0 + clde * delta_e,
-        cd0 + cdde * abs_(delta_e),
-        cm0 + cmde * delta_e,
-        thrust * inv_m,
-        gust,
-    )
+@njit(cache=True)
+def derivative_one(u: float, w: float, q: float, theta: float, z: float, delta_e_rad: float,
+                   thrust_n: float, gust_w_mps: float, constants: np.ndarray
+                   ) -> tuple[float, float, float, float, float, float]:
+    """State derivative of one aircraft (see the module docstring), the equations written once.
 
-
-def _derivative_components(u, w, q, theta, z, controls, model: FlightModel, ops):
-    """State derivative on the components, for floats or arrays (see module docstring).
-
-    :param controls: output of :func:`_control_terms`.
-    :param ops: ``_NUMPY_OPS`` or ``_MATH_OPS``.
-    :return: ``(u_dot, w_dot, q_dot, theta_dot, x_dot, z_dot)``.
+    :param constants: :attr:`FlightModel.constants`
+    :return: ``(u_dot, w_dot, q_dot, theta_dot, x_dot, z_dot)``
     """
-    sin, cos, sqrt, atan2, exp, minimum, maximum, abs_ = ops
-    cl_c, cd_c, cm_c, thrust_m, gust = controls
-    cla, clu, clq, cda, cdu, cdq, cma, cmu, cmq, k_force, k_moment, g = model.state_constants
-    wa = w + gust  # air-relative vertical velocity
+    cla, clu, clq, cda, cdu, cdq, cma, cmu, cmq, k_force, k_moment, g = constants[:12]
+    cl0, clde, cd0, cdde, cm0, cmde, inv_m = constants[12:19]
+    # the control terms are constant over a step (zero-order hold)
+    cl_c = cl0 + clde * delta_e_rad
+    cd_c = cd0 + cdde * abs(delta_e_rad)
+    cm_c = cm0 + cmde * delta_e_rad
+    thrust_m = thrust_n * inv_m
+    wa = w + gust_w_mps  # air-relative vertical velocity
     v2 = u * u + wa * wa
-    v = sqrt(v2)
-    alpha = atan2(wa, u)
-    rho = density_components(-z, exp, minimum, maximum)
+    v = math.sqrt(v2)
+    alpha = math.atan2(wa, u)
+    rho = isa_density_scalar(-z)
     cl = cl_c + cla * alpha + clu * u + clq * q
-    cd = cd_c + cda * abs_(alpha) + cdu * u + cdq * q
+    cd = cd_c + cda * abs(alpha) + cdu * u + cdq * q
     cm = cm_c + cma * alpha + cmu * u + cmq * q
     f = k_force * rho * v  # qbar S / (m V)
-    st = sin(theta)
-    ct = cos(theta)
+    st = math.sin(theta)
+    ct = math.cos(theta)
     u_dot = f * (cl * wa - cd * u) + thrust_m - q * w - g * st
     w_dot = q * u + g * ct - f * (cd * wa + cl * u)
     q_dot = k_moment * rho * v2 * cm
     return u_dot, w_dot, q_dot, q, u * ct + w * st, w * ct - u * st
+
+
+@njit(cache=True)
+def rk4_one(u: float, w: float, q: float, th: float, x: float, z: float, delta_e_rad: float,
+            thrust_n: float, gust_w_mps: float, constants: np.ndarray, dt_s: float
+            ) -> tuple[float, float, float, float, float, float]:
+    """One classical RK4 step of one aircraft, controls and gust held over the step.
+
+    :return: the new ``(u, w, q, theta, x, z)``
+    """
+    h = 0.5 * dt_s
+    a0, a1, a2, a3, a4, a5 = derivative_one(u, w, q, th, z, delta_e_rad, thrust_n,
+                                            gust_w_mps, constants)
+    b0, b1, b2, b3, b4, b5 = derivative_one(u + h * a0, w + h * a1, q + h * a2, th + h * a3,
+                                            z + h * a5, delta_e_rad, thrust_n, gust_w_mps,
+                                            constants)
+    c0, c1, c2, c3, c4, c5 = derivative_one(u + h * b0, w + h * b1, q + h * b2, th + h * b3,
+                                            z + h * b5, delta_e_rad, thrust_n, gust_w_mps,
+                                            constants)
+    d0, d1, d2, d3, d4, d5 = derivative_one(u + dt_s * c0, w + dt_s * c1, q + dt_s * c2,
+                                            th + dt_s * c3, z + dt_s * c5, delta_e_rad,
+                                            thrust_n, gust_w_mps, constants)
+    c = dt_s / 6.0
+    return (
+        u + c * (a0 + 2.0 * (b0 + c0) + d0),
+        w + c * (a1 + 2.0 * (b1 + c1) + d1),
+        q + c * (a2 + 2.0 * (b2 + c2) + d2),
+        th + c * (a3 + 2.0 * (b3 + c3) + d3),
+        x + c * (a4 + 2.0 * (b4 + c4) + d4),
+        z + c * (a5 + 2.0 * (b5 + c5) + d5),
+    )
+
+
+@njit(cache=True)
+def _derivative_batch(s, delta_e, thrust, gust, constants, out):
+    for i in range(s.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = derivative_one(
+            s[i, 0], s[i, 1], s[i, 2], s[i, 3], s[i, 5], delta_e[i], thrust[i], gust[i],
+            constants)
+
+
+@njit(cache=True)
+def _rk4_batch(s, delta_e, thrust, gust, constants, dt_s, out):
+    for i in range(s.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = rk4_one(
+            s[i, 0], s[i, 1], s[i, 2], s[i, 3], s[i, 4], s[i, 5], delta_e[i], thrust[i],
+            gust[i], constants, dt_s)
 
 
 def _check_state(state: ArrayLike) -> np.ndarray:
@@ -186,6 +229,11 @@ def _check_state(state: ArrayLike) -> np.ndarray:
     if s.ndim != 2 or s.shape[1] != N_STATES:
         raise ValueError(f"state must have shape (N, {N_STATES}), got {s.shape}")
     return s
+
+
+def _per_aircraft(value: ArrayLike, n: int) -> np.ndarray:
+    """``value`` (scalar or ``(N,)``) as a contiguous float64 ``(N,)`` array."""
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)))
 
 
 def state_derivative(
@@ -205,15 +253,10 @@ def state_derivative(
     :return: ``(N, 6)`` derivatives.
     """
     s = _check_state(state)
-    controls = _control_terms(
-        np.asarray(delta_e_rad, dtype=np.float64), thrust_n, gust_w_mps, model, np.abs
-    )
-    parts = _derivative_components(
-        s[:, U], s[:, W], s[:, Q], s[:, THETA], s[:, Z], controls, model, _NUMPY_OPS
-    )
+    n = len(s)
     out = np.empty_like(s)
-    for i, part in enumerate(parts):
-        out[:, i] = part
+    _derivative_batch(s, _per_aircraft(delta_e_rad, n), _per_aircraft(thrust_n, n),
+                      _per_aircraft(gust_w_mps, n), model.constants, out)
     return out
 
 
@@ -230,47 +273,10 @@ def rk4_step(
     Arguments as :func:`state_derivative`; returns the new ``(N, 6)`` state (a new array).
     """
     s = _check_state(state)
-    controls = _control_terms(
-        np.asarray(delta_e_rad, dtype=np.float64), thrust_n, gust_w_mps, model, np.abs
-    )
-    ops = _NUMPY_OPS
-    u, w, q, th, z = s[:, U], s[:, W], s[:, Q], s[:, THETA], s[:, Z]
-    h = 0.5 * dt_s
-    k1 = _derivative_components(u, w, q, th, z, controls, model, ops)
-    k2 = _derivative_components(
-        u + h * k1[0],
-        w + h * k1[1],
-        q + h * k1[2],
-        th + h * k1[3],
-        z + h * k1[5],
-        controls,
-        model,
-        ops,
-    )
-    k3 = _derivative_components(
-        u + h * k2[0],
-        w + h * k2[1],
-        q + h * k2[2],
-        th + h * k2[3],
-        z + h * k2[5],
-        controls,
-        model,
-        ops,
-    )
-    k4 = _derivative_components(
-        u + dt_s * k3[0],
-        w + dt_s * k3[1],
-        q + dt_s * k3[2],
-        th + dt_s * k3[3],
-        z + dt_s * k3[5],
-        controls,
-        model,
-        ops,
-    )
-    c = dt_s / 6.0
+    n = len(s)
     out = np.empty_like(s)
-    for i in range(N_STATES):
-        out[:, i] = s[:, i] + c * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+    _rk4_batch(s, _per_aircraft(delta_e_rad, n), _per_aircraft(thrust_n, n),
+               _per_aircraft(gust_w_mps, n), model.constants, float(dt_s), out)
     return out
 
 
@@ -282,42 +288,11 @@ def rk4_step_scalar(
     model: FlightModel,
     dt_s: float = 0.01,
 ) -> tuple[float, float, float, float, float, float]:
-    """One RK4 step of a single aircraft on plain Python floats (the fast N = 1 path).
+    """One RK4 step of a single aircraft (:func:`rk4_one` on the model's constants).
 
-    Same equations and arithmetic as :func:`rk4_step` (shared derivative source).
-
-    :param state: 6 floats ``(u, w, q, theta, x, z)``. Pass Python floats (``.tolist()``):
-        numpy scalars work but are slower and come back as numpy scalars.
+    :param state: 6 floats ``(u, w, q, theta, x, z)``.
     :return: the new state as a tuple of 6 floats.
     """
-    u, w, q, th, x, z = state
-    controls = _control_terms(delta_e_rad, thrust_n, gust_w_mps, model, abs)
-    ops = _MATH_OPS
-    h = 0.5 * dt_s
-    f = _derivative_components
-    a0, a1, a2, a3, a4, a5 = f(u, w, q, th, z, controls, model, ops)
-    b0, b1, b2, b3, b4, b5 = f(
-        u + h * a0, w + h * a1, q + h * a2, th + h * a3, z + h * a5, controls, model, ops
-    )
-    c0, c1, c2, c3, c4, c5 = f(
-        u + h * b0, w + h * b1, q + h * b2, th + h * b3, z + h * b5, controls, model, ops
-    )
-    d0, d1, d2, d3, d4, d5 = f(
-        u + dt_s * c0,
-        w + dt_s * c1,
-        q + dt_s * c2,
-        th + dt_s * c3,
-        z + dt_s * c5,
-        controls,
-        model,
-        ops,
-    )
-    c = dt_s / 6.0
-    return (
-        u + c * (a0 + 2.0 * (b0 + c0) + d0),
-        w + c * (a1 + 2.0 * (b1 + c1) + d1),
-        q + c * (a2 + 2.0 * (b2 + c2) + d2),
-        th + c * (a3 + 2.0 * (b3 + c3) + d3),
-        x + c * (a4 + 2.0 * (b4 + c4) + d4),
-        z + c * (a5 + 2.0 * (b5 + c5) + d5),
-    )
+    u, w, q, th, x, z = (float(v) for v in state)
+    return rk4_one(u, w, q, th, x, z, float(delta_e_rad), float(thrust_n), float(gust_w_mps),
+                   model.constants, float(dt_s))

@@ -9,9 +9,10 @@ Drawing from N generators every step would cost a Python call per env. Instead e
 fills a block of ``block_steps`` white-noise vectors at once, and the batch reads row
 ``cursor[i]`` of every env's block in one array operation. A block is refilled when an env
 has used it up, and restarted at every reset, so the numbers an env sees depend only on
-its own seed and its own history (never on the batch size or the other envs). When every
-env is at the same cursor (all reset together, the usual case) a step's noise is a plain
-strided slice instead of a fancy index. (The generators' normals dominate the cost.)
+its own seed and its own history (never on the batch size or the other envs). The task's
+compiled step reads the blocks directly (:attr:`NoiseBlocks.blocks`, :attr:`NoiseBlocks.cursor`)
+and the task refills used-up blocks before the next step (:meth:`NoiseBlocks.refill_exhausted`),
+exactly where :meth:`NoiseBlocks.draw` would.
 """
 
 from __future__ import annotations
@@ -60,29 +61,27 @@ class NoiseBlocks:
         self.generators[i].standard_normal(out=self._blocks[i])  # (block_steps, n_channels)
         self._cursor[i] = 0
 
+    @property
+    def blocks(self) -> np.ndarray:
+        """``(N, block_steps, n_channels)``: the blocks (the task's compiled step reads row
+        ``cursor[i]`` of env ``i`` and advances the cursor)."""
+        return self._blocks
+
+    @property
+    def cursor(self) -> np.ndarray:
+        """``(N,)`` int64: the next unread row of each env's block."""
+        return self._cursor
+
+    def refill_exhausted(self) -> None:
+        """Refill the blocks that are used up (before the next read, as :meth:`draw` does)."""
+        for i in np.flatnonzero(self._cursor == self.block_steps):
+            self._fill(int(i))
+
     def draw(self) -> np.ndarray:
         """The next white-noise vector of every env, ``(N, n_channels)``."""
         if self.n_channels == 0:
             return self._blocks[:, 0]  # (N, 0): nothing to draw or refill
-        cursor = self._cursor
-        for i in np.flatnonzero(cursor == self.block_steps):
-            self._fill(int(i))
-        c = cursor[0]
-        if (cursor == c).all():
-            out = self._blocks[:, c].copy()  # lockstep: a strided slice
-        else:
-            out = self._blocks[self._rows, cursor]
-        cursor += 1
+        self.refill_exhausted()
+        out = self._blocks[self._rows, self._cursor]
+        self._cursor += 1
         return out
-
-    def draw_env(self, i: int) -> list[float]:
-        """The next white-noise vector of env ``i`` alone, as floats (the N = 1 fast path).
-
-        The same stream as row ``i`` of :meth:`draw`; it advances env ``i`` only.
-        """
-        c = int(self._cursor[i])
-        if c == self.block_steps:
-            self._fill(i)
-            c = 0
-        self._cursor[i] = c + 1
-        return self._blocks[i, c].tolist()

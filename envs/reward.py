@@ -66,6 +66,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 __all__ = [
     "RATE_MODES",
@@ -73,6 +74,7 @@ __all__ = [
     "REWARD_PRESETS",
     "RewardConfig",
     "compute_reward",
+    "reward_one",
     "reward_single",
     "get_reward_config",
 ]
@@ -136,7 +138,8 @@ class RewardConfig:
         for t, b in (("err_thresholds_deg", "err_bonuses"), ("q_thresholds_degps", "q_bonuses")):
             if len(getattr(self, t)) != len(getattr(self, b)):
                 raise ValueError(f"{t} and {b} must have the same length")
-        # (threshold in rad, scaled bonus) pairs, kept off the fields (asdict, eq, repr)
+        # (threshold in rad, scaled bonus) pairs and the numbers as arrays for reward_one,
+        # kept off the fields (asdict, eq, repr)
         s = self.bonus_scale
         compiled = (
             tuple((math.radians(t), s * b)
@@ -144,7 +147,21 @@ class RewardConfig:
             tuple((math.radians(t), s * b)
                   for t, b in zip(self.q_thresholds_degps, self.q_bonuses, strict=True)),
         )
-        object.__setattr__(self, "_compiled", compiled)
+        params = np.array([self.rate_limit_rad, self.rate_penalty,
+                           float(self.rate_mode == "magnitude"), self.err_weight, self.q_weight,
+                           self.delta_e_change_weight, self.error_integral_weight,
+                           self.elevator_offset_weight, float(self.quadratic_always),
+                           self.alive_bonus])
+        tables = tuple(np.array(pairs, dtype=np.float64).reshape(-1, 2) for pairs in compiled)
+        for arr in (params, *tables):
+            arr.flags.writeable = False
+        object.__setattr__(self, "_kernel_arrays", (params, *tables))
+
+    @property
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(params, err_bonuses, q_bonuses)``: this config as the arrays :func:`reward_one`
+        reads (bonus tables: rows of threshold in rad and scaled bonus)."""
+        return self._kernel_arrays
 
 
 _DEG = math.radians(1.0)
@@ -198,66 +215,77 @@ def get_reward_config(spec: str | RewardConfig | dict[str, Any]) -> RewardConfig
     raise ValueError(f"reward spec must be a preset name, RewardConfig or dict, got {spec!r}")
 
 
-def _is_single(x) -> bool:
-    return x.size == 1 if isinstance(x, np.ndarray) else isinstance(x, (float, int))
+@njit(cache=True)
+def reward_one(err: float, q: float, de: float, prev: float, integ: float, trim: float,
+               params: np.ndarray, err_bonuses: np.ndarray, q_bonuses: np.ndarray
+               ) -> tuple[float, float, float, float]:
+    """The reward of one aircraft (module docstring), written once.
 
-
-def _item(x) -> float:
-    return x.item() if isinstance(x, np.ndarray) else float(x)
-
-
-def _where_scalar(cond, a, b):
-    return a if cond else b
-
-
-def _reward_core(cfg: RewardConfig, err, q, de, prev, integ, where, trim=0.0):
-    """The reward, written once for numpy arrays (where=np.where) and Python floats."""
-    err_bonus, q_bonus = cfg._compiled
+    :param err: theta - theta_des (rad)
+    :param q: pitch rate (rad/s)
+    :param de: elevator command now (rad)
+    :param prev: elevator command at the previous step (rad)
+    :param integ: error integral (rad s)
+    :param trim: trim elevator that ``elevator_offset_weight`` measures from (rad)
+    :param params: ``RewardConfig.kernel_arrays[0]``
+    :param err_bonuses: ``(m, 2)`` thresholds (rad) and bonuses of the error
+    :param q_bonuses: ``(p, 2)`` thresholds (rad/s) and bonuses of the pitch rate
+    :return: ``(reward, rate_penalty, bonus, quadratic)``; the alive term is ``params[9]``
+    """
+    (rate_limit, rate_penalty, magnitude, err_w, q_w, de_w, integ_w, offset_w,
+     quadratic_always, alive) = params[:10]
     abs_err = abs(err)
     abs_q = abs(q)
     du = de - prev
-    rate = abs(de) - abs(prev) if cfg.rate_mode == "magnitude" else abs(du)
-    violated = rate > cfg.rate_limit_rad
+    rate = abs(de) - abs(prev) if magnitude != 0.0 else abs(du)
+    violated = rate > rate_limit
     bonus = 0.0
     near = False
-    for thr, b in err_bonus:
-        hit = abs_err < thr
-        bonus = bonus + hit * b
-        near = near | hit
-    for thr, b in q_bonus:
-        hit = abs_q < thr
-        bonus = bonus + hit * b
-        near = near | hit
-    quad = (cfg.err_weight * err) ** 2 + (cfg.q_weight * q) ** 2
-    if cfg.delta_e_change_weight:
-        quad = quad + (cfg.delta_e_change_weight * du) ** 2
-    if cfg.error_integral_weight:
-        quad = quad + (cfg.error_integral_weight * integ) ** 2
-    if cfg.elevator_offset_weight:
-        quad = quad + (cfg.elevator_offset_weight * (de - trim)) ** 2
+    for j in range(err_bonuses.shape[0]):
+        if abs_err < err_bonuses[j, 0]:
+            bonus = bonus + err_bonuses[j, 1]
+            near = True
+    for j in range(q_bonuses.shape[0]):
+        if abs_q < q_bonuses[j, 0]:
+            bonus = bonus + q_bonuses[j, 1]
+            near = True
+    quad = (err_w * err) ** 2 + (q_w * q) ** 2
+    if de_w != 0.0:
+        quad = quad + (de_w * du) ** 2
+    if integ_w != 0.0:
+        quad = quad + (integ_w * integ) ** 2
+    if offset_w != 0.0:
+        quad = quad + (offset_w * (de - trim)) ** 2
     quad = -quad
-    rate_term = where(violated, cfg.rate_penalty, 0.0)
-    bonus = where(violated, 0.0, bonus)
-    if not cfg.quadratic_always:
-        quad = where(violated | near, 0.0, quad)
+    rate_term = rate_penalty if violated else 0.0
+    if violated:
+        bonus = 0.0
+    if quadratic_always == 0.0 and (violated or near):
+        quad = 0.0
     reward = rate_term + bonus + quad
-    if cfg.alive_bonus:
-        reward = reward + cfg.alive_bonus
+    if alive != 0.0:
+        reward = reward + alive
     return reward, rate_term, bonus, quad
+
+
+@njit(cache=True)
+def _reward_batch(err, q, de, prev, integ, trim, params, err_bonuses, q_bonuses, out):
+    for i in range(err.shape[0]):
+        out[0, i], out[1, i], out[2, i], out[3, i] = reward_one(
+            err[i], q[i], de[i], prev[i], integ[i], trim, params, err_bonuses, q_bonuses)
 
 
 def reward_single(cfg: RewardConfig, err_rad: float, q_radps: float, delta_e_rad: float,
                   prev_delta_e_rad: float, error_integral_rads: float = 0.0,
                   trim_delta_e_rad: float = 0.0) -> tuple[float, float, float, float]:
-    """The reward of one aircraft on plain floats (the single env's fast path).
-
-    Same source and arguments as :func:`compute_reward` (``_reward_core``).
+    """The reward of one aircraft on plain floats (:func:`reward_one` for ``cfg``).
 
     :return: ``(reward, rate_penalty, bonus, quadratic)``; the alive term is
         ``cfg.alive_bonus``.
     """
-    return _reward_core(cfg, err_rad, q_radps, delta_e_rad, prev_delta_e_rad,
-                        error_integral_rads, _where_scalar, trim_delta_e_rad)
+    return reward_one(float(err_rad), float(q_radps), float(delta_e_rad),
+                      float(prev_delta_e_rad), float(error_integral_rads),
+                      float(trim_delta_e_rad), *cfg.kernel_arrays)
 
 
 def compute_reward(cfg: RewardConfig, err_rad, q_radps, delta_e_rad, prev_delta_e_rad,
@@ -269,28 +297,18 @@ def compute_reward(cfg: RewardConfig, err_rad, q_radps, delta_e_rad, prev_delta_
     previous step [rad], optional ``error_integral_rads`` (needed when
     ``cfg.error_integral_weight`` is nonzero) and the trim elevator that
     ``cfg.elevator_offset_weight`` measures the elevator from. Arrays of shape (N,), or scalars
-    broadcast. When every input holds one value (N = 1, or plain floats) a Python-float
-    path written from the same source (``_reward_core``) returns (1,) arrays.
+    broadcast (all scalars: (1,) arrays).
     """
     if cfg.error_integral_weight and error_integral_rads is None:
         raise ValueError("error_integral_weight is nonzero but error_integral_rads is None")
-    if (_is_single(err_rad) and _is_single(q_radps) and _is_single(delta_e_rad)
-            and _is_single(prev_delta_e_rad)
-            and (error_integral_rads is None or _is_single(error_integral_rads))):
-        integ = 0.0 if error_integral_rads is None else _item(error_integral_rads)
-        r, rt, b, qd = _reward_core(cfg, _item(err_rad), _item(q_radps), _item(delta_e_rad),
-                                    _item(prev_delta_e_rad), integ, _where_scalar,
-                                    trim_delta_e_rad)
-        out = np.array((r, rt, b, qd, cfg.alive_bonus))
-        return out[0:1], {TERM_NAMES[0]: out[1:2], TERM_NAMES[1]: out[2:3],
-                          TERM_NAMES[2]: out[3:4], TERM_NAMES[3]: out[4:5]}
-    err = np.asarray(err_rad, dtype=float)
-    q = np.asarray(q_radps, dtype=float)
-    de = np.asarray(delta_e_rad, dtype=float)
-    prev = np.asarray(prev_delta_e_rad, dtype=float)
-    integ = 0.0 if error_integral_rads is None else np.asarray(error_integral_rads, dtype=float)
-    r, rt, b, qd = _reward_core(cfg, err, q, de, prev, integ, np.where, trim_delta_e_rad)
-    parts = (rt, b, qd, np.full(r.shape, cfg.alive_bonus))
-    terms = {name: v if v.shape == r.shape else np.broadcast_to(v, r.shape).copy()
-             for name, v in zip(TERM_NAMES, parts, strict=True)}
-    return r, terms
+    integ = 0.0 if error_integral_rads is None else error_integral_rads
+    arrays = np.broadcast_arrays(*(np.atleast_1d(np.asarray(v, dtype=np.float64))
+                                   for v in (err_rad, q_radps, delta_e_rad, prev_delta_e_rad,
+                                             integ)))
+    shape = arrays[0].shape
+    flat = [np.ascontiguousarray(a).reshape(-1) for a in arrays]
+    out = np.empty((4, flat[0].size))
+    _reward_batch(*flat, float(trim_delta_e_rad), *cfg.kernel_arrays, out)
+    r, *parts = (row.reshape(shape) for row in out)
+    parts.append(np.full(shape, cfg.alive_bonus))
+    return r, dict(zip(TERM_NAMES, parts, strict=True))

@@ -52,11 +52,11 @@ draws, in this order, theta0, the reference's episode parameters, the gust's sta
 initial state, the trim error (only when ``trim_error_deg`` is set), then a block of white
 noise for the gust and the sensors.
 
-One aircraft: for N = 1 the step runs on Python floats (:meth:`PitchTrackingTask.step_single`,
-about 4x faster than numpy on length-1 arrays). It calls the same functions as the batched
-step (:func:`envs.dynamics.rk4_step_scalar`, :func:`inside_envelope`, the reward's float
-core) and the tests check both paths against each other; they agree to rounding
-(numpy's vectorised sin/cos/atan2 and libm's may differ in the last bit).
+Compiled: the step of all N aircraft is one numba call (:func:`envs.step_kernel.task_step`),
+a loop over the batch calling the per-aircraft functions in which the physics is written
+once (:mod:`envs.dynamics`, :mod:`envs.servo`, :mod:`envs.turbulence`, :mod:`envs.reward`).
+Resets, the refill of the noise blocks and the reference table stay in Python. One aircraft
+(:meth:`PitchTrackingTask.step_single`, the gymnasium env) takes the same call.
 """
 
 from __future__ import annotations
@@ -68,28 +68,19 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from envs import step_kernel as kernel
 from envs.aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
-from envs.dynamics import THETA, Q, U, W, Z, make_flight_model, rk4_step, rk4_step_scalar
+from envs.dynamics import THETA, Q, make_flight_model
 from envs.random_streams import NoiseBlocks, make_generators
 from envs.references import Reference, make_reference
-from envs.reward import (
-    TERM_NAMES,
-    RewardConfig,
-    compute_reward,
-    get_reward_config,
-    reward_single,
-)
-from envs.servo import servo_step, servo_step_scalar
+from envs.reward import TERM_NAMES, RewardConfig, get_reward_config
 from envs.task_config import (
     ACTION_MODES,
-    AIRSPEED_RANGE_MPS,
-    ALTITUDE_LIMIT_M,
     DEFAULT_SENSOR_NOISE,
     DEFAULT_TURBULENCE_SIGMA_MPS,
     ERROR_LIMIT_RAD,
     OBSERVATIONS,
     Q_LIMIT_RADPS,
-    THETA_LIMIT_DEG,
     TRIM_REFERENCES,
     TaskConfig,
     make_task_config,
@@ -109,11 +100,11 @@ __all__ = [
     "make_task_config",
 ]
 
-ALPHA_LIMIT_RAD = math.radians(30.0)
-_TAN_ALPHA_LIMIT = math.tan(ALPHA_LIMIT_RAD)
-THETA_LIMIT_RAD = math.radians(THETA_LIMIT_DEG)
+ALPHA_LIMIT_RAD = kernel.ALPHA_LIMIT_RAD
+THETA_LIMIT_RAD = kernel.THETA_LIMIT_RAD
 #: memory of one aircraft besides its noise blocks (bytes): its numpy Generator (~0.9 kB) and
-#: its rows of the batch arrays and of a step's temporaries (~1.2 kB, VecEnv infos included)
+#: its rows of the batch arrays and of a step's temporaries (~1.2 kB, VecEnv infos included);
+#: a reference with random parameters adds its theta_des table (8 bytes a step of an episode)
 GENERATOR_BYTES = 900
 STATE_AND_STEP_BYTES = 1200
 
@@ -127,6 +118,8 @@ def estimated_bytes(num_envs: int, config: TaskConfig, block_steps: int = 128) -
     """
     channels = (2 if config.turbulence_sigma_mps > 0.0 else 0) + (2 if config.sensor_noise else 0)
     per_env = GENERATOR_BYTES + STATE_AND_STEP_BYTES + 8 * block_steps * channels
+    if make_reference(config.reference).n_params:
+        per_env += 8 * (config.episode_steps + 1)
     return int(num_envs) * per_env
 
 
@@ -160,23 +153,16 @@ def check_batch_fits(num_envs: int, config: TaskConfig) -> None:
 def inside_envelope(u, w, q, theta, z):
     """True where an aircraft is inside the physical envelope (module docstring, item 6).
 
-    Written once for numpy arrays and Python floats (``abs``, ``<`` and ``&`` serve both).
-    NaN compares False, so a non-finite state is outside.
+    Floats give a bool, arrays an array of bools (the compiled
+    :func:`envs.step_kernel.inside_envelope_one`). NaN is outside.
     """
-    v2 = u * u + w * w
-    v_low, v_high = AIRSPEED_RANGE_MPS
-    # |atan2(w, u)| < 30 deg  <=>  u > 0 and |w| < u tan(30 deg), without the atan2
-    return ((u > 0.0) & (abs(w) < u * _TAN_ALPHA_LIMIT) & (abs(theta) < THETA_LIMIT_RAD)
-            & (abs(q) < Q_LIMIT_RADPS) & (v2 > v_low * v_low) & (v2 < v_high * v_high)
-            & (z < 0.0) & (z > -ALTITUDE_LIMIT_M))
-
-
-def measure(theta_rad, q_radps, theta_des_rad, sensor_noise: float, n_theta, n_q):
-    """Measured (error, q) from the true values and standard normals (arrays or floats)."""
-    if sensor_noise:
-        theta_rad = theta_rad * (1.0 + sensor_noise * n_theta)
-        q_radps = q_radps * (1.0 + sensor_noise * n_q)
-    return theta_rad - theta_des_rad, q_radps
+    if all(np.ndim(v) == 0 for v in (u, w, q, theta, z)):
+        return kernel.inside_envelope_one(float(u), float(w), float(q), float(theta), float(z))
+    columns = [np.ascontiguousarray(c, dtype=np.float64).reshape(-1)
+               for c in np.broadcast_arrays(u, w, q, theta, z)]
+    out = np.empty(columns[0].shape, dtype=bool)
+    kernel.inside_envelope_batch(*columns, out)
+    return out.reshape(np.shape(np.broadcast_arrays(u, w, q, theta, z)[0]))
 
 
 class PitchTrackingTask:
@@ -185,12 +171,10 @@ class PitchTrackingTask:
     :param num_envs: batch size N.
     :param config: the task configuration.
     :param seed: seeds ``seed, seed + 1, ...`` for the N aircraft (``None``: fresh entropy).
-    :param scalar_path: step with Python floats (``None``: when N = 1). Only the tests that
-        compare the two paths set it.
     """
 
     def __init__(self, num_envs: int, config: TaskConfig | None = None,
-                 seed: int | None = None, scalar_path: bool | None = None):
+                 seed: int | None = None):
         if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         self.num_envs = n = int(num_envs)
@@ -206,25 +190,18 @@ class PitchTrackingTask:
         self.observation_space, self.action_space = self._make_spaces()
         self._obs_low = self.observation_space.low.astype(np.float64)
         self._obs_high = self.observation_space.high.astype(np.float64)
-        self._obs_bounds = list(zip(self._obs_low.tolist(), self._obs_high.tolist(),
-                                    strict=True))
+        self._obs_codes = np.array([kernel.OBS_CODES[f] for f in self._obs_fields])
         self._action_limit = cfg.resolved_action_limit_rad
         self._thrust_n = float(self.trim_point.thrust_n)
         # the trim a controller is given (trim-offset actions, elevator at reset)
         self._trim_delta_e_rad = self._reference_trim_delta_e_rad()
-        self._servo_on = cfg.servo_enabled
-        self._servo_tau_s = float(cfg.servo_time_constant_s or 0.0)
-        rate = cfg.servo_rate_limit_dps
-        self._servo_rate_radps = math.inf if rate is None else math.radians(rate)
-        if scalar_path and n != 1:
-            raise ValueError("scalar_path needs num_envs == 1")
-        self.scalar_path = (n == 1) if scalar_path is None else bool(scalar_path)
         self.gust = DrydenVerticalGust(n, cfg.dt_s, cfg.turbulence_sigma_mps,
                                        cfg.turbulence_length_m)
         # white-noise channels per step: (z1, z2) for the gust, then (theta, q) sensors
         noise_channels = (2 if self.gust.enabled else 0) + (2 if cfg.sensor_noise else 0)
         self.generators = make_generators(self._seed_list(seed))
         self.noise = NoiseBlocks(self.generators, noise_channels)
+        self._kernel_params = self._pack_params()
         # Batch state; filled by reset().
         self.state = np.tile(self.trim_point.state, (n, 1))
         # the trim each aircraft's controller is given: the reference trim, plus a random
@@ -236,7 +213,12 @@ class PitchTrackingTask:
         self.step_count = np.zeros(n, dtype=np.int64)
         self.theta_des_rad = np.zeros(n)
         self.reference_params = np.zeros((n, self.reference.n_params))
-        self._theta_des_table: list[float] = []
+        # theta_des of every env (one shared row for a deterministic reference) at every step
+        self._table_stride = 1 if self.reference.n_params else 0
+        self._theta_des_table = np.zeros((n if self._table_stride else 1, 0))
+        self._set_table_columns(cfg.episode_steps + 1)
+        self._max_step_bound = 0  # >= every env's step_count
+        self._refill_due = False
 
     # ----------------------------------------------------------------- construction
     def _seed_list(self, seed: int | None) -> list[int | None]:
@@ -250,6 +232,17 @@ class PitchTrackingTask:
         if cfg.trim_reference == "design":
             return float(trim(cfg.phase, REFERENCE_AIRSPEED_MPS, None).delta_e_rad)
         return float(self.trim_point.delta_e_rad)
+
+    def _pack_params(self) -> np.ndarray:
+        cfg, gust = self.config, self.gust
+        rate = cfg.servo_rate_limit_dps
+        return kernel.pack_params(
+            cfg.dt_s, self._action_limit, cfg.action_mode, cfg.servo_enabled,
+            float(cfg.servo_time_constant_s or 0.0),
+            math.inf if rate is None else math.radians(rate), self._thrust_n, gust.enabled,
+            gust.dt_s / gust.length_scale_m, gust.output_gains[0], gust.output_gains[1],
+            cfg.sensor_noise, cfg.error_integral_limit_rads, cfg.episode_steps,
+            float(self.trim_point.delta_e_rad))
 
     @property
     def trim_delta_e_rad(self) -> float:
@@ -284,6 +277,28 @@ class PitchTrackingTask:
         if len(seeds) != self.num_envs:
             raise ValueError(f"need {self.num_envs} seeds, got {len(seeds)}")
         self.generators[:] = make_generators(list(seeds))
+
+    # ----------------------------------------------------------------- reference table
+    def _reference_rows(self, ids: np.ndarray, columns: int) -> np.ndarray:
+        """theta_des of the aircraft ``ids`` at steps ``0 .. columns - 1``, ``(len(ids), columns)``,
+        in one call of the reference (``k * dt`` is the time the step gives it)."""
+        t = np.arange(columns) * self.dt_s
+        params = np.repeat(self.reference_params[ids], columns, axis=0)
+        return self.reference.value(np.tile(t, len(ids)), params).reshape(len(ids), columns)
+
+    def _set_table_columns(self, columns: int) -> None:
+        """(Re)build the whole table with ``columns`` steps (at construction, or when an
+        episode runs past the table: the faces reset at truncation, direct users may not)."""
+        rows = np.arange(len(self._theta_des_table))
+        self._theta_des_table = self._reference_rows(rows, columns)
+
+    def _ensure_table_covers_next_step(self) -> None:
+        columns = self._theta_des_table.shape[1]
+        if self._max_step_bound + 1 < columns:
+            return
+        self._max_step_bound = int(self.step_count.max())
+        if self._max_step_bound + 1 >= columns:
+            self._set_table_columns(max(2 * columns, self._max_step_bound + 2))
 
     # ----------------------------------------------------------------- reset
     def reset(self, mask: np.ndarray | None = None,
@@ -322,25 +337,19 @@ class PitchTrackingTask:
         self.delta_e_command_rad[ids] = self.given_trim_rad[ids]
         self.error_integral_rads[ids] = 0.0
         self.step_count[ids] = 0
-        self.theta_des_rad[ids] = self.reference.value(
-            np.zeros(len(ids)), self.reference_params[ids])
-        if self.scalar_path:
-            self._tabulate_reference()
-        err, q = measure(self.state[:, THETA], self.state[:, Q], self.theta_des_rad, 0.0,
-                         None, None)
-        return self._observe(err, q)
-
-    def _tabulate_reference(self) -> None:
-        """theta_des of env 0 at every step of the episode, in one call of the reference
-        (each time a row of the batch), so that the scalar step reads a list."""
-        k = np.arange(self.config.episode_steps + 1)
-        params = np.repeat(self.reference_params[:1], len(k), axis=0)
-        self._theta_des_table = self.reference.value(k * self.dt_s, params).tolist()
+        if mask is None:
+            self._max_step_bound = 0
+        if self._table_stride:
+            self._theta_des_table[ids] = self._reference_rows(ids,
+                                                              self._theta_des_table.shape[1])
+        self.theta_des_rad[ids] = self._theta_des_table[ids * self._table_stride, 0]
+        error = self.state[:, THETA] - self.theta_des_rad  # noise-free at reset
+        return self._observe(error, self.state[:, Q])
 
     # ----------------------------------------------------------------- step
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                  np.ndarray, dict[str, np.ndarray]]:
-        """Advance every aircraft by one ``dt``.
+        """Advance every aircraft by one ``dt`` (one call of the compiled step).
 
         :param action: ``(N, 1)`` or ``(N,)`` actions in the action space.
         :return: ``obs (N, d), reward (N,), terminated (N,), truncated (N,), info`` where
@@ -349,162 +358,70 @@ class PitchTrackingTask:
             of the step), ``delta_e_command_rad`` (the limited command), ``gust_w_mps``,
             ``action_clipped``, ``diverged`` and the reward terms.
         """
-        if self.scalar_path:
-            obs, reward, terminated, truncated, info = self.step_single(action)
-            return (np.array([obs]), np.array([reward]), np.array([terminated]),
-                    np.array([truncated]), {k: np.array([v]) for k, v in info.items()})
-        action = self._check_action(action)
-        limit = self._action_limit
-        clipped = (action < -limit) | (action > limit)
-        prev = self.delta_e_command_rad
-        command = self._elevator_command(np.clip(action, -limit, limit), prev,
-                                         self.given_trim_rad)
-        delta_e = np.clip(command, -ELEVATOR_LIMIT_RAD, ELEVATOR_LIMIT_RAD)
-        clipped |= delta_e != command
-        if self._servo_on:
-            surface, surface_mean = servo_step(self.delta_e_rad, delta_e, self.dt_s,
-                                               self._servo_tau_s, self._servo_rate_radps)
-        else:
-            surface = surface_mean = delta_e
-        white = self.noise.draw()
-        gust = self._advance_gust(white)
-        new_state = rk4_step(self.state, surface_mean, self._thrust_n, gust, self.model,
-                             self.dt_s)
-        diverged = ~inside_envelope(new_state[:, U], new_state[:, W], new_state[:, Q],
-                                    new_state[:, THETA], new_state[:, Z])
-        if diverged.any():
-            new_state[diverged] = self.state[diverged]  # keep the last state inside
+        actions = self._check_action(action)
+        if self._refill_due:
+            self.noise.refill_exhausted()
+        self._ensure_table_covers_next_step()
+        n = self.num_envs
+        new_state = np.empty((n, 6))
+        floats = np.empty((kernel.N_FLOAT_ROWS, n))
+        flags = np.empty((3, n), dtype=bool)
+        obs = np.empty((n, len(self._obs_fields)))
+        reward_arrays = self.reward_config.kernel_arrays
+        exhausted = kernel.task_step(
+            actions, self.state, new_state, self.delta_e_rad, self.delta_e_command_rad,
+            self.error_integral_rads, self.given_trim_rad, self.step_count, self.gust.x1,
+            self.gust.x2, self.noise.blocks, self.noise.cursor, self._theta_des_table,
+            self._table_stride, self.model.constants, reward_arrays[0], reward_arrays[1],
+            reward_arrays[2], self._kernel_params, self._obs_codes, self._obs_low,
+            self._obs_high, floats, flags, obs)
+        self._refill_due = exhausted > 0
+        self._max_step_bound += 1
         self.state = new_state
-        self.step_count += 1
-        self.theta_des_rad = self.reference.value(self.step_count * self.dt_s,
-                                                  self.reference_params)
-        error = new_state[:, THETA] - self.theta_des_rad
-        q = new_state[:, Q]
-        sigma = self.config.sensor_noise
-        m_err, m_q = measure(new_state[:, THETA], q, self.theta_des_rad, sigma,
-                             white[:, -2] if sigma else None, white[:, -1] if sigma else None)
-        limit = self.config.error_integral_limit_rads
-        self.error_integral_rads = np.clip(self.error_integral_rads + m_err * self.dt_s,
-                                           -limit, limit)
-        reward, terms = compute_reward(self.reward_config, error, q, delta_e, prev,
-                                       self.error_integral_rads, self.trim_point.delta_e_rad)
-        self.delta_e_rad = surface
-        self.delta_e_command_rad = delta_e
-        truncated = (self.step_count >= self.config.episode_steps) & ~diverged
+        self.theta_des_rad = floats[kernel.ROW_THETA_DES]
+        self.delta_e_rad = surface = floats[kernel.ROW_SURFACE]
+        self.delta_e_command_rad = command = floats[kernel.ROW_COMMAND]
+        self.error_integral_rads = floats[kernel.ROW_INTEGRAL]
+        diverged = flags[kernel.ROW_DIVERGED]
         info = {"state": new_state, "theta_des_rad": self.theta_des_rad,
-                "error_rad": error, "delta_e_rad": surface, "delta_e_command_rad": delta_e,
-                "gust_w_mps": gust, "action_clipped": clipped, "diverged": diverged, **terms}
-        return self._observe(m_err, m_q), reward, diverged, truncated, info
+                "error_rad": floats[kernel.ROW_ERROR], "delta_e_rad": surface,
+                "delta_e_command_rad": command, "gust_w_mps": floats[kernel.ROW_GUST],
+                "action_clipped": flags[kernel.ROW_CLIPPED], "diverged": diverged,
+                "rate_penalty": floats[kernel.ROW_RATE_PENALTY],
+                "bonus": floats[kernel.ROW_BONUS], "quadratic": floats[kernel.ROW_QUADRATIC],
+                "alive": np.full(n, self.reward_config.alive_bonus)}
+        return (obs, floats[kernel.ROW_REWARD], diverged, flags[kernel.ROW_TRUNCATED], info)
 
     def step_single(self, action: Any) -> tuple[list[float], float, bool, bool, dict[str, Any]]:
-        """:meth:`step` for one aircraft on Python floats (the N = 1 fast path).
+        """:meth:`step` of a one-aircraft task, on Python numbers (the gymnasium face).
 
         :param action: one action (array of size 1 or a number).
         :return: ``obs`` (list of d floats), ``reward``, ``terminated``, ``truncated`` and
-            ``info`` with the keys of :meth:`step` as floats / bools (``state`` a 6-tuple).
+            ``info`` with the keys of :meth:`step` as floats / bools (``state`` a list).
         """
         if self.num_envs != 1:
             raise ValueError(f"step_single needs num_envs == 1, this task has {self.num_envs}")
-        a = self._check_action_single(action)
-        limit = self._action_limit
-        clipped = a < -limit or a > limit
-        prev = self.delta_e_command_rad.item()
-        command = self._elevator_command(min(max(a, -limit), limit), prev,
-                                         self.given_trim_rad.item())
-        delta_e = min(max(command, -ELEVATOR_LIMIT_RAD), ELEVATOR_LIMIT_RAD)
-        clipped = clipped or delta_e != command
-        if self._servo_on:
-            surface, surface_mean = servo_step_scalar(self.delta_e_rad.item(), delta_e,
-                                                      self.dt_s, self._servo_tau_s,
-                                                      self._servo_rate_radps)
-        else:
-            surface = surface_mean = delta_e
-        white = self.noise.draw_env(0) if self.noise.n_channels else None
-        old = self.state[0].tolist()
-        gust = 0.0
-        if self.gust.enabled:
-            airspeed = math.sqrt(old[U] * old[U] + old[W] * old[W])
-            gust = self.gust.step_from_noise(airspeed, white[0], white[1]).item()
-        new = rk4_step_scalar(old, surface_mean, self._thrust_n, gust, self.model, self.dt_s)
-        diverged = not inside_envelope(new[U], new[W], new[Q], new[THETA], new[Z])
-        if diverged:
-            new = tuple(old)
-        self.state[0] = new
-        k = self.step_count.item() + 1
-        self.step_count[0] = k
-        table = self._theta_des_table
-        theta_des = table[k] if k < len(table) else self.reference.value(
-            np.array((k * self.dt_s,)), self.reference_params).item()
-        self.theta_des_rad[0] = theta_des
-        theta, q = new[THETA], new[Q]
-        sigma = self.config.sensor_noise
-        m_err, m_q = measure(theta, q, theta_des, sigma, white[-2] if sigma else None,
-                             white[-1] if sigma else None)
-        limit = self.config.error_integral_limit_rads
-        integral = min(max(self.error_integral_rads.item() + m_err * self.dt_s, -limit), limit)
-        self.error_integral_rads[0] = integral
-        cfg = self.reward_config
-        reward, rate_term, bonus, quadratic = reward_single(
-            cfg, theta - theta_des, q, delta_e, prev, integral, self.trim_point.delta_e_rad)
-        self.delta_e_rad[0] = surface
-        self.delta_e_command_rad[0] = delta_e
-        truncated = k >= self.config.episode_steps and not diverged
-        info = {"state": new, "theta_des_rad": theta_des, "error_rad": theta - theta_des,
-                "delta_e_rad": surface, "delta_e_command_rad": delta_e,
-                "gust_w_mps": gust, "action_clipped": clipped,
-                "diverged": diverged, "rate_penalty": float(rate_term), "bonus": float(bonus),
-                "quadratic": float(quadratic), "alive": cfg.alive_bonus}
-        return (self._observe_single(m_err, m_q, integral, delta_e), float(reward), diverged,
-                truncated, info)
+        obs, reward, terminated, truncated, info = self.step(action)
+        out = {key: value[0].tolist() for key, value in info.items()}
+        return obs[0].tolist(), reward.item(), terminated.item(), truncated.item(), out
 
     # ----------------------------------------------------------------- helpers
     def _check_action(self, action: np.ndarray) -> np.ndarray:
-        a = np.asarray(action, dtype=np.float64)
+        """The actions as an ``(N,)`` float array (float32 kept), after checking them."""
+        a = action if type(action) is np.ndarray else np.asarray(action, dtype=np.float64)
+        if a.dtype != np.float32 and a.dtype != np.float64:
+            a = a.astype(np.float64)
         if a.size != self.num_envs:
             raise ValueError(f"expected {self.num_envs} actions (shape ({self.num_envs}, 1)), "
                              f"got shape {a.shape}")
         a = a.reshape(self.num_envs)
-        if not np.isfinite(a).all():
+        if kernel.first_non_finite(a) >= 0:
             raise ValueError(f"action must be finite, got NaN or inf at env(s) "
                              f"{np.flatnonzero(~np.isfinite(a)).tolist()}")
         return a
-
-    @staticmethod
-    def _check_action_single(action: Any) -> float:
-        if type(action) is not np.ndarray:
-            action = np.asarray(action, dtype=np.float64)
-        if action.size != 1:
-            raise ValueError(f"expected 1 action (shape (1,)), got shape {action.shape}")
-        a = float(action.item())
-        if not math.isfinite(a):
-            raise ValueError(f"action must be finite, got {a} (NaN or inf)")
-        return a
-
-    def _elevator_command(self, action, prev, given_trim):
-        """Absolute elevator command of the action mode (arrays or floats)."""
-        mode = self.config.action_mode
-        if mode == "absolute":
-            return action
-        if mode == "trim_offset":
-            return given_trim + action
-        return prev + action
-
-    def _advance_gust(self, white: np.ndarray) -> np.ndarray:
-        if not self.gust.enabled:
-            return np.zeros(self.num_envs)
-        u, w = self.state[:, U], self.state[:, W]
-        return self.gust.step_from_noise(np.sqrt(u * u + w * w), white[:, 0], white[:, 1])
 
     def _observe(self, m_err: np.ndarray, m_q: np.ndarray) -> np.ndarray:
         values = {"error": m_err, "q": m_q, "error_integral": self.error_integral_rads,
                   "previous_action": self.delta_e_command_rad}
         cols = [values[f] for f in self._obs_fields]
         return np.clip(np.stack(cols, axis=1), self._obs_low, self._obs_high)
-
-    def _observe_single(self, m_err: float, m_q: float, integral: float,
-                        delta_e: float) -> list[float]:
-        by_field = {"error": m_err, "q": m_q, "error_integral": integral,
-                    "previous_action": delta_e}
-        values = [by_field[f] for f in self._obs_fields]
-        return [min(max(v, lo), hi) for v, (lo, hi) in zip(values, self._obs_bounds,
-                                                             strict=True)]

@@ -56,7 +56,8 @@ relative). The noise is drawn with the Cholesky factor of ``Q_d`` ordered ``(x2,
 Since ``P_inf = Phi_d P_inf Phi_d^T + Q_d`` holds exactly for every ``h``, the sampled
 sequence has exactly the autocovariance ``R(k dt)`` of the continuous process: its
 variance and (below the Nyquist frequency, up to aliasing) its spectrum do not depend
-on ``dt``. All of this is a handful of numpy operations per step, no matrix exponential.
+on ``dt``. All of this is a handful of float operations per aircraft and step
+(:func:`dryden_step_one`, compiled by numba), no matrix exponential.
 
 Robustness: a non-finite or negative airspeed is treated as zero (the gust freezes for
 that step) and ``h`` is capped at 50 (``e^-50`` is zero for all purposes), so the gust
@@ -65,7 +66,10 @@ never turns NaN.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 __all__ = [
     "DrydenVerticalGust",
@@ -83,6 +87,10 @@ _SERIES_SWITCH = 0.1  # x = 2h below which P(k, x) is summed as a series
 _H_MAX = 50.0
 # 1/(j+3)! for j = 8 .. 0 (Horner order) : R3(x) = sum_{j>=3} x^j/j! = x^3 * poly(x)
 _R3_COEFFS = tuple(1.0 / float(np.prod(np.arange(1, j + 4))) for j in range(8, -1, -1))
+
+
+def _normals(z, n: int) -> np.ndarray:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(z, dtype=float), (n,)))
 
 
 def _check_positive(name: str, value: float, allow_zero: bool = False) -> float:
@@ -128,44 +136,69 @@ def continuous_realisation(airspeed_mps, sigma_w_mps=10.0, length_scale_m=100.0)
     return A, B, C
 
 
-def _noise_terms(h: np.ndarray):
-    """e^-h and the Cholesky factors (l11, l12, l22) of Q_d, elementwise in h >= 0."""
+@njit(cache=True)
+def noise_terms_one(h: float) -> tuple[float, float, float, float]:
+    """e^-h and the Cholesky factors (l11, l12, l22) of Q_d for one h >= 0."""
     x = 2.0 * h
-    e1 = np.exp(-h)
+    e1 = math.exp(-h)
     e2 = e1 * e1
-    p1 = -np.expm1(-x)  # P(1, x), accurate for every x
-    small = x < _SERIES_SWITCH
-    if small.all():
-        p2, p3 = _series_p2_p3(x, e2)
-    elif not small.any():
-        p2, p3 = _closed_p2_p3(x, e2)
+    p1 = -math.expm1(-x)  # P(1, x), accurate for every x
+    if x < _SERIES_SWITCH:
+        poly = _R3_COEFFS[0]
+        for c in _R3_COEFFS[1:]:
+            poly = poly * x + c
+        xx = x * x
+        r3 = xx * x * poly  # sum_{j>=3} x^j / j!
+        p2, p3 = e2 * (0.5 * xx + r3), e2 * r3
     else:
-        s2, s3 = _series_p2_p3(x, e2)
-        c2, c3 = _closed_p2_p3(x, e2)
-        p2, p3 = np.where(small, s2, c2), np.where(small, s3, c3)
-    l22 = np.sqrt(p1)
-    l12 = 0.5 * p2 / np.maximum(l22, 1e-300)
-    l11 = np.sqrt(np.maximum(0.5 * p3 - l12 * l12, 0.0))
+        p2, p3 = 1.0 - e2 * (1.0 + x), 1.0 - e2 * (1.0 + x + 0.5 * x * x)
+    l22 = math.sqrt(p1)
+    l12 = 0.5 * p2 / max(l22, 1e-300)
+    l11 = math.sqrt(max(0.5 * p3 - l12 * l12, 0.0))
     return e1, l11, l12, l22
 
 
-def _series_p2_p3(x, e2):
-    poly = _R3_COEFFS[0]
-    for c in _R3_COEFFS[1:]:
-        poly = poly * x + c
-    xx = x * x
-    r3 = xx * x * poly  # sum_{j>=3} x^j / j!
-    return e2 * (0.5 * xx + r3), e2 * r3
+@njit(cache=True)
+def dryden_step_one(x1: float, x2: float, airspeed_mps: float, z1: float, z2: float,
+                    h_per_mps: float, c1: float, c2: float) -> tuple[float, float, float]:
+    """One exact step of one gust filter: ``(x1, x2, w_g)`` after it (module docstring).
+
+    :param h_per_mps: dt / L (s/m); ``h = V dt / L``, a non-finite or negative airspeed
+        counts as 0 and h is capped at 50
+    :param z1: standard normal driving x1 only
+    :param z2: standard normal driving x2
+    :param c1: output gain of x1
+    :param c2: output gain of x2
+    """
+    h = airspeed_mps * h_per_mps
+    if not h > 0.0:  # NaN -> 0
+        h = 0.0
+    h = min(h, _H_MAX)
+    e1, l11, l12, l22 = noise_terms_one(h)
+    x1 = e1 * (x1 + h * x2) + l12 * z2 + l11 * z1
+    x2 = e1 * x2 + l22 * z2
+    return x1, x2, c1 * x1 + c2 * x2
 
 
-def _closed_p2_p3(x, e2):
-    return 1.0 - e2 * (1.0 + x), 1.0 - e2 * (1.0 + x + 0.5 * x * x)
+@njit(cache=True)
+def _noise_terms_batch(h, out):
+    for i in range(h.shape[0]):
+        out[0, i], out[1, i], out[2, i], out[3, i] = noise_terms_one(h[i])
+
+
+@njit(cache=True)
+def _dryden_batch(x1, x2, airspeed, z1, z2, h_per_mps, c1, c2, out):
+    for i in range(x1.shape[0]):
+        x1[i], x2[i], out[i] = dryden_step_one(x1[i], x2[i], airspeed[i], z1[i], z2[i],
+                                               h_per_mps, c1, c2)
 
 
 def exact_discretisation(h):
     """(Phi_d, Q_d) as (..., 2, 2) arrays for h = V dt / L (state order x1, x2)."""
     h = np.asarray(h, dtype=float)
-    e1, l11, l12, l22 = _noise_terms(h)
+    terms = np.empty((4, h.size))
+    _noise_terms_batch(np.ascontiguousarray(h).reshape(-1), terms)
+    e1, l11, l12, l22 = (t.reshape(h.shape) for t in terms)
     phi = np.zeros(h.shape + (2, 2))
     phi[..., 0, 0] = phi[..., 1, 1] = e1
     phi[..., 0, 1] = e1 * h
@@ -196,8 +229,15 @@ class DrydenVerticalGust:
         self.length_scale_m = _check_positive("length_scale_m", length_scale_m)
         self._h_per_mps = self.dt_s / self.length_scale_m
         self._c1, self._c2 = _output_gains(self.sigma_w_mps)
-        self._x1 = np.zeros(self.num_envs)
-        self._x2 = np.zeros(self.num_envs)
+        # the dimensionless filter states, (N,) each, updated in place (the task's compiled
+        # step advances them)
+        self.x1 = np.zeros(self.num_envs)
+        self.x2 = np.zeros(self.num_envs)
+
+    @property
+    def output_gains(self) -> tuple[float, float]:
+        """``(c1, c2)``: w_g = c1 x1 + c2 x2 (m/s)."""
+        return float(self._c1), float(self._c2)
 
     @property
     def enabled(self) -> bool:
@@ -206,12 +246,12 @@ class DrydenVerticalGust:
     @property
     def state(self) -> np.ndarray:
         """(N, 2) copy of the dimensionless filter state (x1, x2)."""
-        return np.stack([self._x1, self._x2], axis=1)
+        return np.stack([self.x1, self.x2], axis=1)
 
     @property
     def value(self) -> np.ndarray:
         """Current gust w_g in m/s, (N,)."""
-        return self._c1 * self._x1 + self._c2 * self._x2
+        return self._c1 * self.x1 + self._c2 * self.x2
 
     def reset(self, rng: np.random.Generator, mask: np.ndarray | None = None) -> None:
         """Draw the state of the envs in ``mask`` (all if None) from the stationary law."""
@@ -234,8 +274,8 @@ class DrydenVerticalGust:
         if not self.enabled:
             return
         z = np.asarray(z, dtype=float)
-        self._x2[env_ids] = z[:, 1]
-        self._x1[env_ids] = 0.5 * (z[:, 0] + z[:, 1])
+        self.x2[env_ids] = z[:, 1]
+        self.x1[env_ids] = 0.5 * (z[:, 0] + z[:, 1])
 
     def step(self, airspeed_mps, rng: np.random.Generator) -> np.ndarray:
         """Advance every env by dt with its current airspeed (N,) [m/s]; return w_g (N,)."""
@@ -248,12 +288,10 @@ class DrydenVerticalGust:
         """``step`` with given standard normals z1, z2 (N,): z2 drives x2, z1 only x1."""
         if not self.enabled:
             return np.zeros(self.num_envs)
-        v = np.asarray(airspeed_mps, dtype=float)
-        if v.shape != (self.num_envs,):
-            v = np.broadcast_to(v, (self.num_envs,))
-        h = np.fmin(np.fmax(v * self._h_per_mps, 0.0), _H_MAX)  # NaN -> 0
-        e1, l11, l12, l22 = _noise_terms(h)
-        x2 = self._x2
-        self._x1 = e1 * (self._x1 + h * x2) + l12 * z2 + l11 * z1
-        self._x2 = e1 * x2 + l22 * z2
-        return self._c1 * self._x1 + self._c2 * self._x2
+        n = self.num_envs
+        v = np.ascontiguousarray(np.broadcast_to(np.asarray(airspeed_mps, dtype=float), (n,)))
+        out = np.empty(n)
+        _dryden_batch(self.x1, self.x2, v, _normals(z1, n), _normals(z2, n), self._h_per_mps,
+                      self._c1, self._c2, out)
+        return out
+

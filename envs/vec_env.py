@@ -22,13 +22,19 @@ memory is refused at construction, naming the memory it would need.
 
 The per-step infos of the single env (true state etc.) are not copied into N dicts: they
 are the arrays of :attr:`last_info`, one row per env.
+
+Besides SB3's ``step``, :meth:`ChakaPitchVecEnv.step_arrays` offers the step as arrays
+(the observations before and after the auto-reset, rewards, dones, truncations) and the
+infos as a :class:`SparseInfos`, whose empty dicts are only made when read. An algorithm
+may use it where it finds it on the env's class (``TabularQ`` does); it is the same step,
+the same numbers, without building N dicts every step.
 """
 
 from __future__ import annotations
 
+import operator
 import time
-from collections.abc import Iterable, Sequence
-from itertools import repeat
+from collections.abc import Iterable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -41,6 +47,47 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from envs.task import PitchTrackingTask, make_task_config
 from envs.task_config import check_reset_options
+
+
+class SparseInfos(Sequence):
+    """The N info dicts of one step: empty but for the done envs', each made when first read
+    (and then kept, so a callback may write into one).
+
+    :param num_envs: N
+    :param filled: the dicts of the done envs, by env index
+    """
+
+    __slots__ = ("_dicts", "_n")
+
+    def __init__(self, num_envs: int, filled: dict[int, dict[str, Any]]) -> None:
+        self._n = num_envs
+        self._dicts = filled
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, index):  # type: ignore[override]
+        if isinstance(index, slice):
+            return [self[j] for j in range(*index.indices(self._n))]
+        j = operator.index(index)
+        if j < 0:
+            j += self._n
+        if not 0 <= j < self._n:
+            raise IndexError(f"env index {index} out of range for {self._n} envs")
+        info = self._dicts.get(j)
+        if info is None:
+            info = self._dicts[j] = {}
+        return info
+
+    def __iter__(self) -> Iterator[dict[str, Any]]:
+        for j in range(self._n):
+            yield self[j]
+
+    def __eq__(self, other: object) -> bool:
+        return list(self) == list(other) if isinstance(other, Sequence) else NotImplemented
+
+    def __repr__(self) -> str:
+        return f"SparseInfos({self._n} envs, filled {sorted(self._dicts)})"
 
 
 class ChakaPitchVecEnv(VecEnv):
@@ -97,28 +144,46 @@ class ChakaPitchVecEnv(VecEnv):
         self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:
-        obs, reward, terminated, truncated, info = self.task.step(self._actions)
-        self.last_info = info
-        self._episode_returns += reward
-        done = terminated | truncated
-        infos: list[dict[str, Any]] = [{} for _ in repeat(None, self.num_envs)]  # fastest
-        if done.any():
-            obs = self._finish_episodes(obs, done, truncated, infos)
-        return obs.astype(np.float32), reward.astype(np.float32), done, infos
+        obs, reward, done, infos, _, _ = self.step_arrays(self._actions)
+        return obs, reward, done, list(infos)
 
-    def _finish_episodes(self, obs: np.ndarray, done: np.ndarray, truncated: np.ndarray,
-                         infos: list[dict[str, Any]]) -> np.ndarray:
+    def step_arrays(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                        SparseInfos, np.ndarray, np.ndarray]:
+        """One step of every env, as ``step`` but with the infos left sparse.
+
+        :param actions: ``(N, 1)`` actions
+        :return: ``(obs, rewards, dones, infos, truncated, step_obs)``: float32 ``(N, d)``
+            observations (of the new episode where done), float32 rewards, bool dones and
+            truncations ``(N,)``, the :class:`SparseInfos` (``terminal_observation``,
+            ``TimeLimit.truncated`` and ``episode`` in the done envs' dicts) and the float32
+            observations the step reached, before any reset (``step_obs[i]`` is
+            ``infos[i]["terminal_observation"]`` where ``dones[i]``)
+        """
+        obs64, reward64, terminated, truncated, info = self.task.step(actions)
+        self.last_info = info
+        self._episode_returns += reward64
+        done = terminated | truncated
+        step_obs = obs64.astype(np.float32)
+        reward = reward64.astype(np.float32)
+        filled: dict[int, dict[str, Any]] = {}
+        obs = step_obs
+        if done.any():
+            obs = self._finish_episodes(step_obs, done, truncated, filled)
+        return obs, reward, done, SparseInfos(self.num_envs, filled), truncated, step_obs
+
+    def _finish_episodes(self, step_obs: np.ndarray, done: np.ndarray, truncated: np.ndarray,
+                         filled: dict[int, dict[str, Any]]) -> np.ndarray:
         ids = np.flatnonzero(done)
         lengths = self.task.step_count[ids].copy()
         elapsed = round(time.time() - self._t0, 6)
-        for k, i in enumerate(ids):
-            infos[i]["terminal_observation"] = obs[i].astype(np.float32)
-            infos[i]["TimeLimit.truncated"] = bool(truncated[i])
-            infos[i]["episode"] = {"r": float(self._episode_returns[i]), "l": int(lengths[k]),
-                                   "t": elapsed}
+        for k, i in enumerate(ids.tolist()):
+            filled[i] = {"terminal_observation": step_obs[i].copy(),
+                         "TimeLimit.truncated": bool(truncated[i]),
+                         "episode": {"r": float(self._episode_returns[i]), "l": int(lengths[k]),
+                                     "t": elapsed}}
         self._episode_returns[ids] = 0.0
         # only the reset rows change: the others keep this step's (noisy) measurement
-        obs = obs.copy()
+        obs = step_obs.copy()
         obs[ids] = self.task.reset(mask=done)[ids]
         return obs
 

@@ -20,9 +20,8 @@ SERVO = {"servo_time_constant_s": REGIONAL_JET_TIME_CONSTANT_S,
          "servo_rate_limit_dps": REGIONAL_JET_RATE_LIMIT_DPS}
 
 
-def make_task(num_envs=1, seed=0, scalar_path=None, **kwargs):
-    return PitchTrackingTask(num_envs, make_task_config(**kwargs), seed=seed,
-                             scalar_path=scalar_path)
+def make_task(num_envs=1, seed=0, **kwargs):
+    return PitchTrackingTask(num_envs, make_task_config(**kwargs), seed=seed)
 
 
 def run_servo(command, dt, n, tau, rate, start=0.0):
@@ -189,21 +188,6 @@ def test_single_env_equals_vec_env_with_the_servo(kwargs):
         np.testing.assert_allclose(obs, np.array([r[0] for r in rows]), rtol=1e-6, atol=1e-9)
         np.testing.assert_allclose(rew, np.array([r[1] for r in rows]), rtol=1e-6, atol=1e-6)
         np.testing.assert_array_equal(done, np.array([r[2] for r in rows]))
-
-
-def test_scalar_path_equals_batched_path_with_the_servo():
-    kwargs = {**SERVO, "action_mode": "trim_offset", "observe_previous_action": True,
-              "sensor_noise": True}
-    fast = make_task(1, seed=1, **kwargs)
-    slow = make_task(1, seed=1, scalar_path=False, **kwargs)
-    np.testing.assert_array_equal(fast.reset(), slow.reset())
-    rng = np.random.default_rng(0)
-    for _ in range(300):
-        act = rng.uniform(-0.3, 0.3, (1, 1))
-        a, b = fast.step(act), slow.step(act)
-        np.testing.assert_allclose(a[0], b[0], rtol=1e-12, atol=1e-15)
-        for key in ("delta_e_rad", "delta_e_command_rad", "action_clipped"):
-            np.testing.assert_allclose(a[4][key], b[4][key], rtol=1e-12, atol=1e-15)
 
 
 def test_aircraft_with_servo_is_dt_independent_within_tolerance():

@@ -13,9 +13,8 @@ from envs.task import PitchTrackingTask, inside_envelope, make_task_config
 DEG = math.radians(1.0)
 
 
-def make_task(num_envs=1, seed=0, scalar_path=None, **kwargs):
-    return PitchTrackingTask(num_envs, make_task_config(**kwargs), seed=seed,
-                             scalar_path=scalar_path)
+def make_task(num_envs=1, seed=0, **kwargs):
+    return PitchTrackingTask(num_envs, make_task_config(**kwargs), seed=seed)
 
 
 @pytest.mark.parametrize("kwargs, valid_name", [
@@ -313,48 +312,7 @@ def test_noise_off_runs_are_deterministic_and_seeds_differ():
     assert not np.array_equal(run(5), run(6))
 
 
-SCALAR_CONFIGS = [
-    {},
-    {"turbulence": True, "sensor_noise": True, "observe_error_integral": True,
-     "observe_previous_action": True},
-    {"action_mode": "incremental", "reward": "tracking", "observation": "pomdp"},
-    {"action_mode": "trim_offset", "reference": "tracking", "episode_seconds": 1.0},
-    {"reference": {"kind": "random_steps", "hold_s": 0.5}, "turbulence": 4.0,
-     "reward": {"preset": "tracking", "error_integral_weight": 3.0}},
-    {"phase": "takeoff", "sensor_noise": 0.05, "reference": "sine"},
-]
-
-
-@pytest.mark.parametrize("kwargs", SCALAR_CONFIGS)
-def test_scalar_path_equals_batched_path(kwargs):
-    fast = make_task(1, seed=11, **kwargs)
-    slow = make_task(1, seed=11, scalar_path=False, **kwargs)
-    assert fast.scalar_path and not slow.scalar_path
-    rng = np.random.default_rng(1)
-    limit = float(fast.action_space.high[0])
-    for episode in range(2):
-        theta0 = math.radians(75.0) if episode else None  # second episode diverges
-        np.testing.assert_array_equal(fast.reset(theta0_rad=theta0),
-                                      slow.reset(theta0_rad=theta0))
-        for _ in range(120):
-            action = rng.uniform(-1.5 * limit, 1.5 * limit, (1, 1))
-            a, b = fast.step(action), slow.step(action)
-            np.testing.assert_allclose(a[0], b[0], rtol=1e-12, atol=1e-15)
-            np.testing.assert_allclose(a[1], b[1], rtol=1e-12, atol=1e-9)
-            for x, y in zip(a[2:4], b[2:4], strict=True):
-                np.testing.assert_array_equal(x, y)
-            assert a[4].keys() == b[4].keys()
-            for key in a[4]:
-                assert a[4][key].shape == b[4][key].shape, key
-                assert a[4][key].dtype.kind == b[4][key].dtype.kind, key
-                np.testing.assert_allclose(a[4][key], b[4][key], rtol=1e-12, atol=1e-12,
-                                           err_msg=key)
-            np.testing.assert_allclose(fast.state, slow.state, rtol=1e-12)
-
-
-def test_scalar_path_needs_one_env():
-    with pytest.raises(ValueError, match="num_envs == 1"):
-        make_task(2, scalar_path=True)
+def test_step_single_needs_one_env():
     with pytest.raises(ValueError, match="num_envs == 1"):
         make_task(2).step_single(np.zeros(1))
 
@@ -376,4 +334,3 @@ def test_noise_blocks_give_each_env_its_own_stream():
         row = blocks.draw()
         np.testing.assert_array_equal(row[[0, 2]], [streams[0][6 + k], streams[2][6 + k]])
         np.testing.assert_array_equal(row[1], restarted[k])
-    np.testing.assert_array_equal(blocks.draw_env(0), streams[0][12])
