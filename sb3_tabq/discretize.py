@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import math
 import numbers
-from bisect import bisect_right
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
 ArrayLike = Sequence[float] | np.ndarray
 
@@ -67,50 +67,38 @@ def _check_edges(edges: ArrayLike, dim: int) -> np.ndarray:
     return arr
 
 
-class _BinLookup:
-    """Branch-free ``inner.searchsorted(x, side="right")`` for large batches, exact.
+@njit(cache=True)
+def box_cell_one(row: np.ndarray, inner: np.ndarray, lengths: np.ndarray,
+                 shape: np.ndarray) -> int:
+    """The flat cell of one observation: per dimension the count of inner edges at or below
+    the value (``bisect_right``, as ``searchsorted(side="right")``; NaN counts all of them),
+    raveled in C order.
 
-    ``searchsorted`` on unsorted keys costs ~50 ns per key (a mispredicted branch per
-    bisection level), the largest cost of a 4096-env step. Instead: a uniform grid of step
-    ``h = min_gap / 2`` over ``[inner[0], inner[-1]]`` gives each key a guess ``lut[j]``
-    (the count at the grid point below it). Key and grid point are less than one minimum gap
-    apart, so the guess is off by at most one, and one comparison up and one down fix it.
-    The comparisons are the same float64 ones ``searchsorted`` makes (NaN ends last, as there).
-
-    :param inner: the strictly increasing inner edges of one dimension (at least 2)
+    :param row: ``(d,)`` observation (float32 values are compared as float64)
+    :param inner: ``(d, m)`` inner edges per dimension, padded
+    :param lengths: ``(d,)`` inner edges per dimension
+    :param shape: ``(d,)`` cells per dimension
     """
+    flat = 0
+    for d in range(shape.shape[0]):
+        x = float(row[d])
+        lo, hi = 0, lengths[d]
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if x < inner[d, mid]:
+                hi = mid
+            else:
+                lo = mid + 1
+        flat = flat * shape[d] + lo
+    return flat
 
-    MAX_GRID = 1 << 16
 
-    def __init__(self, inner: np.ndarray) -> None:
-        gap = float(np.diff(inner).min())
-        self.lo = float(inner[0])
-        self.inv_h = 2.0 / gap
-        span = (float(inner[-1]) - self.lo) * self.inv_h
-        self.top = float(np.ceil(span))  # grid point `top` lies at or above inner[-1]
-        grid = self.lo + np.arange(int(self.top) + 1) / self.inv_h
-        self.lut = inner.searchsorted(grid, side="right")
-        # NaN sentinels: `x >= nan` and `x < nan` are False, so no move past either end
-        self.up = np.r_[inner, np.nan]
-        self.down = np.r_[np.nan, inner]
-
-    @classmethod
-    def maybe(cls, inner: np.ndarray) -> _BinLookup | None:
-        """A lookup for ``inner``, or None where the grid would be too fine (or too few edges)."""
-        if len(inner) < 2:
-            return None
-        span = (inner[-1] - inner[0]) / (float(np.diff(inner).min()) / 2.0)
-        return cls(inner) if span < cls.MAX_GRID else None
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        t = np.subtract(x, self.lo, dtype=np.float64)
-        t *= self.inv_h
-        np.fmin(t, self.top, out=t)  # fmin/fmax send NaN to `top` (lut = all edges)
-        np.fmax(t, 0.0, out=t)
-        r = self.lut.take(t.astype(np.intp))
-        r += x >= self.up.take(r)
-        r -= x < self.down.take(r)
-        return r
+@njit(cache=True)
+def box_cells(obs: np.ndarray, inner: np.ndarray, lengths: np.ndarray, shape: np.ndarray,
+              out: np.ndarray) -> None:
+    """:func:`box_cell_one` for every row of ``obs`` ``(N, d)``, into ``out`` ``(N,)``."""
+    for i in range(obs.shape[0]):
+        out[i] = box_cell_one(obs[i], inner, lengths, shape)
 
 
 class DiscreteIndexer:
@@ -174,11 +162,15 @@ class BoxDiscretizer:
             raise ValueError("BoxDiscretizer needs bin edges for at least one dimension")
         self.edges = [_check_edges(e, d) for d, e in enumerate(edges)]
         self._inner = [e[1:-1].copy() for e in self.edges]
-        self._inner_lists = [e.tolist() for e in self._inner]
-        self._lookups = [_BinLookup.maybe(e) for e in self._inner]
         self.shape = tuple(len(e) - 1 for e in self.edges)
         self.n_cells = math.prod(self.shape)
         self.obs_dim = len(self.shape)
+        # the edges as the compiled binning reads them (one padded row per dimension)
+        self._lengths = np.array([len(e) for e in self._inner], dtype=np.int64)
+        self._padded = np.zeros((self.obs_dim, max(1, int(self._lengths.max()))))
+        for d, e in enumerate(self._inner):
+            self._padded[d, : len(e)] = e
+        self._shape = np.array(self.shape, dtype=np.int64)
 
     @classmethod
     def uniform(
@@ -210,34 +202,23 @@ class BoxDiscretizer:
 
     def index(self, obs: np.ndarray) -> np.ndarray:
         """:param obs: ``(N, d)`` observations (or one ``(d,)`` observation)
-        :return: ``(N,)`` int64 flat cell indices (C order, last dimension fastest)"""
-        obs = np.asarray(obs).reshape(-1, self.obs_dim)
-        flat = self._index_dim(obs[:, 0], 0)
-        for d in range(1, self.obs_dim):
-            flat *= self.shape[d]
-            flat += self._index_dim(obs[:, d], d)
-        return flat
-
-    #: batches from this size on use the lookup grid (below it searchsorted's few calls win)
-    LOOKUP_MIN_BATCH = 64
-
-    def _index_dim(self, x: np.ndarray, d: int) -> np.ndarray:
-        lookup = self._lookups[d]
-        if lookup is not None and len(x) >= self.LOOKUP_MIN_BATCH:
-            return lookup(x)
-        # ndarray.searchsorted skips np.searchsorted's dispatch
-        return self._inner[d].searchsorted(x, side="right")
+        :return: ``(N,)`` int64 flat cell indices (C order, last dimension fastest), compiled
+            (:func:`box_cells`)"""
+        obs = np.asarray(obs)
+        if obs.dtype != np.float32 and obs.dtype != np.float64:
+            obs = obs.astype(np.float64)
+        obs = obs.reshape(-1, self.obs_dim)
+        out = np.empty(len(obs), dtype=np.int64)
+        box_cells(obs, self._padded, self._lengths, self._shape, out)
+        return out
 
     def index_one(self, obs: np.ndarray) -> int:
-        """The flat cell of one ``(d,)`` observation, in plain Python (the one-env hot path).
-
-        ``bisect_right`` on the edges as floats makes the same float64 comparisons as
-        :meth:`index` (NaN goes to the last cell there too).
-        """
-        flat = 0
-        for d, x in enumerate(obs.tolist()):
-            flat = flat * self.shape[d] + bisect_right(self._inner_lists[d], x)
-        return flat
+        """The flat cell of one ``(d,)`` observation (:func:`box_cell_one`)."""
+        obs = np.asarray(obs)
+        if obs.dtype != np.float32 and obs.dtype != np.float64:
+            obs = obs.astype(np.float64)
+        return box_cell_one(obs.reshape(self.obs_dim), self._padded, self._lengths,
+                            self._shape)
 
     @property
     def centers(self) -> list[np.ndarray]:
@@ -442,3 +423,10 @@ def make_action_grid(
         grid = action_levels if isinstance(action_levels, ActionGrid) else ActionGrid(action_levels)
     grid.check_within(action_space)
     return grid
+
+
+def cell_function(indexer: Indexer) -> Any:
+    """``obs -> int``: the flat cell of one observation (``indexer.index`` on one row)."""
+    if isinstance(indexer, BoxDiscretizer):
+        return indexer.index_one
+    return lambda obs: int(indexer.index(np.asarray(obs))[0])

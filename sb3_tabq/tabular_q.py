@@ -62,16 +62,14 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import FloatSchedule, safe_mean
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, unwrap_vec_wrapper
 
-from sb3_tabq.discretize import check_count, check_spaces, make_action_grid, make_indexer
-from sb3_tabq.fast_paths import (
-    TieTable,
-    batched_update,
-    greedy_one,
-    row_greedy,
-    row_max,
-    scalar_cell_function,
-    use_row_tables,
+from sb3_tabq.discretize import (
+    cell_function,
+    check_count,
+    check_spaces,
+    make_action_grid,
+    make_indexer,
 )
+from sb3_tabq.exploration import epsilon_greedy, epsilon_greedy_one, row_max
 from sb3_tabq.persistence import atomic_save, check_is_tabular_q_zip
 from sb3_tabq.policies import FAAPolicy, TabularQPolicy, check_finite_table, warn_if_not_cpu
 from sb3_tabq.schedules import (
@@ -81,6 +79,7 @@ from sb3_tabq.schedules import (
     resolve_schedule_keywords,
     schedule_from_keywords,
 )
+from sb3_tabq.td_update import td_step
 
 SelfTabularQ = TypeVar("SelfTabularQ", bound="TabularQ")
 DUPLICATE_UPDATES = ("compound", "mean")
@@ -299,23 +298,20 @@ class TabularQ(BaseAlgorithm):
         return self.policy.q_np
 
     # --- acting --------------------------------------------------------------------------------
-    def _explore(
-        self, obs: np.ndarray, cells: np.ndarray, eps: float, greedy: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def _explore(self, obs: np.ndarray, cells: np.ndarray, eps: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
         """Epsilon-greedy over a batch: ``(env actions, action indices)``.
 
-        One uniform draw per env decides all: ``u < eps`` explores, and then ``u / eps`` is
-        itself uniform on [0, 1), which picks the random action; otherwise
-        ``(u - eps) / (1 - eps)`` is, which breaks a tie among the maximal actions.
-
-        :param greedy: ``(greedy action, max, TieTable or None)`` of every table row, if
-            already computed (see :func:`sb3_tabq.fast_paths.row_greedy` and ``TieTable``)
+        One uniform draw per env decides all (:mod:`sb3_tabq.exploration`): ``u < eps``
+        explores, and then ``u / eps`` is itself uniform on [0, 1), which picks the random
+        action; otherwise ``(u - eps) / (1 - eps)`` is, which breaks a tie among the maximal
+        actions (or, with ``train_with_faa``, the FAA policy chooses).
         """
         pol = self.policy
         k = pol.n_actions
         u = self._rng.random(len(cells))
-        explore = u < eps
         if self.train_with_faa:
+            explore = u < eps
             acts, idx = self._faa_helper.act(obs)
             if explore.any():
                 r = np.minimum((u[explore] * (k / eps)).astype(np.int64), k - 1)
@@ -324,46 +320,9 @@ class TabularQ(BaseAlgorithm):
                 acts = acts.copy()
                 acts[explore] = pol.index_to_action(r)
             return acts, idx
-        idx = self._greedy_tie_broken(cells, u, eps, explore, greedy)
-        if eps > 0.0:
-            rand = np.minimum((u * (k / eps)).astype(np.int64), k - 1)
-            idx = np.where(explore, rand, idx)
-        return self._action_table[idx], idx
-
-    def _greedy_tie_broken(
-        self,
-        cells: np.ndarray,
-        u: np.ndarray,
-        eps: float,
-        explore: np.ndarray,
-        greedy: tuple[np.ndarray, np.ndarray, TieTable | None] | None,
-    ) -> np.ndarray:
-        """Greedy action per env, ties broken by ``(u - eps) / (1 - eps)`` (module docstring).
-
-        :param greedy: per-row tables of the whole table (row path), or None (gather the rows)
-        """
-        q = self.policy.q_np
-        if greedy is None:
-            block = q[cells]
-            offsets = np.arange(len(cells)) * q.shape[1]
-            idx = block.argmax(axis=1)
-            if eps >= 1.0:  # every env explores
-                return idx
-            ties = TieTable.of(block, block.reshape(-1).take(offsets + idx))
-            if ties is None:
-                return idx
-            # all envs at once; exploring ones get v = 0 and are overwritten by the caller
-            v = np.maximum(u - eps, 0.0) / (1.0 - eps)
-            return ties.pick(np.arange(len(cells)), v)
-        row_idx, _, ties = greedy
-        idx = row_idx.take(cells)
-        if ties is None or eps >= 1.0:
-            return idx
-        tied = np.flatnonzero(ties.tied.take(cells))  # few: the rest keep the row argmax
-        tied = tied[~explore.take(tied)]
-        if len(tied):
-            idx[tied] = ties.pick(cells.take(tied), (u.take(tied) - eps) / (1.0 - eps))
-        return idx
+        idx = np.empty(len(cells), dtype=np.int64)
+        epsilon_greedy(pol.q_np, cells, u, eps, idx)
+        return self._action_table.take(idx, axis=0), idx
 
     def predict(
         self,
@@ -393,40 +352,32 @@ class TabularQ(BaseAlgorithm):
         return batch.reshape(np.shape(actions)), state
 
     # --- training ----------------------------------------------------------------------------
-    def _bootstrap_values(
-        self,
-        next_cells: np.ndarray,
-        dones: np.ndarray,
-        infos: list[dict[str, Any]],
-        row_max: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """``max_a Q(s', a)``, with terminal envs 0 and truncated ones from terminal_observation.
+    def _bootstrap_cells(self, next_cells: np.ndarray, dones: np.ndarray,
+                         infos: Sequence[dict[str, Any]], truncated: np.ndarray | None,
+                         step_obs: np.ndarray | None) -> np.ndarray:
+        """The cell each env bootstraps from: ``s'``, none (-1) where terminated, the last
+        observation's where truncated; counts the finished episodes.
 
-        :param row_max: ``max_a Q`` of every table row, if already computed
+        :param truncated: ``(N,)`` truncations from the array protocol (None: read the infos)
+        :param step_obs: ``(N, d)`` observations before the reset (array protocol), else None
         """
-        q = self.policy.q_np
-        next_v = q[next_cells].max(axis=1) if row_max is None else row_max.take(next_cells)
-        if dones.any():
-            done_idx = np.flatnonzero(dones)
+        if not dones.any():
+            return next_cells
+        cells = next_cells.copy()
+        done_idx = np.flatnonzero(dones)
+        cells[done_idx] = -1
+        if truncated is None:
             trunc = [i for i in done_idx if infos[i].get("TimeLimit.truncated", False)]
-            next_v[done_idx] = 0.0
             if trunc:
                 term_obs = np.stack([infos[i]["terminal_observation"] for i in trunc])
-                term_cells = self.policy.indexer.index(term_obs)
-                next_v[trunc] = (
-                    q[term_cells].max(axis=1) if row_max is None else row_max.take(term_cells)
-                )
-            self._episode_num += len(done_idx)
-            self._update_info_buffer([infos[i] for i in done_idx], dones[done_idx])
-        return next_v
-
-    def _update(self, flat: np.ndarray, td: np.ndarray, lr: float) -> None:
-        """One update of the mean TD error per distinct flat index (see the module docstring)."""
-        pol = self.policy
-        compound = self.duplicate_update == "compound"
-        batched_update(pol.q_np.reshape(-1), pol.visited_np, flat, td, lr, compound, self._counts)
-        self._td_abs_sum += float(np.abs(td).sum())
-        self._td_count += len(td)
+                cells[trunc] = self.policy.indexer.index(term_obs)
+        else:
+            trunc = np.flatnonzero(truncated & dones)
+            if len(trunc):
+                cells[trunc] = self.policy.indexer.index(step_obs[trunc])
+        self._episode_num += len(done_idx)
+        self._update_info_buffer([infos[i] for i in done_idx], dones[done_idx])
+        return cells
 
     # --- checks of what enters the table ---------------------------------------------------------
     def _schedule_values(self, progress: float) -> tuple[float, float]:
@@ -508,33 +459,41 @@ class TabularQ(BaseAlgorithm):
     def _learn_batched(
         self, total_timesteps: int, callback: BaseCallback, log_interval: int | None
     ) -> None:
-        """The vectorised training loop (any ``n_envs``; see the module docstring)."""
+        """The vectorised training loop (any ``n_envs``; see the module docstring).
+
+        Per vectorised step: the schedules, one uniform per env, the compiled epsilon-greedy
+        choice, the env step (through the array protocol where the env's class offers
+        ``step_arrays``), the cells of the new observations, and one compiled call for the TD
+        errors and the update.
+        """
         env, n_envs, gamma = self.env, self.env.num_envs, self.gamma
+        step_arrays = getattr(type(env), "step_arrays", None)  # optional, see module docstring
         pol = self.policy
-        k = pol.n_actions
+        q, visited = pol.q_np, pol.visited_np
         index = pol.indexer.index
-        q, q_flat = pol.q_np, pol.q_np.reshape(-1)
-        self._action_table = pol.index_to_action(np.arange(k))
-        rows = np.arange(pol.indexer.n_cells) * k if use_row_tables(len(q), n_envs) else None
-        greedy = row_max_all = None
+        compound = self.duplicate_update == "compound"
+        self._action_table = pol.index_to_action(np.arange(pol.n_actions))
+        truncated = step_obs = None
         obs = self._last_obs
         cells = index(obs)
         while self.num_timesteps < total_timesteps:
             progress = 1.0 - self.num_timesteps / total_timesteps
             self._current_progress_remaining = progress
             eps, lr = self._schedule_values(progress)
-            if rows is not None:  # all from the table as it is before this step's update
-                row_idx, row_max_all = row_greedy(q, rows)
-                greedy = (row_idx, row_max_all, TieTable.of(q, row_max_all))
-            actions, a_idx = self._explore(obs, cells, eps, greedy)
-            new_obs, rewards, dones, infos = env.step(actions)
+            actions, a_idx = self._explore(obs, cells, eps)
+            if step_arrays is None:
+                new_obs, rewards, dones, infos = env.step(actions)
+            else:
+                new_obs, rewards, dones, infos, truncated, step_obs = step_arrays(env, actions)
             next_cells = index(new_obs)
-            target = rewards + gamma * self._bootstrap_values(next_cells, dones, infos, row_max_all)
-            flat = cells * k + a_idx
-            td = target - q_flat.take(flat)
-            if not np.isfinite(td).all():  # one check covers rewards, targets and overflow
+            bootstrap = self._bootstrap_cells(next_cells, dones, infos, truncated, step_obs)
+            td, flat, td_abs = np.empty(n_envs), np.empty(n_envs, np.int64), np.empty(n_envs)
+            bad = td_step(q, visited, self._counts, cells, a_idx, rewards, bootstrap, gamma, lr,
+                          compound, td, flat, td_abs)
+            if bad >= 0:  # one check covers rewards, targets and overflow
                 self._raise_non_finite(rewards, td, flat)
-            self._update(flat, td, lr)
+            self._td_abs_sum += float(td_abs.sum())
+            self._td_count += n_envs
             self._n_updates += 1
             obs, cells = new_obs, next_cells
             self._last_obs, self._last_episode_starts = new_obs, dones
@@ -560,7 +519,7 @@ class TabularQ(BaseAlgorithm):
         env, gamma, k = self.env, self.gamma, pol.n_actions
         q = pol.q_np
         q_flat, visited = q.reshape(-1), pol.visited_np
-        cell_of = scalar_cell_function(pol.indexer)
+        cell_of = cell_function(pol.indexer)
         action_table = pol.index_to_action(np.arange(k))
         rng = self._rng
         obs = self._last_obs
@@ -570,10 +529,7 @@ class TabularQ(BaseAlgorithm):
             self._current_progress_remaining = progress
             eps, lr = self._schedule_values(progress)
             u = rng.random()  # one draw: explore, the random action, or the tie-break
-            if u < eps:
-                a_idx = min(int(u * (k / eps)), k - 1)
-            else:
-                a_idx = greedy_one(q[cell].tolist(), (u - eps) / (1.0 - eps))
+            a_idx = epsilon_greedy_one(q, cell, u, eps)
             actions = action_table[a_idx : a_idx + 1].copy()
             new_obs, rewards, dones, infos = env.step(actions)
             next_cell = cell_of(new_obs[0])

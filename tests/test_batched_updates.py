@@ -9,7 +9,7 @@ from _tabq_envs import JumpEnv, OneStepEnv
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_tabq import TabularQ, fast_paths
+from sb3_tabq import TabularQ, td_update
 from sb3_tabq.schedules import linear_schedule
 
 GAMMA, LR = 0.9, 0.5
@@ -30,8 +30,8 @@ FOUR_ENVS = [(0, 2, 1.0, True), (1, 3, 2.0, False), (1, 3, -1.0, True), (0, 3, 3
 
 @pytest.mark.parametrize("n_states", [4, 9])
 def test_batched_step_bootstraps_truncated_envs_only_from_their_terminal_state(n_states):
-    # 4 cells for 4 envs: the greedy values come from per-row tables; 9: gathered per env
-    assert fast_paths.use_row_tables(n_states, 4) == (n_states == 4)
+    # 4 states (8 entries for 4 envs): the dense update branch; 9 (18 entries): the sparse one
+    assert (2 * n_states <= td_update.DENSE_RATIO * 4) == (n_states == 4)
     env = DummyVecEnv([lambda spec=spec: JumpEnv(*spec, n_states=n_states)
                        for spec in FOUR_ENVS])
     model = TabularQ(env=env, learning_rate=LR, epsilon=0.0, gamma=GAMMA, seed=0)
@@ -65,7 +65,7 @@ def test_one_env_bootstraps_a_truncated_episode_from_its_terminal_state(truncate
 @pytest.mark.parametrize("rule, value", [("mean", 0.5 * 2.0), ("compound", 0.75 * 2.0)])
 @pytest.mark.parametrize("n_states", [1, 20])  # table 1 (dense) or 20 > 4 x 2 (sparse)
 def test_duplicates_in_one_step_update_by_their_mean_on_both_branches(rule, value, n_states):
-    assert (n_states > fast_paths.DENSE_RATIO * 2) == (n_states == 20)
+    assert (n_states > td_update.DENSE_RATIO * 2) == (n_states == 20)
     env = DummyVecEnv([lambda: OneStepEnv(1.0, n_states=n_states),
                        lambda: OneStepEnv(3.0, n_states=n_states)])
     model = TabularQ(env=env, learning_rate=0.5, epsilon=0.0, gamma=0.9, seed=0,

@@ -1,4 +1,5 @@
-"""The throughput fast paths compute what the plain numpy expressions do."""
+"""The compiled training kernels compute what the plain numpy expressions do: binning,
+epsilon-greedy with random tie-breaking, and the duplicate-averaging update."""
 
 from __future__ import annotations
 
@@ -13,14 +14,9 @@ from experiments.presets import (
     TRACKING_THETA_EDGES_RAD,
     get_preset,
 )
-from sb3_tabq import BoxDiscretizer, TabularQ, fast_paths
-from sb3_tabq.fast_paths import (
-    TieTable,
-    batched_update,
-    greedy_one,
-    row_greedy,
-    row_max,
-)
+from sb3_tabq import BoxDiscretizer, TabularQ, td_update
+from sb3_tabq.exploration import epsilon_greedy, greedy_tie_broken, row_max
+from sb3_tabq.td_update import batched_update
 
 
 def _searchsorted_index(disc: BoxDiscretizer, obs: np.ndarray) -> np.ndarray:
@@ -39,7 +35,7 @@ def _searchsorted_index(disc: BoxDiscretizer, obs: np.ndarray) -> np.ndarray:
         [np.array([0.0, 1.0, 1.0 + 1e-7, 5.0]), np.array([-1.0, 1.0])],  # tiny gap; one cell
     ],
 )
-def test_lookup_binning_equals_searchsorted_at_and_around_every_edge(edges, dtype):
+def test_compiled_binning_equals_searchsorted_at_and_around_every_edge(edges, dtype):
     disc = BoxDiscretizer(edges)
     rng = np.random.default_rng(0)
     cols = []
@@ -55,36 +51,39 @@ def test_lookup_binning_equals_searchsorted_at_and_around_every_edge(edges, dtyp
         cols.append(rng.permutation(c))
     n = min(map(len, cols))
     obs = np.stack([c[:n] for c in cols], axis=1).astype(dtype)
-    assert len(obs) >= BoxDiscretizer.LOOKUP_MIN_BATCH and disc._lookups[0] is not None
     np.testing.assert_array_equal(disc.index(obs), _searchsorted_index(disc, obs))
     one = [disc.index_one(row) for row in obs[:500]]
     np.testing.assert_array_equal(one, _searchsorted_index(disc, obs[:500]))
 
 
-def test_row_greedy_is_argmax_and_max_with_lowest_index_ties():
-    q = np.random.default_rng(1).integers(0, 3, size=(50, 7)).astype(float)  # many ties
-    greedy, vmax = row_greedy(q, np.arange(50) * 7)
-    np.testing.assert_array_equal(greedy, q.argmax(axis=1))
-    np.testing.assert_array_equal(vmax, q.max(axis=1))
-    assert row_max(q, 3) == q[3].max()
+def test_row_max_is_the_max_of_the_row():
+    q = np.random.default_rng(1).normal(size=(50, 7))
+    assert all(row_max(q, c) == q[c].max() for c in range(50))
 
 
-def test_tie_table_picks_the_j_th_maximal_action_as_the_scalar_version_does():
+@pytest.mark.parametrize("eps", [0.0, 0.3, 1.0])
+def test_epsilon_greedy_picks_as_the_numpy_reference(eps):
     rng = np.random.default_rng(5)
     q = rng.integers(0, 3, size=(40, 6)).astype(float)  # many ties, some rows all equal
     q[7] = 1.0
     q[8] = np.arange(6.0)  # no tie
-    vmax = q.max(axis=1)
-    ties = TieTable.of(q, vmax)
-    np.testing.assert_array_equal(ties.n, (q == vmax[:, None]).sum(axis=1))
-    assert TieTable.of(q[8:9], vmax[8:9]) is None
-    cells = rng.integers(0, 40, 500)
-    v = rng.random(500)
-    got = ties.pick(cells, v)
+    cells = rng.integers(0, 40, 2000)
+    u = rng.random(2000)
+    got = np.empty(2000, dtype=np.int64)
+    epsilon_greedy(q, cells, u, eps, got)
     for i, c in enumerate(cells):
-        maximal = np.flatnonzero(q[c] == q[c].max())
-        want = maximal[min(int(v[i] * len(maximal)), len(maximal) - 1)]
-        assert got[i] == want == greedy_one(q[c].tolist(), float(v[i]))
+        if u[i] < eps:  # explore: u / eps is uniform, it picks the action
+            want = min(int(u[i] * (6 / eps)), 5)
+        else:  # the j-th maximal action, j from (u - eps) / (1 - eps)
+            maximal = np.flatnonzero(q[c] == q[c].max())
+            v = (u[i] - eps) / (1.0 - eps)
+            want = maximal[min(int(v * len(maximal)), len(maximal) - 1)]
+            assert greedy_tie_broken(q, c, v) == want
+        assert got[i] == want
+    if eps == 0.0:  # every maximal action of a tied row is taken
+        for c in (7, 0):
+            taken = set(got[cells == c].tolist())
+            assert taken == set(np.flatnonzero(q[c] == q[c].max()).tolist())
 
 
 @pytest.mark.parametrize("compound", [True, False])
@@ -92,7 +91,7 @@ def test_tie_table_picks_the_j_th_maximal_action_as_the_scalar_version_does():
 def test_both_update_branches_average_duplicates_like_the_reference(compound, size):
     rng = np.random.default_rng(2)
     n = 400
-    assert (size <= fast_paths.DENSE_RATIO * n) == (size == 60)  # each branch is run
+    assert (size <= td_update.DENSE_RATIO * n) == (size == 60)  # each branch is run
     flat = rng.integers(0, 30, n)  # many duplicates, half of the first 60 entries never hit
     td = rng.normal(size=n)
     q, q_ref = np.linspace(-1.0, 1.0, size), np.linspace(-1.0, 1.0, size)
@@ -118,7 +117,7 @@ def test_sparse_update_hand_computed(compound):
     counts = np.zeros(100, np.int64)
     flat = np.array([3, 50, 3, 7, 3, 50])
     td = np.array([1.0, -2.0, 2.0, 4.0, 6.0, 6.0])
-    assert q.size > fast_paths.DENSE_RATIO * len(flat)
+    assert q.size > td_update.DENSE_RATIO * len(flat)
     batched_update(q, visited, flat, td, 0.5, compound, counts)
     rate3, rate2 = (1 - 0.5**3, 1 - 0.5**2) if compound else (0.5, 0.5)
     expected = np.arange(100, dtype=np.float64)
