@@ -217,7 +217,8 @@ def _derivative_batch(s, delta_e, thrust, gust, constants, out):
 
 
 @njit(cache=True)
-def _rk4_batch(s, delta_e, thrust, gust, constants, dt_s, out):
+def rk4_batch(s, delta_e, thrust, gust, constants, dt_s, out):
+    """:func:`rk4_one` for every row of ``s`` ``(N, 6)`` into ``out``; controls ``(N,)`` each."""
     for i in range(s.shape[0]):
         out[i, 0], out[i, 1], out[i, 2], out[i, 3], out[i, 4], out[i, 5] = rk4_one(
             s[i, 0], s[i, 1], s[i, 2], s[i, 3], s[i, 4], s[i, 5], delta_e[i], thrust[i],
@@ -275,7 +276,7 @@ def rk4_step(
     s = _check_state(state)
     n = len(s)
     out = np.empty_like(s)
-    _rk4_batch(s, _per_aircraft(delta_e_rad, n), _per_aircraft(thrust_n, n),
+    rk4_batch(s, _per_aircraft(delta_e_rad, n), _per_aircraft(thrust_n, n),
                _per_aircraft(gust_w_mps, n), model.constants, float(dt_s), out)
     return out
 

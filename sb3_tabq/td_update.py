@@ -8,7 +8,8 @@ cell of its last observation (the caller gives the cell to bootstrap from, or -1
     Q_e += rate(n) * sum(td over e) / n,   rate = 1 - (1 - alpha)^n (compound) or alpha (mean)
 
 (see :mod:`sb3_tabq.tabular_q`); the power is libm's ``pow`` on a float exponent, as numpy
-computes it (numba's integer power multiplies, which differs in the last bit). Two branches with the arithmetic of the numpy code they
+computes it (numba's integer power multiplies, which differs in the last bit). Two branches
+with the arithmetic of the numpy code they
 replace, so that tables stay bit for bit what they were: a dense one (sums per entry over the
 table, in env order) when the table is at most :data:`DENSE_RATIO` times the batch, else a
 sparse one (each env adds ``rate * td / n`` to its entry, in env order). One env: plain

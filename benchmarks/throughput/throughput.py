@@ -1,24 +1,29 @@
-"""End-to-end ``learn()`` throughput: TabularQ (1 to 4096 envs) vs SB3 DQN and SAC, same env.
+"""End-to-end ``learn()`` throughput against a compiled RK4-only ceiling, SB3 DQN and SAC.
 
-In one run on one machine, on ``ChakaPitch-v0`` (one aircraft; SB3 wraps it in ``Monitor`` +
-``DummyVecEnv``) and its batched ``ChakaPitchVecEnv``, with the paper preset (Table 5 bins,
-21 elevator levels):
+In one run on one machine, interleaved (every measurement once per round, ``repeats``
+rounds, the best round as ``timeit`` does; the median is kept too, with ``os.getloadavg()``
+before and after each):
 
-* ``TabularQ.learn`` with 1 env and with 64, 1024 and 4096 batched envs (and 1 env as a
-  ``ChakaPitchVecEnv(1)``, which skips ``DummyVecEnv``);
-* SB3 ``DQN`` on the same 21 elevator levels (:class:`DiscreteElevator`) and SB3 ``SAC`` on the
-  continuous elevator, one env each, SB3 defaults, ``torch.set_num_threads(1)``.
+* ``TabularQ.learn`` on the default formulation (``DEFAULT_FORMULATION``, as ``make main``
+  trains it) with 1 env (``gym.make("ChakaPitch-v0", ...)``, which SB3 wraps in Monitor +
+  DummyVecEnv), 200 and 4096 batched envs, and on the paper's task and preset with 1 and
+  4096 envs;
+* the env step alone with random grid actions (the DummyVecEnv stack for 1 env,
+  ``ChakaPitchVecEnv.step`` for more);
+* the ceiling: an RK4-only compiled kernel of the same aircraft at the same N
+  (:func:`envs.dynamics.rk4_batch`, one call per step: the rigid body alone, no servo, gust,
+  reward, observation, algorithm or Python around it);
+* SB3 ``DQN`` on the paper's 21 elevator levels (:class:`DiscreteElevator`) and SB3 ``SAC``
+  on the continuous elevator, one env each, SB3 defaults, ``torch.set_num_threads(1)``.
 
-Every run is a fresh model's ``learn()`` (construction untimed) with a callback attached
-(:class:`StepCounter`) and logging on (a CSV logger, default ``log_interval``). Each figure is
-the best of ``repeats`` runs (as ``timeit`` does: the least disturbed; the median is kept
-too), with ``os.getloadavg()`` before and after each. Also recorded: the env alone (to split
-env and algorithm cost), TabularQ on a dummy numpy env (the algorithm's own ceiling), a
-grouped cProfile of the 4096-env loop, and RSS sampled over a 10-million-step 4096-env run.
+Every ``learn`` is a fresh model's (construction untimed) with a callback attached
+(:class:`StepCounter`) and logging on (a CSV logger, default ``log_interval``). Also
+recorded: the first-call compile time of the compiled code with an empty numba cache and
+with the cache it filled (fresh processes), grouped cProfiles of ``learn`` (where the
+remaining time goes), and RSS sampled over a 10-million-step 4096-env run.
 
 Writes ``benchmarks/results/throughput.json`` (+ ``throughput.png``) and re-renders the
-README's performance section from it (:func:`throughput_markdown`, through
-``benchmarks/tables.py``)::
+performance page from it (:func:`throughput_markdown`, through ``benchmarks/tables.py``)::
 
     .venv/bin/python benchmarks/throughput/throughput.py [--max-load 1.5] [--repeats 3]
     .venv/bin/python benchmarks/throughput/throughput.py --markdown-only  # tables only
@@ -33,6 +38,7 @@ import os
 import platform
 import resource
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -42,6 +48,7 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numba
 import numpy as np
 import stable_baselines3
 import torch
@@ -53,10 +60,16 @@ from stable_baselines3.common.logger import configure
 import envs  # registers ChakaPitch-v0
 from benchmarks.common import RESULTS_DIR
 from benchmarks.tables import refresh_pages
-from benchmarks.throughput.tabq_throughput import FastVecEnv
 from benchmarks.throughput.throughput_profile import profile_call
 from benchmarks.throughput.throughput_report import claims, plot_rates, throughput_markdown
-from experiments.presets import PAPER_ELEVATOR_LEVELS_RAD, get_preset
+from envs.dynamics import rk4_batch
+from envs.task import PitchTrackingTask, make_task_config
+from experiments.formulations import (
+    DEFAULT_FORMULATION,
+    get_formulation,
+    resolve_tabularq_kwargs,
+)
+from experiments.presets import PAPER_ELEVATOR_LEVELS_RAD
 from sb3_tabq import TabularQ
 
 __all__ = ["Budgets", "DiscreteElevator", "StepCounter", "run_benchmark", "throughput_markdown"]
@@ -64,31 +77,42 @@ __all__ = ["Budgets", "DiscreteElevator", "StepCounter", "run_benchmark", "throu
 ENV_ID = "ChakaPitch-v0"
 RESULTS_JSON = RESULTS_DIR / "throughput.json"
 PAPER_STEPS = 10_000_000  # 20,000 episodes x 500 steps
+#: the workloads: the default formulation (what ``make main`` trains) and the paper's task
+FORMULATIONS = {"default": DEFAULT_FORMULATION, "paper": "paper_mdp"}
 
 
 @dataclass(frozen=True)
 class Budgets:
-    """Env steps per measurement (``batched``: ``(n_envs, steps)`` pairs).
+    """Env steps (or vectorised steps, or calls) per measurement.
 
-    The defaults take a few minutes on 2 cores; :data:`TINY` is for the smoke test.
+    ``learn``: ``(workload, n_envs, env steps)``, ``n_envs = 1`` meaning ``gym.make`` under
+    SB3's DummyVecEnv; ``env_only``: ``(workload, n_envs, vectorised steps)``; ``rk4``:
+    ``(n_envs, calls)``; ``profile``: ``(workload, n_envs, env steps)``. The defaults take a
+    few minutes on 2 cores; :data:`TINY` is for the smoke test.
     """
 
-    tabq_1env: int = 100_000
-    batched: tuple[tuple[int, int], ...] = ((64, 1_280_000), (1024, 4_096_000), (4096, 8_192_000))
+    learn: tuple[tuple[str, int, int], ...] = (
+        ("default", 1, 20_000), ("default", 200, 408_000), ("default", 4096, 2_088_960),
+        ("paper", 1, 20_000), ("paper", 4096, 4_096_000))
+    env_only: tuple[tuple[str, int, int], ...] = (
+        ("default", 1, 5_000), ("default", 200, 1_000), ("default", 4096, 100),
+        ("paper", 4096, 100))
+    rk4: tuple[tuple[int, int], ...] = ((1, 20_000), (200, 2_000), (4096, 200))
     dqn: int = 10_000
     sac: int = 600
     memory_envs: int = 4096
     memory_steps: int = PAPER_STEPS
-    profile_envs: int = 4096
-    profile_steps: int = 4096 * 300
-    env_only_single_steps: int = 20_000
-    env_only_vec_steps: int = 300
+    profile: tuple[tuple[str, int, int], ...] = (("default", 200, 204_000),
+                                                 ("paper", 4096, 4096 * 300))
+    compile_time: bool = True
     repeats: int = 3
 
 
-TINY = Budgets(tabq_1env=1500, batched=((64, 64 * 20), (4096, 4096 * 10)), dqn=300, sac=110,
-               memory_envs=64, memory_steps=64 * 40, profile_envs=64, profile_steps=64 * 20,
-               env_only_single_steps=200, env_only_vec_steps=5, repeats=1)
+TINY = Budgets(learn=(("default", 1, 300), ("default", 8, 8 * 60), ("paper", 4096, 4096 * 3)),
+               env_only=(("default", 1, 50), ("default", 8, 20), ("paper", 4096, 3)),
+               rk4=((1, 100), (8, 50), (4096, 5)), dqn=140, sac=104, memory_envs=16,
+               memory_steps=16 * 30, profile=(("default", 8, 8 * 60),),
+               compile_time=False, repeats=1)
 
 
 class DiscreteElevator(gym.ActionWrapper):
@@ -158,13 +182,24 @@ def _load() -> list[float]:
 
 
 # --- model makers: (model, env description) --------------------------------------------------
-def make_tabq(n_envs: int | None, seed: int = 0) -> tuple[TabularQ, str]:
-    """TabularQ (paper preset) on ``ChakaPitch-v0`` (``n_envs=None``) or ``ChakaPitchVecEnv``."""
-    if n_envs is None:
-        return TabularQ(env=gym.make(ENV_ID), seed=seed, **get_preset("paper_mdp")), \
+
+
+# --- model makers: (model, env description) --------------------------------------------------
+def task_kwargs(workload: str) -> dict[str, Any]:
+    """The env keywords of a workload (``"default"`` or ``"paper"``)."""
+    return dict(get_formulation(FORMULATIONS[workload]).task_kwargs)
+
+
+def make_tabq(workload: str, n_envs: int, seed: int = 0) -> tuple[TabularQ, str]:
+    """TabularQ of a workload's formulation on ``gym.make`` (1 env) or ``ChakaPitchVecEnv``."""
+    formulation = get_formulation(FORMULATIONS[workload])
+    kwargs = resolve_tabularq_kwargs(formulation.tabularq_kwargs)
+    if n_envs == 1:
+        env = gym.make(ENV_ID, **formulation.task_kwargs)
+        return TabularQ(env=env, seed=seed, **kwargs), \
             f"gym.make('{ENV_ID}') (SB3: Monitor + DummyVecEnv)"
-    env = envs.ChakaPitchVecEnv(n_envs, seed=seed)
-    return TabularQ(env=env, seed=seed, **get_preset("paper_mdp")), f"ChakaPitchVecEnv({n_envs})"
+    env = envs.ChakaPitchVecEnv(n_envs, seed=seed, **formulation.task_kwargs)
+    return TabularQ(env=env, seed=seed, **kwargs), f"ChakaPitchVecEnv({n_envs})"
 
 
 def make_dqn(seed: int = 0) -> tuple[DQN, str]:
@@ -198,82 +233,181 @@ def timed_learn(model: Any, timesteps: int, callback: StepCounter) -> dict[str, 
             "log_dumps": max(rows - 1, 0)}
 
 
-def measure(make: Callable[[], tuple[Any, str]], algorithm: str, n_envs: int, timesteps: int,
-            repeats: int, max_load: float | None, max_wait_s: float) -> dict[str, Any]:
-    """Best and median env-steps/s over ``repeats`` fresh models."""
-    runs, env_name = [], ""
-    for _ in range(repeats):
-        waited = wait_for_load(max_load, max_wait_s)
-        model, env_name = make()
-        run = timed_learn(model, timesteps, StepCounter())
-        run["waited_for_load_s"] = waited
-        runs.append(run)
-        model.env.close()
-        del model
-    rates = [r["steps_per_s"] for r in runs]
-    result = {"algorithm": algorithm, "env": env_name, "n_envs": n_envs, "timesteps": timesteps,
-              "steps_per_s": max(rates), "median_steps_per_s": statistics.median(rates),
-              "runs": runs}
-    print(f"{algorithm:9s} {n_envs:5d} envs  {max(rates):>14,.0f} env-steps/s  "
-          f"(median {statistics.median(rates):,.0f}; load {runs[-1]['loadavg_after'][0]})")
-    return result
+def learn_once(make: Callable[[], tuple[Any, str]], timesteps: int) -> dict[str, Any]:
+    """One fresh model's timed ``learn`` (its env description under ``"env"``)."""
+    model, env_name = make()
+    run = timed_learn(model, timesteps, StepCounter())
+    model.env.close()
+    return {**run, "env": env_name}
 
 
-def env_only(budgets: Budgets) -> dict[str, Any]:
-    """The env stepped alone with random grid actions: microseconds per env step (best of
-    ``repeats``), for the 1-env stacks and the largest batch."""
-    rng = np.random.default_rng(0)
-    levels = PAPER_ELEVATOR_LEVELS_RAD.astype(np.float32)
-    n = budgets.env_only_single_steps
-    model, _ = make_tabq(None)  # the same Monitor + DummyVecEnv stack TabularQ trains on
-    big = budgets.batched[-1][0]
-    stacks = {"gym_env": (model.env.envs[0], 1), "dummy_vec_env_1": (model.env, 1),
-              "vec_env_1": (envs.ChakaPitchVecEnv(1, seed=0), 1),
-              f"vec_env_{big}": (envs.ChakaPitchVecEnv(big, seed=0), big)}
-    out: dict[str, Any] = {}
-    for key, (env, n_envs) in stacks.items():
-        is_vec = hasattr(env, "num_envs")
-        steps = n if n_envs == 1 else budgets.env_only_vec_steps
-        best = float("inf")
-        for _ in range(budgets.repeats):
-            env.reset() if is_vec else env.reset(seed=0)
-            acts = levels[rng.integers(len(levels), size=(steps, n_envs))].reshape(steps, -1, 1)
-            t0 = time.perf_counter()
-            for a in acts:
-                if is_vec:
-                    env.step(a)
-                elif any(env.step(a[0])[2:4]):
-                    env.reset()
-            best = min(best, (time.perf_counter() - t0) / (steps * n_envs))
-        out[key] = {"us_per_env_step": round(best * 1e6, 4), "steps_per_s": round(1 / best, 1)}
+def env_once(workload: str, n_envs: int, steps: int, seed: int = 0) -> dict[str, Any]:
+    """The env stepped alone with random grid actions of the workload's preset: for 1 env the
+    stack TabularQ trains on (Monitor + DummyVecEnv), for more ``ChakaPitchVecEnv.step``."""
+    model, env_name = make_tabq(workload, n_envs, seed)
+    env = model.env
+    levels = model.policy.index_to_action(np.arange(model.policy.n_actions))
+    rng = np.random.default_rng(seed)
+    actions = levels[rng.integers(len(levels), size=(steps, n_envs))]
+    env.reset()
+    load0 = _load()
+    t0 = time.perf_counter()
+    for a in actions:
+        env.step(a)
+    seconds = time.perf_counter() - t0
+    env.close()
+    return {"seconds": round(seconds, 9), "timesteps": steps * n_envs,
+            "steps_per_s": round(steps * n_envs / seconds, 1), "loadavg_before": load0,
+            "loadavg_after": _load(), "env": env_name}
+
+
+def rk4_once(n_envs: int, calls: int, workload: str = "default") -> dict[str, Any]:
+    """The ceiling: ``calls`` calls of the compiled RK4-only kernel on ``n_envs`` aircraft of
+    the workload (trimmed, elevator and thrust at trim, no gust; states swapped per call)."""
+    task = PitchTrackingTask(1, make_task_config(**task_kwargs(workload)))
+    state = np.tile(task.trim_point.state, (n_envs, 1))
+    out = np.empty_like(state)
+    delta_e = np.full(n_envs, task.trim_point.delta_e_rad)
+    thrust = np.full(n_envs, task.trim_point.thrust_n)
+    gust = np.zeros(n_envs)
+    constants, dt_s = task.model.constants, task.dt_s
+    rk4_batch(state, delta_e, thrust, gust, constants, dt_s, out)  # compiled before timing
+    load0 = _load()
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        rk4_batch(state, delta_e, thrust, gust, constants, dt_s, out)
+        state, out = out, state
+    seconds = time.perf_counter() - t0
+    return {"seconds": round(seconds, 9), "timesteps": calls * n_envs,
+            "steps_per_s": round(calls * n_envs / seconds, 1), "loadavg_before": load0,
+            "loadavg_after": _load(),
+            "env": f"rk4_batch over {n_envs} aircraft ({FORMULATIONS[workload]} trim)"}
+
+
+Measurement = tuple[Callable[[], dict[str, Any]], dict[str, Any]]
+
+
+def measurements(budgets: Budgets) -> dict[str, Measurement]:
+    """Every timed measurement: key -> (one round of it, its description)."""
+    out: dict[str, Measurement] = {}
+    for workload, n, steps in budgets.learn:
+        out[f"learn_{workload}_{n}"] = (
+            lambda w=workload, n=n, k=steps: learn_once(lambda: make_tabq(w, n), k),
+            {"kind": "learn", "algorithm": "TabularQ", "workload": workload,
+             "formulation": FORMULATIONS[workload], "n_envs": n, "timesteps": steps})
+    for workload, n, steps in budgets.env_only:
+        out[f"env_{workload}_{n}"] = (
+            lambda w=workload, n=n, k=steps: env_once(w, n, k),
+            {"kind": "env", "algorithm": "env step", "workload": workload,
+             "formulation": FORMULATIONS[workload], "n_envs": n, "timesteps": steps * n})
+    for n, calls in budgets.rk4:
+        out[f"rk4_{n}"] = (lambda n=n, c=calls: rk4_once(n, c),
+                           {"kind": "rk4", "algorithm": "RK4-only kernel", "n_envs": n,
+                            "timesteps": calls * n})
+    out["dqn"] = (lambda: learn_once(make_dqn, budgets.dqn),
+                  {"kind": "baseline", "algorithm": "SB3 DQN", "n_envs": 1,
+                   "timesteps": budgets.dqn})
+    out["sac"] = (lambda: learn_once(make_sac, budgets.sac),
+                  {"kind": "baseline", "algorithm": "SB3 SAC", "n_envs": 1,
+                   "timesteps": budgets.sac})
     return out
 
 
-def algorithm_ceiling(budgets: Budgets) -> dict[str, Any]:
-    """TabularQ on a dummy numpy env (``benchmarks/tabq_throughput.FastVecEnv``): the
-    algorithm's own cost per env step, with an env that costs almost nothing."""
-    n_envs = budgets.profile_envs
-    model = TabularQ(env=FastVecEnv(n_envs), seed=0, **get_preset("paper_mdp"))
-    run = timed_learn(model, budgets.profile_steps, StepCounter())
-    return {"env": f"FastVecEnv({n_envs}) (2-D numpy integrator)", "n_envs": n_envs, **run,
-            "us_per_env_step": round(run["seconds"] / run["timesteps"] * 1e6, 4)}
+def run_rounds(budgets: Budgets, max_load: float | None, max_wait_s: float
+               ) -> dict[str, dict[str, Any]]:
+    """``repeats`` rounds of every measurement, interleaved; the best round of each."""
+    todo = measurements(budgets)
+    for workload in FORMULATIONS:  # load (or compile) the compiled code before any timing
+        for n_envs in (1, 2):
+            make_tabq(workload, n_envs)[0].learn(4 * n_envs)
+    rounds: dict[str, list[dict[str, Any]]] = {key: [] for key in todo}
+    for _ in range(budgets.repeats):
+        for key, (run, _) in todo.items():
+            waited = wait_for_load(max_load, max_wait_s)
+            result = run()
+            result["waited_for_load_s"] = waited
+            rounds[key].append(result)
+    out = {}
+    for key, (_, fields) in todo.items():
+        env_name = ""
+        for r in rounds[key]:
+            env_name = r.pop("env", env_name)
+        rates = [r["steps_per_s"] for r in rounds[key]]
+        out[key] = {**fields, "env": env_name, "steps_per_s": max(rates),
+                    "median_steps_per_s": statistics.median(rates), "runs": rounds[key]}
+        print(f"{key:22s} {max(rates):>14,.0f} env-steps/s  (median "
+              f"{statistics.median(rates):,.0f})")
+    return out
 
 
-def profile_batched(budgets: Budgets) -> dict[str, Any]:
-    """Grouped cProfile of ``TabularQ.learn`` at ``profile_envs`` envs (callback + logger)."""
-    model, env_name = make_tabq(budgets.profile_envs)
+def ratios_of(runs: dict[str, dict[str, Any]]) -> dict[str, float]:
+    """Every learn and env rate over the RK4-only ceiling at the same N, and learn over
+    DQN and SAC."""
+    out = {}
+    for key, run in runs.items():
+        if run["kind"] not in ("learn", "env"):
+            continue
+        ceiling = runs.get(f"rk4_{run['n_envs']}")
+        if ceiling:
+            out[f"{key}_over_rk4"] = round(run["steps_per_s"] / ceiling["steps_per_s"], 6)
+        for base in ("dqn", "sac") if run["kind"] == "learn" else ():
+            if base in runs:
+                out[f"{key}_over_{base}"] = round(
+                    run["steps_per_s"] / runs[base]["steps_per_s"], 1)
+    return out
+
+
+COMPILE_PROBE = """
+import time
+t0 = time.perf_counter()
+import envs
+from experiments.formulations import get_formulation, resolve_tabularq_kwargs
+from sb3_tabq import TabularQ
+t1 = time.perf_counter()
+f = get_formulation({formulation!r})
+model = TabularQ(env=envs.ChakaPitchVecEnv(8, seed=0, **f.task_kwargs), seed=0,
+                 **resolve_tabularq_kwargs(f.tabularq_kwargs))
+t2 = time.perf_counter()
+model.learn(8 * 60)
+t3 = time.perf_counter()
+print(t1 - t0, t2 - t1, t3 - t2)
+"""
+
+
+def compile_time(formulation: str = DEFAULT_FORMULATION) -> dict[str, Any]:
+    """Seconds to import, build and run a first short ``learn`` in a fresh process, with an
+    empty numba cache (everything compiles) and again with the cache that run filled."""
+    out: dict[str, Any] = {"formulation": formulation}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for label in ("cold_cache", "warm_cache"):
+            done = subprocess.run(
+                [sys.executable, "-c", COMPILE_PROBE.format(formulation=formulation)],
+                env=env, capture_output=True, text=True, check=True)
+            imports, build, first_learn = (float(x) for x in done.stdout.split()[-3:])
+            out[label] = {"import_s": round(imports, 3), "construct_s": round(build, 3),
+                          "first_learn_s": round(first_learn, 3),
+                          "total_s": round(imports + build + first_learn, 3)}
+            print(f"compile, {label}: {out[label]}")
+    return out
+
+
+def profile_learn(workload: str, n_envs: int, steps: int) -> dict[str, Any]:
+    """Grouped cProfile of ``TabularQ.learn`` (callback + logger) on a workload."""
+    model, env_name = make_tabq(workload, n_envs)
+    model.learn(n_envs * 2)  # compiled and warm before profiling
     callback = StepCounter()
     with tempfile.TemporaryDirectory() as log_dir:
         model.set_logger(configure(log_dir, ["csv"]))
-        prof = profile_call(lambda: model.learn(budgets.profile_steps, callback=callback),
-                            budgets.profile_steps)
+        prof = profile_call(lambda: model.learn(steps, callback=callback), steps)
         model.logger.close()
-    return {"env": env_name, "n_envs": budgets.profile_envs, **prof}
+    return {"env": env_name, "workload": workload, "formulation": FORMULATIONS[workload],
+            "n_envs": n_envs, **prof}
 
 
 def memory_run(budgets: Budgets) -> dict[str, Any]:
     """A paper-length run (10M steps at 4096 envs) sampling RSS; RSS after 1M vs at the end."""
-    model, env_name = make_tabq(budgets.memory_envs)
+    model, env_name = make_tabq("paper", budgets.memory_envs)
     n_vec = budgets.memory_steps // budgets.memory_envs
     callback = StepCounter(rss_every=max(n_vec // 100, 1))
     rss_start = rss_mib()
@@ -293,7 +427,7 @@ def memory_run(budgets: Budgets) -> dict[str, Any]:
 def machine_info() -> dict[str, Any]:
     return {"platform": platform.platform(), "processor": platform.processor(),
             "cpu_count": os.cpu_count(), "python": platform.python_version(),
-            "numpy": np.__version__, "torch": torch.__version__,
+            "numpy": np.__version__, "numba": numba.__version__, "torch": torch.__version__,
             "stable_baselines3": stable_baselines3.__version__,
             "torch_num_threads": torch.get_num_threads()}
 
@@ -312,39 +446,27 @@ def run_benchmark(budgets: Budgets = Budgets(), out_json: Path = RESULTS_JSON,
     :param plot: write the bar chart
     :param command: the command line recorded in the JSON
     """
-    torch.set_num_threads(1)  # DQN/SAC on one thread: fair against single-threaded numpy
-    opts = {"repeats": budgets.repeats, "max_load": max_load, "max_wait_s": max_wait_s}
-    runs = {"tabq_1env": measure(lambda: make_tabq(None), "TabularQ", 1, budgets.tabq_1env,
-                                 **opts)}
-    runs["tabq_vec1"] = measure(lambda: make_tabq(1), "TabularQ", 1, budgets.tabq_1env, **opts)
-    for n_envs, steps in budgets.batched:
-        runs[f"tabq_{n_envs}"] = measure(lambda n=n_envs: make_tabq(n), "TabularQ", n_envs,
-                                         steps, **opts)
+    torch.set_num_threads(1)  # DQN/SAC on one thread: fair against single-threaded TabularQ
+    compiled = compile_time() if budgets.compile_time else None
+    runs = run_rounds(budgets, max_load, max_wait_s)
     wait_for_load(max_load, max_wait_s)
     memory = memory_run(budgets)
     print(f"memory: {memory['timesteps']:,} steps in {memory['seconds']:.1f} s, RSS "
           f"{memory['rss_mib_after_mark']:.1f} -> {memory['rss_mib_end']:.1f} MiB")
-    runs["dqn"] = measure(make_dqn, "SB3 DQN", 1, budgets.dqn, **opts)
-    runs["sac"] = measure(make_sac, "SB3 SAC", 1, budgets.sac, **opts)
-    ratios = {}
-    for key, run in runs.items():
-        if key.startswith("tabq_"):
-            for base in ("dqn", "sac"):
-                ratios[f"{key}_over_{base}"] = round(run["steps_per_s"]
-                                                     / runs[base]["steps_per_s"], 1)
     result: dict[str, Any] = {
-        "schema": 1,
+        "schema": 2,
         "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "command": command,
         "machine": machine_info(),
         "budgets": asdict(budgets),
-        "method": ("fresh model per run, learn() timed end to end (construction untimed), "
-                   "StepCounter callback + CSV logger, default log_interval; best of "
-                   f"{budgets.repeats} runs (median kept); torch.set_num_threads(1); "
-                   "TabularQ uses get_preset('paper_mdp')"),
-        "runs": runs, "ratios": ratios, "memory": memory,
-        "env_only": env_only(budgets), "algorithm_ceiling": algorithm_ceiling(budgets),
-        "profile": profile_batched(budgets),
+        "method": ("rounds interleaved, each measurement once per round, best of "
+                   f"{budgets.repeats} rounds (median kept); learn(): a fresh model per run, "
+                   "timed end to end (construction untimed), StepCounter callback + CSV "
+                   "logger, default log_interval; env and RK4-only kernel: random grid "
+                   "actions / trim, compiled before timing; torch.set_num_threads(1)"),
+        "runs": runs, "ratios": ratios_of(runs), "memory": memory,
+        "compile": compiled,
+        "profiles": [profile_learn(*p) for p in budgets.profile],
     }
     result["claims"] = claims(result)
     for c in result["claims"]:
@@ -372,7 +494,7 @@ def main() -> None:
     parser.add_argument("--markdown", type=Path, default=None,
                         help="also write the performance section to this file")
     parser.add_argument("--markdown-only", action="store_true",
-                        help="only re-render the README from the JSON")
+                        help="only re-render the pages from the JSON")
     parser.add_argument("--tiny", action="store_true", help="seconds-long budgets (plumbing)")
     args = parser.parse_args()
     if args.markdown_only:

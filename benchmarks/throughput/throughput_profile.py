@@ -1,15 +1,15 @@
 """Where the time of a ``TabularQ.learn`` loop goes: cProfile, grouped by what the code does.
 
 :func:`profile_call` runs a call under ``cProfile`` and sums self time per category
-(:data:`CATEGORIES`: dynamics, reward, the rest of the env step, discretisation, action
-selection, TD targets, the update, SB3 bookkeeping). Self time of C functions and of numpy's
-and the standard library's Python helpers is charged to the project or SB3 function that
-called them (cProfile records the time per caller), so ``np.add.at`` inside the update counts
-as update, ``searchsorted`` inside the indexer as discretisation.
+(:data:`CATEGORIES`: the compiled aircraft step, the env's Python around it, the compiled
+discretisation, epsilon-greedy and TD update, the training loop's Python, SB3's callbacks
+and logger). A compiled (numba) function is one call to cProfile, its whole time its own.
+Self time of C functions and of numpy's and the standard library's Python helpers is charged
+to the project or SB3 function that called them (cProfile records the time per caller), so
+the numpy uniforms drawn in ``_explore`` count as epsilon-greedy.
 
-cProfile slows Python-level code more than numpy's C loops, so the fractions lean towards
-bookkeeping; :mod:`benchmarks.throughput` reports them beside unprofiled env-only and
-``learn`` timings.
+cProfile slows Python-level code more than compiled loops, so the fractions lean towards the
+Python parts; :mod:`benchmarks.throughput` reports them beside unprofiled timings.
 """
 
 from __future__ import annotations
@@ -21,27 +21,22 @@ from collections.abc import Callable
 from typing import Any
 
 #: (category, file suffix, function names or None for all) checked in order, first match wins
+ENV_KERNEL = "aircraft step, compiled (servo, gust, RK4, reference, reward, observation)"
+ENV_PYTHON = "env step, Python (action check, noise refills, resets, episode infos)"
+LOOP = "training loop, Python (schedules, bootstrap cells, episode statistics)"
+SB3 = "SB3 callbacks and logger"
 CATEGORIES: tuple[tuple[str, str, tuple[str, ...] | None], ...] = (
-    ("dynamics (RK4, aero, atmosphere, gusts)", "envs/dynamics.py", None),
-    ("dynamics (RK4, aero, atmosphere, gusts)", "envs/atmosphere.py", None),
-    ("dynamics (RK4, aero, atmosphere, gusts)", "envs/aircraft.py", None),
-    ("dynamics (RK4, aero, atmosphere, gusts)", "envs/turbulence.py", None),
-    ("reward", "envs/reward.py", None),
-    ("env step: reference, noise, termination, resets, infos", "envs/", None),
-    ("env step: reference, noise, termination, resets, infos", "/gymnasium/", None),
-    ("discretisation (obs -> cell)", "sb3_tabq/discretize.py", None),
-    ("action selection (epsilon-greedy)", "sb3_tabq/tabular_q.py",
-     ("_explore", "_greedy_tie_broken")),
-    ("action selection (epsilon-greedy)", "sb3_tabq/fast_paths.py",
-     ("row_greedy", "of", "pick", "greedy_one")),
-    ("action selection (epsilon-greedy)", "sb3_tabq/policies.py", None),
-    ("TD targets (bootstrap max Q)", "sb3_tabq/tabular_q.py", ("_bootstrap_values",)),
-    ("Q update", "sb3_tabq/tabular_q.py", ("_update",)),
-    ("Q update", "sb3_tabq/fast_paths.py", ("batched_update",)),
-    ("SB3 bookkeeping (loop, callbacks, logger, schedules, episode stats)", "sb3_tabq/", None),
-    ("SB3 bookkeeping (loop, callbacks, logger, schedules, episode stats)",
-     "stable_baselines3/", None),
-    ("SB3 bookkeeping (loop, callbacks, logger, schedules, episode stats)", "benchmarks/", None),
+    (ENV_KERNEL, "envs/step_kernel.py", ("task_step",)),
+    (ENV_PYTHON, "envs/", None),
+    (ENV_PYTHON, "/gymnasium/", None),
+    ("discretisation, compiled (obs -> cell)", "sb3_tabq/discretize.py", None),
+    ("epsilon-greedy, compiled (and the numpy uniforms)", "sb3_tabq/exploration.py", None),
+    ("epsilon-greedy, compiled (and the numpy uniforms)", "sb3_tabq/tabular_q.py",
+     ("_explore",)),
+    ("TD errors and update, compiled", "sb3_tabq/td_update.py", None),
+    (LOOP, "sb3_tabq/", None),
+    (SB3, "stable_baselines3/", None),
+    (SB3, "benchmarks/", None),
 )
 OTHER = "other"
 

@@ -1,6 +1,6 @@
-"""Report side of ``benchmarks/throughput/throughput.py``: the claims, the plot, the docs section.
+"""Report side of ``benchmarks/throughput/throughput.py``: the claims, the plot, the docs page.
 
-:func:`throughput_markdown` renders the README performance section from
+:func:`throughput_markdown` renders the performance page's generated block from
 ``benchmarks/results/throughput.json``: every number in the text comes from the JSON;
 re-render with ``python benchmarks/throughput/throughput.py --markdown-only``.
 """
@@ -14,7 +14,12 @@ from typing import Any
 
 PAPER_STEPS = 10_000_000  # 20,000 episodes x 500 steps
 ENV_ID = "ChakaPitch-v0"
-ROW_ORDER = ("tabq_1env", "tabq_vec1", "tabq_64", "tabq_1024", "tabq_4096", "dqn", "sac")
+#: (claim, learn run, target ratio over the RK4-only ceiling at the same N)
+CEILING_TARGETS = (
+    ("learn() on the default formulation at 200 envs / RK4-only ceiling", "learn_default_200",
+     0.5),
+    ("learn() on the paper's task at 4096 envs / RK4-only ceiling", "learn_paper_4096", 0.6),
+)
 
 
 def _rate(x: float) -> str:
@@ -47,7 +52,7 @@ def _target(c: dict[str, Any]) -> str:
     if unit == "env-steps/s":
         return f"≥ {_rate(t)} env-steps/s"
     if unit == "x":
-        return f"≥ {t:,.0f}×"
+        return f"≥ {_ratio(t)}"
     if unit == "min":
         return f"< {t:g} min"
     return f"≤ {t:g} {unit}"
@@ -57,21 +62,46 @@ def _verdict(ok: bool | None) -> str:
     return "–" if ok is None else ("yes" if ok else "**no**")
 
 
-def _runs_table(res: dict[str, Any]) -> list[str]:
+def _workload_name(run: Mapping[str, Any]) -> str:
+    kind = "default formulation" if run["workload"] == "default" else "paper task"
+    return f"{run['formulation']} ({kind})"
+
+
+def _ceiling_table(res: Mapping[str, Any]) -> list[str]:
     runs, ratios = res["runs"], res["ratios"]
-    lines = ["| Algorithm | Env | Envs | Budget (env steps) | env-steps/s (best) | median "
-             "| vs DQN | vs SAC |", "|---|---|---:|---:|---:|---:|---:|---:|"]
-    for key in [k for k in ROW_ORDER if k in runs] + [k for k in runs if k not in ROW_ORDER]:
-        r = runs[key]
+    lines = ["| Workload | Envs | `learn()` env-steps/s (best) | median | env step alone | "
+             "RK4-only ceiling | learn / ceiling | env / ceiling | learn / DQN |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for key, run in runs.items():
+        if run["kind"] != "learn":
+            continue
+        env_key = f"env_{run['workload']}_{run['n_envs']}"
+        env = runs.get(env_key)
+        ceiling = runs.get(f"rk4_{run['n_envs']}")
         lines.append(
-            f"| {r['algorithm']} | {r['env']} | {r['n_envs']} | {r['timesteps']:,} | "
-            f"{_rate(r['steps_per_s'])} | {_rate(r['median_steps_per_s'])} | "
-            f"{_ratio(ratios.get(f'{key}_over_dqn', 1.0 if key == 'dqn' else None))} | "
-            f"{_ratio(ratios.get(f'{key}_over_sac', 1.0 if key == 'sac' else None))} |")
+            f"| {_workload_name(run)} | {run['n_envs']} | {_rate(run['steps_per_s'])} | "
+            f"{_rate(run['median_steps_per_s'])} | "
+            f"{_rate(env['steps_per_s']) if env else '–'} | "
+            f"{_rate(ceiling['steps_per_s']) if ceiling else '–'} | "
+            f"{_ratio(ratios.get(f'{key}_over_rk4'))} | "
+            f"{_ratio(ratios.get(env_key + '_over_rk4'))} | "
+            f"{_ratio(ratios.get(f'{key}_over_dqn'))} |")
     return lines
 
 
-def _profile_table(prof: dict[str, Any]) -> list[str]:
+def _baselines_table(res: Mapping[str, Any]) -> list[str]:
+    lines = ["| Measurement | Env | Envs | Budget (env steps) | env-steps/s (best) | median |",
+             "|---|---|---:|---:|---:|---:|"]
+    for run in res["runs"].values():
+        if run["kind"] == "learn":
+            continue
+        lines.append(f"| {run['algorithm']} | {run['env']} | {run['n_envs']} | "
+                     f"{run['timesteps']:,} | {_rate(run['steps_per_s'])} | "
+                     f"{_rate(run['median_steps_per_s'])} |")
+    return lines
+
+
+def _profile_table(prof: Mapping[str, Any]) -> list[str]:
     lines = ["| Where the time goes | share | ns per env step (profiled) |", "|---|---:|---:|"]
     for c in prof["categories"]:
         lines.append(f"| {c['category']} | {100 * c['fraction']:.1f} % | "
@@ -79,20 +109,28 @@ def _profile_table(prof: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _loads(res: dict[str, Any]) -> tuple[float, float]:
+def _loads(res: Mapping[str, Any]) -> tuple[float, float]:
     loads = [x for r in res["runs"].values() for run in r["runs"]
              for x in (run["loadavg_before"][0], run["loadavg_after"][0])]
     return min(loads), max(loads)
 
 
-def _memory_run_name(mem: dict[str, Any]) -> str:
-    if mem["timesteps"] == 10_000_000:
-        return f"The paper's 20,000 episodes ({mem['timesteps']:,} steps)"
-    return f"A {mem['timesteps']:,}-step run"
+def _compile_text(compiled: Mapping[str, Any] | None) -> list[str]:
+    if not compiled:
+        return []
+    cold, warm = compiled["cold_cache"], compiled["warm_cache"]
+    return [f"**Compile cost, paid once.** The compiled code is cached on disk (numba "
+            f"`cache=True`). A fresh process that imports the packages, builds "
+            f"`TabularQ` on `ChakaPitchVecEnv(8)` ({compiled['formulation']}) and runs a first "
+            f"short `learn()` takes {cold['total_s']:.1f} s with an empty cache (first "
+            f"`learn()`, where the step and the update compile: {cold['first_learn_s']:.1f} s; "
+            f"construction {cold['construct_s']:.1f} s) and {warm['total_s']:.1f} s once the "
+            f"cache is filled (first `learn()` {warm['first_learn_s']:.2f} s; imports "
+            f"{warm['import_s']:.1f} s).", ""]
 
 
 def throughput_markdown(json_path: str | Path | Mapping[str, Any]) -> str:
-    """The README performance section (markdown) for a ``throughput.json``.
+    """The performance page's generated block (markdown) for a ``throughput.json``.
 
     :param json_path: path of the JSON written by ``benchmarks/throughput/throughput.py``,
         or its content
@@ -101,78 +139,61 @@ def throughput_markdown(json_path: str | Path | Mapping[str, Any]) -> str:
            else json.loads(Path(json_path).read_text()))
     runs, ratios, mem = res["runs"], res["ratios"], res["memory"]
     m = res["machine"]
-    big = runs.get("tabq_4096")
-    one = runs.get("tabq_1env")
     lo, hi = _loads(res)
     out = []
-    if big and one:
-        out += [
-            f"TabularQ's `learn()` runs at **{_rate(big['steps_per_s'])} env-steps/s** with "
-            f"4096 batched aircraft ({_ratio(ratios['tabq_4096_over_dqn'])} SB3 DQN, "
-            f"{_ratio(ratios['tabq_4096_over_sac'])} SB3 SAC in the same run) and "
-            f"**{_rate(one['steps_per_s'])} env-steps/s** with one env. {_memory_run_name(mem)} "
-            f"took **{mem['seconds']:.1f} s** at {mem['n_envs']} envs (measured, below); the "
-            f"paper's 10 M steps with one env would take "
-            f"{10_000_000 / one['steps_per_s'] / 60:.1f} min, with DQN "
-            f"{10_000_000 / runs['dqn']['steps_per_s'] / 3600:.1f} h and with SAC "
-            f"{10_000_000 / runs['sac']['steps_per_s'] / 86400:.1f} days.", ""]
-    out += _runs_table(res)
-    out += ["", "Targets:", "",
-            "| Claim | Measured | Target | Met |", "|---|---:|---:|:---:|"]
+    mid, big, one = (runs.get(k) for k in ("learn_default_200", "learn_paper_4096",
+                                           "learn_paper_1"))
+    if mid and big:
+        out += [f"`TabularQ.learn()` trains the default formulation at "
+                f"**{_rate(mid['steps_per_s'])} env-steps/s** with 200 envs, "
+                f"**{_ratio(ratios.get('learn_default_200_over_rk4'))}** the rate of a "
+                f"compiled kernel that does nothing but integrate the same 200 aircraft (RK4), "
+                f"and the paper's task at **{_rate(big['steps_per_s'])} env-steps/s** with "
+                f"4096 envs (**{_ratio(ratios.get('learn_paper_4096_over_rk4'))}** that "
+                f"ceiling; {_ratio(ratios.get('learn_paper_4096_over_dqn'))} SB3 DQN in the "
+                f"same run).", ""]
+    out += _ceiling_table(res)
+    out += ["", "The ceilings and the baselines of the same run:", ""]
+    out += _baselines_table(res)
+    out += ["", "![env-steps per second of every measurement](../results/throughput.png)", "",
+            "Targets:", "", "| Claim | Measured | Target | Met |", "|---|---:|---:|:---:|"]
     out += [f"| {c['claim']} | {_value(c)} | {_target(c)} | {_verdict(c['pass'])} |"
             for c in res["claims"]]
-    out += ["", f"**Memory.** Over the {mem['timesteps']:,}-step run ({mem['n_envs']} envs, "
-            f"{mem['episodes']:,} episodes, {_rate(mem['steps_per_s'])} env-steps/s sustained) "
-            f"RSS was {mem['rss_mib_after_mark']:.1f} MiB after {mem['mark_timesteps']:,} "
-            f"steps and {mem['rss_mib_end']:.1f} MiB at the end ({mem['rss_growth_mib']:+.2f} "
-            f"MiB); peak RSS of the benchmark process so far {mem['peak_rss_mib']:.0f} MiB "
+    out += [""]
+    out += _compile_text(res.get("compile"))
+    out += [f"**Memory.** Over a {mem['timesteps']:,}-step run of the paper's task "
+            f"({mem['n_envs']} envs, {mem['episodes']:,} episodes, "
+            f"{_rate(mem['steps_per_s'])} env-steps/s sustained, {mem['seconds']:.1f} s) RSS "
+            f"was {mem['rss_mib_after_mark']:.1f} MiB after {mem['mark_timesteps']:,} steps "
+            f"and {mem['rss_mib_end']:.1f} MiB at the end ({mem['rss_growth_mib']:+.2f} MiB); "
+            f"peak RSS of the benchmark process so far {mem['peak_rss_mib']:.0f} MiB "
             f"(`resource.getrusage`; torch and SB3 loaded).", ""]
-    env = res["env_only"]
-    ceiling = res["algorithm_ceiling"]
-    big_key = next((k for k in env if k.startswith("vec_env_") and k != "vec_env_1"), None)
-    if big and big_key:
-        spread = [r["steps_per_s"] for r in big["runs"]]
-        out += [f"**Where the time goes at {big['n_envs']} envs.** The env alone steps at "
-                f"{_rate(env[big_key]['steps_per_s'])} env-steps/s "
-                f"({env[big_key]['us_per_env_step'] * 1e3:.0f} ns per env step); `learn()` ran "
-                f"at {_rate(min(spread))}–{_rate(max(spread))} env-steps/s over its "
-                f"{len(spread)} runs, so on this shared machine the env and the whole loop "
-                f"cannot be told apart by subtraction. The algorithm's own cost is measured "
-                f"on a dummy numpy env ({ceiling['env']}): `learn()` there costs "
-                f"{ceiling['us_per_env_step'] * 1e3:.0f} ns per env step, env included. A "
-                f"cProfile of {res['profile']['env_steps']:,} env steps on the aircraft "
-                f"(C and numpy helpers charged to their callers; profiling inflates "
-                f"Python-level code):", ""]
-        out += _profile_table(res["profile"])
+    for prof in res.get("profiles", []):
+        out += [f"**Where the time goes: {prof['formulation']}, {prof['n_envs']} envs.** A "
+                f"cProfile of {prof['env_steps']:,} env steps of `learn()` (a compiled call "
+                f"is one entry; C and numpy helpers charged to their callers; profiling "
+                f"inflates the Python-level parts):", ""]
+        out += _profile_table(prof)
         out += [""]
     if one:
-        text = (f"With one env, `gym.make('{ENV_ID}')` under SB3's Monitor costs "
-                f"{env['gym_env']['us_per_env_step']:.0f} µs per step, SB3's DummyVecEnv (which "
-                f"deep-copies every step's info dict) brings it to "
-                f"{env['dummy_vec_env_1']['us_per_env_step']:.0f} µs (each best of "
-                f"{res['budgets']['repeats']}, measured after the `learn()` runs), and `learn()` "
-                f"takes {1e6 / one['steps_per_s']:.0f} µs per step in all.")
-        vec1 = runs.get("tabq_vec1")
-        if vec1:
-            text += (f" The same aircraft as `ChakaPitchVecEnv(1)` costs "
-                     f"{env['vec_env_1']['us_per_env_step']:.0f} µs per step and `learn()` on it "
-                     f"{1e6 / vec1['steps_per_s']:.0f} µs ({_rate(vec1['steps_per_s'])} "
-                     f"env-steps/s): the faster way to train sequentially.")
-        out += [text, ""]
+        out += [f"With one env (`gym.make('{ENV_ID}')` under SB3's Monitor + DummyVecEnv, the "
+                f"paper's sequential setting) `learn()` takes {1e6 / one['steps_per_s']:.0f} µs "
+                f"per step ({_rate(one['steps_per_s'])} env-steps/s); the paper's 10 M steps "
+                f"take {PAPER_STEPS / one['steps_per_s'] / 60:.1f} min, with DQN "
+                f"{PAPER_STEPS / runs['dqn']['steps_per_s'] / 3600:.1f} h and with SAC "
+                f"{PAPER_STEPS / runs['sac']['steps_per_s'] / 86400:.1f} days.", ""]
     out += [f"Measured {res['created']} on {m['cpu_count']} CPUs ({m['platform']}; numpy "
-            f"{m['numpy']}, torch {m['torch']}, SB3 {m['stable_baselines3']}), shared with "
-            f"other jobs: 1-minute load average {lo:.2f}–{hi:.2f} during the runs (each run's "
-            f"load is in the JSON). Method: {res['method']}. Reproduce with "
-            f"`.venv/bin/{res['command']}`; raw figures in `benchmarks/results/throughput.json`.",
-            ""]
+            f"{m['numpy']}, numba {m.get('numba', '?')}, torch {m['torch']}, SB3 "
+            f"{m['stable_baselines3']}), shared with other jobs: 1-minute load average "
+            f"{lo:.2f}–{hi:.2f} during the runs (each run's load is in the JSON). Method: "
+            f"{res['method']}. Reproduce with `.venv/bin/{res['command']}`; raw figures in "
+            f"`benchmarks/results/throughput.json`.", ""]
     return "\n".join(out)
 
 
-def claims(result: dict[str, Any]) -> list[dict[str, Any]]:
+def claims(result: Mapping[str, Any]) -> list[dict[str, Any]]:
     """The throughput targets, checked against the measured figures."""
-    runs = result["runs"]
-    big = runs.get("tabq_4096")
-    one = runs.get("tabq_1env")
+    runs, ratios = result["runs"], result["ratios"]
     mem = result["memory"]
     out = []
 
@@ -180,22 +201,19 @@ def claims(result: dict[str, Any]) -> list[dict[str, Any]]:
         out.append({"claim": claim, "value": value, "target": target, "unit": unit,
                     "pass": ok})
 
-    rate = big["steps_per_s"] if big else None
-    add("TabularQ learn() at 4096 envs (callback + logging)", rate, 1e6,
-        None if rate is None else rate >= 1e6, "env-steps/s")
-    ratio = result["ratios"].get("tabq_4096_over_dqn")
+    for claim, key, target in CEILING_TARGETS:
+        ratio = ratios.get(f"{key}_over_rk4")
+        add(claim, ratio, target, None if ratio is None else ratio >= target, "x")
+    ratio = ratios.get("learn_paper_4096_over_dqn")
     add("TabularQ 4096 envs / SB3 DQN, same run", ratio, 500.0,
         None if ratio is None else ratio >= 500, "x")
+    one = runs.get("learn_paper_1")
     rate1 = one["steps_per_s"] if one else None
     add("TabularQ learn() with 1 env, gym.make (paper's sequential setting)", rate1, 1e4,
         None if rate1 is None else rate1 >= 1e4, "env-steps/s")
     minutes = PAPER_STEPS / rate1 / 60 if rate1 else None
     add("Paper's 10M steps with 1 env", None if minutes is None else round(minutes, 2), 17.0,
         None if minutes is None else minutes < 17.0, "min")
-    vec1 = runs.get("tabq_vec1")
-    rate_v = vec1["steps_per_s"] if vec1 else None
-    add("TabularQ learn() with 1 env as ChakaPitchVecEnv(1) (no DummyVecEnv)", rate_v, 1e4,
-        None if rate_v is None else rate_v >= 1e4, "env-steps/s")
     limit = max(5.0, 0.02 * mem["rss_mib_after_mark"])
     add(f"RSS growth from {mem['mark_timesteps']:,} to {mem['timesteps']:,} steps "
         f"({mem['n_envs']} envs)", mem["rss_growth_mib"], round(limit, 2),
@@ -203,23 +221,26 @@ def claims(result: dict[str, Any]) -> list[dict[str, Any]]:
     return out
 
 
-def plot_rates(result: dict[str, Any], path: Path) -> None:
-    """Bar chart (log scale) of env-steps/s per run."""
+COLOURS = {"learn": "C0", "env": "C2", "rk4": "C7", "baseline": "C3"}
+
+
+def plot_rates(result: Mapping[str, Any], path: Path) -> None:
+    """Bar chart (log scale) of env-steps/s per measurement, coloured by kind."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     runs = result["runs"]
-    labels = [f"{r['algorithm']}\n{r['n_envs']} env{'s' if r['n_envs'] > 1 else ''}"
-              + ("\n(VecEnv)" if k == "tabq_vec1" else "") for k, r in runs.items()]
-    fig, ax = plt.subplots(figsize=(8, 3.6), dpi=100)
+    labels = [f"{r['algorithm']}\n{r.get('workload', '')} {r['n_envs']}" for r in runs.values()]
+    fig, ax = plt.subplots(figsize=(10, 3.8), dpi=100)
     ax.bar(labels, [r["steps_per_s"] for r in runs.values()],
-           color=["C0" if k.startswith("tabq") else "C3" for k in runs])
+           color=[COLOURS[r["kind"]] for r in runs.values()])
     ax.set_yscale("log")
-    ax.set_ylabel("env-steps/s (learn, end to end)")
-    ax.set_title(f"ChakaPitch-v0, {result['machine']['cpu_count']} CPUs")
-    ax.tick_params(axis="x", labelsize=7)
+    ax.set_ylabel("env-steps/s")
+    ax.set_title(f"ChakaPitch: learn (blue), env step (green), RK4-only ceiling (grey), "
+                 f"SB3 (red); {result['machine']['cpu_count']} CPUs")
+    ax.tick_params(axis="x", labelsize=6)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
