@@ -65,7 +65,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import ArrayLike
 
-from envs.aircraft import (
+from .aircraft import (
     CHAKA50,
     CRUISE,
     REFERENCE_AIRSPEED_MPS,
@@ -73,7 +73,7 @@ from envs.aircraft import (
     Derivatives,
     get_derivatives,
 )
-from envs.atmosphere import STANDARD_GRAVITY_MPS2, density_components
+from .atmosphere import STANDARD_GRAVITY_MPS2, density_components
 
 U, W, Q, THETA, X, Z = range(6)
 N_STATES = 6

@@ -28,10 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from envs.aircraft import REFERENCE_AIRSPEED_MPS
-from envs.metrics import step_metrics
-from envs.servo import REGIONAL_JET_RATE_LIMIT_DPS, REGIONAL_JET_TIME_CONSTANT_S
-from envs.trim import cruise_trim_delta_e_rad, default_altitude_m
+from .aircraft import REFERENCE_AIRSPEED_MPS
+from .metrics import step_metrics
+from .servo import REGIONAL_JET_RATE_LIMIT_DPS, REGIONAL_JET_TIME_CONSTANT_S
+from .trim import cruise_trim_delta_e_rad, default_altitude_m
 
 __all__ = [
     "CONTROLLER_KEYS",
@@ -198,8 +198,8 @@ def given_trim_delta_e_rad(set_spec: str | EvaluationSet) -> float:
     use it. Give it to absolute-action controllers (the PID, no control) so that every
     controller knows the same trim.
     """
-    from envs.task import make_task_config
-    from envs.trim import trim
+    from .task import make_task_config
+    from .trim import trim
 
     cfg = make_task_config(**get_evaluation_set(set_spec).task_kwargs)
     if cfg.trim_reference == "design":
@@ -257,7 +257,7 @@ def rollout(
         used to roll out many controllers (e.g. a PID per env) in one task.
     :return: the recorded :class:`Trajectories`.
     """
-    from envs.task import PitchTrackingTask, make_task_config
+    from .task import PitchTrackingTask, make_task_config
 
     eval_set = get_evaluation_set(set_spec)
     if repeats < 1:

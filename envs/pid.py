@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from envs.evaluation import TERMINATED_PENALTY, evaluation_score, get_evaluation_set, rollout
-from envs.trim import cruise_trim_delta_e_rad
+from .evaluation import TERMINATED_PENALTY, evaluation_score, get_evaluation_set, rollout
+from .trim import cruise_trim_delta_e_rad
 
 #: Gains found by ``benchmarks/pid/tune_pid.py`` (written to ``benchmarks/results/pid.json``).
 TUNED_GAINS: dict[str, float] = {

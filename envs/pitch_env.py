@@ -48,9 +48,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from envs.dynamics import THETA
-from envs.task import PitchTrackingTask, make_task_config
-from envs.task_config import RESET_OPTIONS, check_reset_options
+from .dynamics import THETA
+from .task import PitchTrackingTask, make_task_config
+from .task_config import RESET_OPTIONS, check_reset_options
 
 __all__ = ["RESET_OPTIONS", "ChakaPitchEnv"]
 

@@ -6,7 +6,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from envs.evaluation import Trajectories
+from .evaluation import Trajectories
 
 __all__ = ["plot_rollouts"]
 

@@ -68,19 +68,19 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from envs.aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
-from envs.dynamics import THETA, Q, U, W, Z, make_flight_model, rk4_step, rk4_step_scalar
-from envs.random_streams import NoiseBlocks, make_generators
-from envs.references import Reference, make_reference
-from envs.reward import (
+from .aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
+from .dynamics import THETA, Q, U, W, Z, make_flight_model, rk4_step, rk4_step_scalar
+from .random_streams import NoiseBlocks, make_generators
+from .references import Reference, make_reference
+from .reward import (
     TERM_NAMES,
     RewardConfig,
     compute_reward,
     get_reward_config,
     reward_single,
 )
-from envs.servo import servo_step, servo_step_scalar
-from envs.task_config import (
+from .servo import servo_step, servo_step_scalar
+from .task_config import (
     ACTION_MODES,
     AIRSPEED_RANGE_MPS,
     ALTITUDE_LIMIT_M,
@@ -94,8 +94,8 @@ from envs.task_config import (
     TaskConfig,
     make_task_config,
 )
-from envs.trim import trim
-from envs.turbulence import DrydenVerticalGust
+from .trim import trim
+from .turbulence import DrydenVerticalGust
 
 __all__ = [
     "ACTION_MODES",

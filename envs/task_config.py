@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
+from .aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
 
 OBSERVATIONS = ("mdp", "pomdp")
 ACTION_MODES = ("absolute", "trim_offset", "incremental")

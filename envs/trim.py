@@ -45,9 +45,9 @@ from functools import lru_cache
 import numpy as np
 from scipy.optimize import brentq, fsolve
 
-from envs.aircraft import PAPER_TRIM, REFERENCE_AIRSPEED_MPS, get_derivatives
-from envs.atmosphere import isa_density_scalar
-from envs.dynamics import N_STATES, THETA, FlightModel, Q, U, W, state_derivative
+from .aircraft import PAPER_TRIM, REFERENCE_AIRSPEED_MPS, get_derivatives
+from .atmosphere import isa_density_scalar
+from .dynamics import N_STATES, THETA, FlightModel, Q, U, W, state_derivative
 
 TRIM_TOLERANCE = 1e-8
 _THRUST_SCALE_N = 1.0e4  # unknowns are (alpha, delta_e, T / 1e4): similar magnitudes

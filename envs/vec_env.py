@@ -39,8 +39,8 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-from envs.task import PitchTrackingTask, make_task_config
-from envs.task_config import check_reset_options
+from .task import PitchTrackingTask, make_task_config
+from .task_config import check_reset_options
 
 
 class ChakaPitchVecEnv(VecEnv):

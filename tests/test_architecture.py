@@ -26,16 +26,30 @@ def _modules() -> dict[str, Path]:
 MODULES = _modules()
 
 
+def _absolute_module(node: ast.ImportFrom, path: Path) -> str:
+    """The absolute name of ``from <node.module> import ...`` in the file ``path``
+    (``from .task import x`` in ``envs/pid.py`` is ``envs.task``)."""
+    if node.level == 0:
+        return node.module or ""
+    package = _module_name(path).split(".")
+    if path.name != "__init__.py":
+        package.pop()
+    base = package[:len(package) - node.level + 1]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
 def _imports(path: Path) -> set[str]:
-    """First-party modules a file imports anywhere (function-level imports included)."""
+    """First-party modules a file imports anywhere (function-level and relative imports
+    included)."""
     found: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+        elif isinstance(node, ast.ImportFrom):
             # ``from a.b import c``: the module a.b.c if it is one, else a.b
-            names = [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in MODULES
-                     else node.module for a in node.names]
+            module = _absolute_module(node, path)
+            names = [f"{module}.{a.name}" if f"{module}.{a.name}" in MODULES
+                     else module for a in node.names]
         else:
             continue
         found.update(n for n in names if n in MODULES)
@@ -72,6 +86,8 @@ def test_the_scan_sees_the_packages():
     assert {"sb3_tabq.tabular_q", "envs.pid", "experiments.formulations",
             "benchmarks.common", "tuning.objective"} <= set(MODULES)
     assert "envs.evaluation" in GRAPH["envs.pid"]  # function-level imports count too
+    assert {"envs.task", "envs.trim"} <= GRAPH["envs.evaluation"]  # relative, in a function
+    assert "envs.vec_env" in GRAPH["envs"]  # relative, in a package's __init__
 
 
 def test_no_import_loops():
@@ -121,3 +137,20 @@ def test_no_study_folder_shadows_a_package():
     assert rooms, "no study folders found"
     assert not rooms & set(PACKAGES), rooms & set(PACKAGES)
     assert not {p.stem for p in (REPO / "benchmarks").glob("*/*.py")} & set(PACKAGES)
+
+
+def test_envs_imports_itself_relatively():
+    """The wheel installs ``envs/`` as ``sb3_tabq_envs`` (no generic top-level name), so
+    inside the package a module names its siblings relatively, never as ``envs.x``."""
+    bad = []
+    for name, path in MODULES.items():
+        if name.split(".")[0] != "envs":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                bad += [f"{name}: import {a.name}" for a in node.names
+                        if a.name.split(".")[0] == "envs"]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module and \
+                    node.module.split(".")[0] == "envs":
+                bad.append(f"{name}: from {node.module}")
+    assert not bad, bad
