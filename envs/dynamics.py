@@ -67,7 +67,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
-from envs.aircraft import (
+from .aircraft import (
     CHAKA50,
     CRUISE,
     REFERENCE_AIRSPEED_MPS,
@@ -75,7 +75,7 @@ from envs.aircraft import (
     Derivatives,
     get_derivatives,
 )
-from envs.atmosphere import STANDARD_GRAVITY_MPS2, isa_density_scalar
+from .atmosphere import STANDARD_GRAVITY_MPS2, isa_density_scalar
 
 U, W, Q, THETA, X, Z = range(6)
 N_STATES = 6

@@ -30,18 +30,18 @@ import math
 import numpy as np
 from numba import njit
 
-from envs.aircraft import ELEVATOR_LIMIT_RAD
-from envs.dynamics import rk4_one
-from envs.reward import reward_one
-from envs.servo import servo_one
-from envs.task_config import (
+from .aircraft import ELEVATOR_LIMIT_RAD
+from .dynamics import rk4_one
+from .reward import reward_one
+from .servo import servo_one
+from .task_config import (
     ACTION_MODES,
     AIRSPEED_RANGE_MPS,
     ALTITUDE_LIMIT_M,
     Q_LIMIT_RADPS,
     THETA_LIMIT_DEG,
 )
-from envs.turbulence import dryden_step_one
+from .turbulence import dryden_step_one
 
 ALPHA_LIMIT_RAD = math.radians(30.0)
 THETA_LIMIT_RAD = math.radians(THETA_LIMIT_DEG)

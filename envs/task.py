@@ -68,13 +68,13 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from envs import step_kernel as kernel
-from envs.aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
-from envs.dynamics import THETA, Q, make_flight_model
-from envs.random_streams import NoiseBlocks, make_generators
-from envs.references import Reference, make_reference
-from envs.reward import TERM_NAMES, RewardConfig, get_reward_config
-from envs.task_config import (
+from . import step_kernel as kernel
+from .aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
+from .dynamics import THETA, Q, make_flight_model
+from .random_streams import NoiseBlocks, make_generators
+from .references import Reference, make_reference
+from .reward import TERM_NAMES, RewardConfig, get_reward_config
+from .task_config import (
     ACTION_MODES,
     DEFAULT_SENSOR_NOISE,
     DEFAULT_TURBULENCE_SIGMA_MPS,
@@ -85,8 +85,8 @@ from envs.task_config import (
     TaskConfig,
     make_task_config,
 )
-from envs.trim import trim
-from envs.turbulence import DrydenVerticalGust
+from .trim import trim
+from .turbulence import DrydenVerticalGust
 
 __all__ = [
     "ACTION_MODES",
