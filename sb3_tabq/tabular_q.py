@@ -21,13 +21,25 @@ step have their TD errors averaged, and the entry gets one update of that mean:
 
 Either way an entry never moves past the mean target (summing the ``n`` updates would multiply
 the step by ``n`` and diverge for ``alpha * n > 2``), and with ``n_envs=1`` both rules are exactly
-sequential Q-learning. It runs as ``np.add.at`` on flat ``cell * n_actions + action``
-indices with a preallocated count array: no Python loop over envs.
+sequential Q-learning.
 
-The training loop is a lean ``learn`` on ``BaseAlgorithm`` (as sb3-contrib's ARS does): numpy
-only, callbacks every vectorised step, episode statistics only for envs that are done. With one
-env and the greedy behaviour policy it runs on Python scalars instead (``_learn_one_env``): the
-same draws and arithmetic, so the same table bit for bit.
+The training loop is a lean ``learn`` on ``BaseAlgorithm`` (as sb3-contrib's ARS does):
+callbacks every vectorised step, episode statistics only for envs that are done. Its work per
+vectorised step is compiled with numba (``@njit(cache=True)``): the cells of the observations
+(:func:`sb3_tabq.discretize.box_cells`), epsilon-greedy (:mod:`sb3_tabq.exploration`) and the
+TD errors with the update (:mod:`sb3_tabq.td_update`), one call each, whatever the env. With
+one env and the greedy behaviour policy it runs on Python scalars instead
+(``_learn_one_env``): the same draws, the same compiled one-env functions, so the same table
+bit for bit.
+
+The array protocol (optional): a VecEnv whose *class* defines
+``step_arrays(actions) -> (obs, rewards, dones, infos, truncated, step_obs)`` is stepped
+through it instead of ``step``: the same step, with ``truncated`` ``(N,)`` and the observations
+before the auto-reset ``step_obs`` ``(N, d)`` as arrays (so nothing reads N info dicts), and
+``infos`` any sequence of the N info dicts (``envs.ChakaPitchVecEnv`` makes them only when
+read). It is looked up on the class, so a wrapper (``VecMonitor``, ``VecNormalize``) is
+stepped through its own ``step``. Callbacks see the same ``dones``, ``rewards``, ``infos``
+either way.
 
 Greedy ties are broken uniformly at random during training (an untried state otherwise always
 takes action 0, and with all-equal values, as in FrozenLake before the goal is first reached,
@@ -39,8 +51,9 @@ fixed function of the table.
 
 Nothing non-finite enters the table: a NaN or infinite reward, a TD error that overflows, and
 a learning rate or epsilon outside [0, 1] (schedules are checked at each use, not only at the
-11 points probed at construction) raise ``ValueError`` naming the step and env. The checks are
-one ``np.isfinite(td).all()`` per vectorised step.
+11 points probed at construction) raise ``ValueError`` naming the step and env. The check is
+part of the compiled TD step: a non-finite TD error leaves the table untouched and is explained
+in Python.
 """
 
 from __future__ import annotations

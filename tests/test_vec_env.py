@@ -62,12 +62,12 @@ def test_vec_env_equals_separate_seeded_envs(kwargs):
     np.testing.assert_array_equal(np.array(v_done), s_done)
     assert s_done[:, 0].sum() == 2 and s_done[:, 1].sum() >= 2
     assert not np.array_equal(s_done[:, 0], s_done[:, 1])  # envs reset at different steps
-    # the single envs take the Python-float path, the batch numpy's SIMD functions: rounding
-    np.testing.assert_allclose(np.array(v_obs), s_obs, rtol=1e-6, atol=1e-9)
-    np.testing.assert_allclose(np.array(v_rew), s_rew, rtol=1e-6, atol=1e-6)
+    # one env or many, every aircraft takes the same compiled step: bit for bit
+    np.testing.assert_array_equal(np.array(v_obs), s_obs)
+    np.testing.assert_array_equal(np.array(v_rew), s_rew)
     assert terminal.keys() == s_terminal.keys()
     for key, (o, trunc) in terminal.items():
-        np.testing.assert_allclose(o, s_terminal[key][0], rtol=1e-6, atol=1e-9)
+        np.testing.assert_array_equal(o, s_terminal[key][0])
         assert trunc == s_terminal[key][1]
 
 
