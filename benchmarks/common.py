@@ -103,6 +103,16 @@ def load_json(path: str | Path) -> dict[str, Any]:
         return json.load(fh)
 
 
+def code_path() -> dict[str, Any]:
+    """Which implementation produced a result: the compiled step (numba, its version) or the
+    same source run as Python (``NUMBA_DISABLE_JIT=1``)."""
+    import numba
+
+    disabled = bool(numba.config.DISABLE_JIT)
+    return {"step": "python (NUMBA_DISABLE_JIT=1)" if disabled else "compiled (numba)",
+            "numba": numba.__version__}
+
+
 def machine_load() -> dict[str, Any]:
     """Load averages (1, 5, 15 min) and CPU count, to read timings against."""
     try:

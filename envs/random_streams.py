@@ -50,12 +50,26 @@ class NoiseBlocks:
         self._cursor = np.zeros(n, dtype=np.int64)
         self._rows = np.arange(n)
 
-    def restart(self, env_ids: np.ndarray) -> None:
-        """Refill the blocks of ``env_ids`` from their generators (called at reset)."""
+    def restart(self, env_ids: np.ndarray, lead: np.ndarray | None = None) -> None:
+        """Refill the blocks of ``env_ids`` from their generators (called at reset).
+
+        :param lead: ``(len(env_ids), m)``: also draw, just before each env's block, ``m``
+            normals into row k of ``lead`` (in one call of the generator with the block: the
+            same numbers as a separate ``standard_normal(m)`` before it)
+        """
         if self.n_channels == 0:
             return
-        for i in env_ids:
-            self._fill(int(i))
+        if lead is None:
+            for i in env_ids:
+                self._fill(int(i))
+            return
+        m = lead.shape[1]
+        scratch = np.empty(m + self.block_steps * self.n_channels)
+        for k, i in enumerate(env_ids.tolist()):
+            self.generators[i].standard_normal(out=scratch)
+            lead[k] = scratch[:m]
+            self._blocks[i] = scratch[m:].reshape(self.block_steps, self.n_channels)
+            self._cursor[i] = 0
 
     def _fill(self, i: int) -> None:
         self.generators[i].standard_normal(out=self._blocks[i])  # (block_steps, n_channels)

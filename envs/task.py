@@ -202,6 +202,9 @@ class PitchTrackingTask:
         self.generators = make_generators(self._seed_list(seed))
         self.noise = NoiseBlocks(self.generators, noise_channels)
         self._kernel_params = self._pack_params()
+        self._reward_arrays = self.reward_config.kernel_arrays
+        self._alive = np.full(n, self.reward_config.alive_bonus)
+        self._alive.flags.writeable = False  # the same every step: shared, read-only
         # Batch state; filled by reset().
         self.state = np.tile(self.trim_point.state, (n, 1))
         # the trim each aircraft's controller is given: the reference trim, plus a random
@@ -319,20 +322,27 @@ class PitchTrackingTask:
         if fixed is not None and not np.all(np.isfinite(fixed)):
             raise ValueError(f"theta0_rad must be finite, got {theta0_rad}")
         low, high = np.deg2rad(self.config.theta0_range_deg)
+        # each env's draws in the order of the module docstring, one kind at a time over the
+        # reset envs (each generator still sees its own draws in the same order)
+        gens = [self.generators[i] for i in ids.tolist()]
+        theta0 = np.array([g.uniform(low, high) for g in gens])  # drawn even when fixed
+        self.state[ids] = self.trim_point.state
+        self.state[ids, THETA] = theta0 if fixed is None else fixed
+        if self.reference.n_params and gens:
+            self.reference_params[ids] = np.concatenate(
+                [self.reference.sample(g, 1) for g in gens])
         gust_init = np.zeros((len(ids), 2))
-        for k, i in enumerate(ids):
-            rng = self.generators[i]
-            theta0 = rng.uniform(low, high)  # drawn even when fixed: streams stay aligned
-            self.state[i] = self.trim_point.state
-            self.state[i, THETA] = theta0 if fixed is None else fixed[k]
-            self.reference_params[i] = self.reference.sample(rng, 1)[0]
-            if self.gust.enabled:
-                gust_init[k] = rng.standard_normal(2)
-            if self.config.trim_error_deg:  # drawn only when on: other streams unchanged
-                bound = math.radians(self.config.trim_error_deg)
-                self.given_trim_rad[i] = self._trim_delta_e_rad + rng.uniform(-bound, bound)
+        # with no trim error between them, the gust's start and the noise block are one draw
+        one_draw = self.gust.enabled and not self.config.trim_error_deg
+        if self.gust.enabled and not one_draw:
+            for k, g in enumerate(gens):
+                g.standard_normal(out=gust_init[k])
+        if self.config.trim_error_deg:  # drawn only when on: other streams unchanged
+            bound = math.radians(self.config.trim_error_deg)
+            self.given_trim_rad[ids] = self._trim_delta_e_rad + np.array(
+                [g.uniform(-bound, bound) for g in gens])
+        self.noise.restart(ids, lead=gust_init if one_draw else None)
         self.gust.reset_from_noise(ids, gust_init)
-        self.noise.restart(ids)
         self.delta_e_rad[ids] = self.given_trim_rad[ids]
         self.delta_e_command_rad[ids] = self.given_trim_rad[ids]
         self.error_integral_rads[ids] = 0.0
@@ -361,13 +371,14 @@ class PitchTrackingTask:
         actions = self._check_action(action)
         if self._refill_due:
             self.noise.refill_exhausted()
-        self._ensure_table_covers_next_step()
+        if self._max_step_bound + 1 >= self._theta_des_table.shape[1]:
+            self._ensure_table_covers_next_step()
         n = self.num_envs
         new_state = np.empty((n, 6))
         floats = np.empty((kernel.N_FLOAT_ROWS, n))
         flags = np.empty((3, n), dtype=bool)
         obs = np.empty((n, len(self._obs_fields)))
-        reward_arrays = self.reward_config.kernel_arrays
+        reward_arrays = self._reward_arrays
         exhausted = kernel.task_step(
             actions, self.state, new_state, self.delta_e_rad, self.delta_e_command_rad,
             self.error_integral_rads, self.given_trim_rad, self.step_count, self.gust.x1,
@@ -389,7 +400,7 @@ class PitchTrackingTask:
                 "action_clipped": flags[kernel.ROW_CLIPPED], "diverged": diverged,
                 "rate_penalty": floats[kernel.ROW_RATE_PENALTY],
                 "bonus": floats[kernel.ROW_BONUS], "quadratic": floats[kernel.ROW_QUADRATIC],
-                "alive": np.full(n, self.reward_config.alive_bonus)}
+                "alive": self._alive}
         return (obs, floats[kernel.ROW_REWARD], diverged, flags[kernel.ROW_TRUNCATED], info)
 
     def step_single(self, action: Any) -> tuple[list[float], float, bool, bool, dict[str, Any]]:

@@ -174,13 +174,13 @@ class ChakaPitchVecEnv(VecEnv):
     def _finish_episodes(self, step_obs: np.ndarray, done: np.ndarray, truncated: np.ndarray,
                          filled: dict[int, dict[str, Any]]) -> np.ndarray:
         ids = np.flatnonzero(done)
-        lengths = self.task.step_count[ids].copy()
+        terminal = step_obs[ids]  # a fresh array: its rows are the terminal observations
         elapsed = round(time.time() - self._t0, 6)
-        for k, i in enumerate(ids.tolist()):
-            filled[i] = {"terminal_observation": step_obs[i].copy(),
-                         "TimeLimit.truncated": bool(truncated[i]),
-                         "episode": {"r": float(self._episode_returns[i]), "l": int(lengths[k]),
-                                     "t": elapsed}}
+        for k, (i, trunc, ret, length) in enumerate(zip(
+                ids.tolist(), truncated[ids].tolist(), self._episode_returns[ids].tolist(),
+                self.task.step_count[ids].tolist(), strict=True)):
+            filled[i] = {"terminal_observation": terminal[k], "TimeLimit.truncated": trunc,
+                         "episode": {"r": ret, "l": length, "t": elapsed}}
         self._episode_returns[ids] = 0.0
         # only the reset rows change: the others keep this step's (noisy) measurement
         obs = step_obs.copy()

@@ -18,7 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["epsilon_greedy", "epsilon_greedy_one", "greedy_tie_broken", "row_max"]
+__all__ = ["epsilon_greedy", "epsilon_greedy_actions", "epsilon_greedy_one",
+           "greedy_tie_broken", "row_max"]
 
 
 @njit(cache=True)
@@ -44,13 +45,14 @@ def greedy_tie_broken(q: np.ndarray, cell: int, v: float) -> int:
     :param v: uniform on [0, 1)
     """
     k = q.shape[1]
-    best = row_max(q, cell)
-    n_ties = 0
-    first = -1
-    for a in range(k):
-        if q[cell, a] == best:
-            if first < 0:
-                first = a
+    best = q[cell, 0]
+    first = 0
+    n_ties = 1
+    for a in range(1, k):  # the maximum, its first index and how often it occurs, one pass
+        x = q[cell, a]
+        if x > best:
+            best, first, n_ties = x, a, 1
+        elif x == best:
             n_ties += 1
     if n_ties == 1:
         return first
@@ -84,3 +86,20 @@ def epsilon_greedy(q: np.ndarray, cells: np.ndarray, u: np.ndarray, eps: float,
     """:func:`epsilon_greedy_one` for every env of a batch, into ``out`` ``(N,)`` int64."""
     for i in range(cells.shape[0]):
         out[i] = epsilon_greedy_one(q, cells[i], u[i], eps)
+
+
+@njit(cache=True)
+def epsilon_greedy_actions(q: np.ndarray, cells: np.ndarray, u: np.ndarray, eps: float,
+                           action_table: np.ndarray, out: np.ndarray,
+                           actions: np.ndarray) -> None:
+    """:func:`epsilon_greedy` into ``out``, and the env actions ``action_table[out]`` into
+    ``actions`` (one call per vectorised step).
+
+    :param action_table: ``(n_actions, m)`` env action of every index (rows flattened)
+    :param actions: ``(N, m)`` of the same dtype
+    """
+    for i in range(cells.shape[0]):
+        a = epsilon_greedy_one(q, cells[i], u[i], eps)
+        out[i] = a
+        for j in range(actions.shape[1]):
+            actions[i, j] = action_table[a, j]

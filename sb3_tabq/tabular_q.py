@@ -82,7 +82,7 @@ from sb3_tabq.discretize import (
     make_action_grid,
     make_indexer,
 )
-from sb3_tabq.exploration import epsilon_greedy, epsilon_greedy_one, row_max
+from sb3_tabq.exploration import epsilon_greedy_actions, epsilon_greedy_one, row_max
 from sb3_tabq.persistence import atomic_save, check_is_tabular_q_zip
 from sb3_tabq.policies import FAAPolicy, TabularQPolicy, check_finite_table, warn_if_not_cpu
 from sb3_tabq.schedules import (
@@ -333,9 +333,12 @@ class TabularQ(BaseAlgorithm):
                 acts = acts.copy()
                 acts[explore] = pol.index_to_action(r)
             return acts, idx
+        table = self._action_table
         idx = np.empty(len(cells), dtype=np.int64)
-        epsilon_greedy(pol.q_np, cells, u, eps, idx)
-        return self._action_table.take(idx, axis=0), idx
+        acts = np.empty((len(cells), *table.shape[1:]), dtype=table.dtype)
+        epsilon_greedy_actions(pol.q_np, cells, u, eps, table.reshape(len(table), -1), idx,
+                               acts.reshape(len(cells), -1))
+        return acts, idx
 
     def predict(
         self,

@@ -332,6 +332,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     data["notes"] = diag.notes(data)
     data["total_wall_time_s"] = round(time.perf_counter() - t_start, 2)
     data["machine_load_end"] = common.machine_load()
+    data["code_path"] = common.code_path()
     data = common.jsonable(data)
     common.write_json(args.out / "reproduction.json", data)
     md = args.out / "reproduction.md"

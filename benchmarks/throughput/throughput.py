@@ -58,7 +58,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
 import envs  # registers ChakaPitch-v0
-from benchmarks.common import RESULTS_DIR
+from benchmarks.common import RESULTS_DIR, code_path
 from benchmarks.tables import refresh_pages
 from benchmarks.throughput.throughput_profile import profile_call
 from benchmarks.throughput.throughput_report import claims, plot_rates, throughput_markdown
@@ -429,7 +429,7 @@ def machine_info() -> dict[str, Any]:
             "cpu_count": os.cpu_count(), "python": platform.python_version(),
             "numpy": np.__version__, "numba": numba.__version__, "torch": torch.__version__,
             "stable_baselines3": stable_baselines3.__version__,
-            "torch_num_threads": torch.get_num_threads()}
+            "torch_num_threads": torch.get_num_threads(), "code_path": code_path()}
 
 
 def run_benchmark(budgets: Budgets = Budgets(), out_json: Path = RESULTS_JSON,
