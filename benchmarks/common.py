@@ -162,8 +162,13 @@ class EpisodeReturnCallback(BaseCallback):
         self.lengths: list[int] = []
 
     def _on_step(self) -> bool:
-        for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
-            if done and "episode" in info:
+        dones = self.locals["dones"]
+        if not dones.any():
+            return True
+        infos = self.locals["infos"]
+        for i in np.flatnonzero(dones).tolist():  # only the done envs: N dicts cost N reads
+            info = infos[i]
+            if "episode" in info:
                 self.returns.append(float(info["episode"]["r"]))
                 self.lengths.append(int(info["episode"]["l"]))
         return True

@@ -329,6 +329,10 @@ class _Recorder:
             "error_rad": st[:, 3] - theta_des,
             "action_clipped": np.asarray(clipped, dtype=np.float64),
         }
+        if live.all():  # the usual case: a plain column write
+            for name, v in values.items():
+                self.arrays[name][:, k] = v
+            return
         for name, v in values.items():
             self.arrays[name][live, k] = v[live]
 

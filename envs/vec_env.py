@@ -80,8 +80,12 @@ class SparseInfos(Sequence):
         return info
 
     def __iter__(self) -> Iterator[dict[str, Any]]:
+        dicts = self._dicts
         for j in range(self._n):
-            yield self[j]
+            info = dicts.get(j)
+            if info is None:
+                info = dicts[j] = {}
+            yield info
 
     def __eq__(self, other: object) -> bool:
         return list(self) == list(other) if isinstance(other, Sequence) else NotImplemented
