@@ -1,5 +1,8 @@
 site_name: sb3_tabq
 site_description: Tabular Q-learning with fuzzy action assignment for Stable-Baselines3, and the Chaka-50 pitch-attitude environment
+# the published address; 404.html and the sitemap link from it (a local build still works
+# opened from any folder: the pages link each other relatively)
+site_url: https://sb3-tabq.readthedocs.io/
 docs_dir: docs
 site_dir: site
 strict: true
@@ -19,6 +22,28 @@ theme:
       toggle:
         icon: material/brightness-4
         name: light mode
+extra_css:
+  - stylesheets/extra.css
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: sphinx
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            heading_level: 2
+            members_order: source
+            merge_init_into_class: true
+            separate_signature: true
+            show_signature_annotations: true
+            signature_crossrefs: false
+            filters: ["!^_"]
+            show_if_no_docstring: false
 markdown_extensions:
   - admonition
   - attr_list
@@ -40,9 +65,11 @@ validation:
   anchors: warn
 nav:
   - Home: index.md
+  - Install: install.md
   - The main job: main.md
   - User guide:
       - TabularQ: guide/tabularq.md
+      - "TabularQ: algorithm page": guide/tabularq_algorithm.md
       - Schedules: guide/schedules.md
       - Fuzzy action assignment: guide/faa.md
       - Callbacks and TensorBoard: guide/callbacks.md
@@ -61,5 +88,11 @@ nav:
       - SAC baseline: studies/sac.md
       - Tuning: studies/tuning.md
       - Performance: studies/performance.md
+  - API reference:
+      - sb3_tabq: api/sb3_tabq.md
+      - envs: api/envs.md
+      - experiments: api/experiments.md
+      - tuning: api/tuning.md
   - Architecture: architecture.md
   - Development: development.md
+  - Changelog: changelog.md

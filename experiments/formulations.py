@@ -57,12 +57,12 @@ PAPER_TASK: dict[str, Any] = {
 class Formulation(NamedTuple):
     """``(task_kwargs, tabularq_kwargs, episodes)`` plus a label and a one-line description.
 
-    :param task_kwargs: keyword arguments of the training env (``ChakaPitchVecEnv``).
-    :param tabularq_kwargs: keyword arguments of ``TabularQ``; ``"preset"`` names a preset.
-    :param episodes: training episodes of the full budget.
-    :param label: short name for tables and plots.
-    :param description: one line for reports.
-    :param flight: how the FAA policy is flown, keywords of
+    :ivar task_kwargs: keyword arguments of the training env (``ChakaPitchVecEnv``).
+    :ivar tabularq_kwargs: keyword arguments of ``TabularQ``; ``"preset"`` names a preset.
+    :ivar episodes: training episodes of the full budget.
+    :ivar label: short name for tables and plots.
+    :ivar description: one line for reports.
+    :ivar flight: how the FAA policy is flown, keywords of
         :class:`envs.flight_policy.HeldFilteredPolicy` (``hold_steps``, ``lowpass_tau_s``);
         empty: the FAA policy as it is.
     """

@@ -68,3 +68,31 @@ def test_the_installed_env_needs_no_generic_name(wheel, tmp_path):
     assert all(f.startswith(str(target)) for f in files.split())
     assert hyperparams == str(target / "sb3_tabq_envs" / "hyperparams" / "tabq.yml")
     assert envs_imported == "False"
+
+
+def test_the_wheel_carries_the_version_and_the_licence(wheel):
+    import sb3_tabq
+
+    z = zipfile.ZipFile(wheel)
+    (metadata,) = [n for n in z.namelist() if n.endswith(".dist-info/METADATA")]
+    fields = dict(line.split(": ", 1) for line in z.read(metadata).decode().splitlines()
+                  if ": " in line and not line.startswith(" "))
+    assert fields["Version"] == sb3_tabq.__version__
+    assert wheel.name.startswith(f"sb3_tabq-{sb3_tabq.__version__}-")
+    assert fields["License-Expression"] == "MIT"
+    (licence,) = [n for n in z.namelist() if n.endswith("dist-info/licenses/LICENSE")]
+    assert z.read(licence).decode() == (REPO / "LICENSE").read_text()
+    assert (REPO / "LICENSE").read_text().startswith("MIT License")
+
+
+def test_the_citation_file_names_this_release():
+    import yaml
+
+    import sb3_tabq
+
+    cff = yaml.safe_load((REPO / "CITATION.cff").read_text())
+    assert cff["cff-version"] == "1.2.0" and cff["license"] == "MIT"
+    assert str(cff["version"]) == sb3_tabq.__version__
+    assert any("2210.12317" in str(ref.get("url", "")) for ref in cff["references"])
+    changelog = (REPO / "docs" / "changelog.md").read_text()
+    assert f"## {sb3_tabq.__version__}" in changelog
