@@ -64,3 +64,42 @@ def test_no_file_refers_to_private_notes():
             if pattern.search(line):
                 bad.append(f"{name}:{i}: {line.strip()[:80]}")
     assert not bad, "\n".join(bad)
+
+
+def _outside_generated_text(text: str) -> str:
+    """A page without its generated blocks, code blocks and inline code."""
+    text = re.sub(r"<!-- BEGIN (\S+) -->.*?<!-- END \1 -->", "", text, flags=re.S)
+    text = re.sub(r"```.*?```", "", text, flags=re.S)
+    return re.sub(r"`[^`]*`", "", text)
+
+
+def test_readme_headline_is_the_tracked_run():
+    """The README's headline is the tracked reproduction run's, says which formulations that
+    run trained, and says so when it did not train the default one; its prose types no
+    result by hand (every measured number is in a generated block)."""
+    from benchmarks.common import load_json
+    from benchmarks.reproduction.reproduction_report import render_headline
+    from experiments.formulations import DEFAULT_FORMULATION
+
+    text = (REPO / "README.md").read_text()
+    data = load_json(REPO / "benchmarks" / "results" / "reproduction.json")
+    block = re.search(r"<!-- BEGIN reproduction-headline -->\n(.*?)<!-- END", text, re.S)[1]
+    assert block.strip() == render_headline(data).strip()
+    assert all(f"`{name}`" in block for name in data["training"])
+    stale = "did not train the default formulation" in block
+    assert stale == (DEFAULT_FORMULATION not in data["training"])
+    numbers = set(re.findall(r"\d+(?:[.,]\d+)+|\d+ ?[%×]", _outside_generated_text(text)))
+    # versions, the paper's arXiv number, the quick start's budget, an evaluation set's noise
+    assert numbers <= {"2210.12317", "3.10", "3.11", "200,000", "16,000,000", "10 %"}, numbers
+
+
+def test_every_readme_figure_sentence_names_its_set():
+    """A figure of an evaluation set is introduced by a sentence that names that set."""
+    from envs.evaluation import EVALUATION_SETS
+
+    text = (REPO / "README.md").read_text()
+    for alt, target in re.findall(r"!\[([^\]]*)\]\(([^)]+)\)", text):
+        named = re.findall(r"\bset (\w+)", alt)
+        assert named and set(named) <= set(EVALUATION_SETS), f"{target}: names no set: {alt}"
+        after = text[text.index(target):][:600]
+        assert all(f"`{s}`" in after for s in named), (target, named)

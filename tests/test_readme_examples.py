@@ -1,5 +1,6 @@
 """Every Python example of the README and of the docs pages runs as written (in a scratch
-folder)."""
+folder), and prints what it says it prints: an example that ends in a ``# Output:`` comment
+block must print exactly those lines."""
 
 import os
 import re
@@ -16,6 +17,16 @@ EXAMPLES = [
     for path in PAGES
     for code in re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
 ]
+
+
+def expected_output(code: str) -> list[str] | None:
+    """The lines of an example's trailing ``# Output:`` block (None: it states none)."""
+    lines = code.rstrip("\n").splitlines()
+    if "# Output:" not in lines:
+        return None
+    block = lines[lines.index("# Output:") + 1:]
+    assert block and all(line.startswith("# ") for line in block), block
+    return [line[2:] for line in block]
 
 
 def test_the_pages_have_examples():
@@ -36,3 +47,18 @@ def test_example_runs(index, tmp_path):
     proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, f"example {index} of {page} failed:\n{code}\n{proc.stderr}"
+    expected = expected_output(code)
+    if expected is not None:
+        assert proc.stdout.splitlines() == expected, (page, proc.stdout)
+
+
+def test_the_readme_examples_state_their_output_and_budget():
+    readme = [code for page, code in EXAMPLES if page == "README.md"]
+    assert readme and all(expected_output(code) for code in readme)
+    import envs
+    from experiments.formulations import DEFAULT_FORMULATION, get_formulation
+
+    default = get_formulation(DEFAULT_FORMULATION)
+    steps = default.episodes * envs.make_task_config(**default.task_kwargs).episode_steps
+    text = (REPO / "README.md").read_text()
+    assert "toy budget" in text and f"{steps:,} that `make main` trains the default" in text

@@ -185,37 +185,57 @@ def quality_markdown(data: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _seeds(points: Sequence[Mapping[str, Any]], set_name: str, metric: str) -> str:
-    return " / ".join(fmt(p[set_name][metric]) for p in points)
+#: the rows of the headline table: (set or None, key, row label, has a PID value)
+HEADLINE_ROWS = (
+    (NOMINAL, "itae_deg_s2", "nominal ITAE (deg s²)", True),
+    (NOMINAL, "control_effort_rad", "nominal effort (rad)", True),
+    (DISTURBED, "rms_error_deg", "t+n RMS error (deg)", True),
+    (DISTURBED, "control_effort_rad", "t+n effort (rad)", True),
+    (None, "envelope_exits", "envelope exits", False),
+    (None, "wall_time_s", "training wall time (s)", False),
+    (None, "env_steps", "training env steps", False),
+)
+
+
+def _cell(point: Mapping[str, Any], set_name: str | None, key: str) -> str:
+    value = point[key] if set_name is None else point[set_name][key]
+    return f"{value:,}" if key == "env_steps" else fmt(value)
 
 
 def headline_markdown(data: Mapping[str, Any]) -> str:
-    """The README's comparison: each learner's seeds beside the PID, with the training cost."""
-    lines = ["| controller | nominal ITAE (deg s²) | nominal effort (rad) "
-             "| t+n RMS error (deg) | t+n effort (rad) | envelope exits | training cost |",
-             "|---|---|---|---|---|---|---|"]
-    for algo in MARKERS:
-        pts = sorted((p for p in data["points"] if p["algorithm"] == algo),
-                     key=lambda p: p["seed"])
-        if not pts:
-            continue
-        walls = [p["wall_time_s"] for p in pts]
-        steps = sorted({p["env_steps"] for p in pts})
-        step_text = " / ".join(f"{s:,}" for s in steps)
-        lines.append(f"| {algo} | {_seeds(pts, NOMINAL, 'itae_deg_s2')} "
-                     f"| {_seeds(pts, NOMINAL, 'control_effort_rad')} "
-                     f"| {_seeds(pts, DISTURBED, 'rms_error_deg')} "
-                     f"| {_seeds(pts, DISTURBED, 'control_effort_rad')} "
-                     f"| {' / '.join(str(p['envelope_exits']) for p in pts)} "
-                     f"| {fmt(min(walls))}–{fmt(max(walls))} s, {step_text} env steps |")
-    pid_n, pid_d = data["pid"].get(NOMINAL, {}), data["pid"].get(DISTURBED, {})
-    lines.append(f"| tuned PID | {fmt(pid_n.get('itae_deg_s2'))} "
-                 f"| {fmt(pid_n.get('control_effort_rad'))} | {fmt(pid_d.get('rms_error_deg'))} "
-                 f"| {fmt(pid_d.get('control_effort_rad'))} | | none |")
-    n_seeds = len({p["seed"] for p in data["points"]})
-    lines += ["", f"Formulation `{data['formulation']}` for both learners; {n_seeds} training "
-              "seeds each, one figure per seed; t+n: turbulence + 10 % sensor noise; envelope "
-              "exits summed over every evaluation set; training wall time on this machine "
+    """The README's comparison: each learner's seeds as columns beside the PID, with the
+    training cost (narrow enough for a page: one row per metric and learner)."""
+    by_algo = {algo: sorted((p for p in data["points"] if p["algorithm"] == algo),
+                            key=lambda p: p["seed"]) for algo in MARKERS}
+    by_algo = {a: pts for a, pts in by_algo.items() if pts}
+    seeds = sorted({p["seed"] for pts in by_algo.values() for p in pts})
+    lines = ["| metric | controller | " + " | ".join(f"seed {s}" for s in seeds)
+             + " | tuned PID |", "|---|---|" + "---:|" * (len(seeds) + 1)]
+    for set_name, key, label, has_pid in HEADLINE_ROWS:
+        pid = fmt(data["pid"].get(set_name, {}).get(key)) if has_pid else ""
+        learners = by_algo
+        if set_name is None and key != "envelope_exits":  # one training, both policies
+            learners = {a.replace(" greedy", ""): pts for a, pts in by_algo.items()
+                        if not a.endswith(" FAA")}
+        for i, (algo, pts) in enumerate(learners.items()):
+            cells = {p["seed"]: _cell(p, set_name, key) for p in pts}
+            lines.append(f"| {label if i == 0 else ''} | {algo} | "
+                         + " | ".join(cells.get(s, "") for s in seeds)
+                         + f" | {pid if i == 0 else ''} |")
+    ratios = []
+    for algo, pts in by_algo.items():
+        parts = []
+        for set_name, key, label, has_pid in HEADLINE_ROWS:
+            pid = data["pid"].get(set_name, {}).get(key) if has_pid else None
+            if pid:
+                r = [p[set_name][key] / pid for p in pts]
+                parts.append(f"{label.split(' (')[0]} {fmt(min(r), 2)}–{fmt(max(r), 2)}×")
+        ratios.append(f"{algo}: " + ", ".join(parts))
+    lines += ["", "Against the tuned PID, the range over the seeds: " + "; ".join(ratios) + "."]
+    lines += ["", f"Formulation `{data['formulation']}` for both learners; nominal: the set "
+              f"`{NOMINAL}`, a 1° step; t+n: the set `{DISTURBED}`, the same step in "
+              "turbulence with 10 % sensor noise; envelope exits summed over every evaluation "
+              "set; training wall time on this machine; the tuned PID needs no training "
               "(`benchmarks/results/quality_vs_cost.json`)."]
     return "\n".join(lines)
 

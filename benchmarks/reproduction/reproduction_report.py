@@ -13,6 +13,8 @@ from typing import Any
 from benchmarks import common
 from benchmarks.common import fmt, markdown_table
 from benchmarks.reproduction.paper_claims import metric_mean, n_terminated
+from envs.evaluation import EVALUATION_SETS
+from experiments.formulations import DEFAULT_FORMULATION
 
 NOMINAL_COLUMNS = (
     ("rise_time_s", "rise (s)"),
@@ -106,21 +108,48 @@ def render_notes(data: Mapping[str, Any]) -> str:
     return "\n".join(f"- {n}" for n in data.get("notes", []))
 
 
-#: (set, metric, column header) of the headline table
+#: (set, metric, column header, short name) of the headline table
 HEADLINE_COLUMNS = (
-    ("nominal", "itae_deg_s2", "nominal step: ITAE (deg s²)"),
-    ("nominal", "control_effort_rad", "effort (rad)"),
-    ("tracking_disturbed", "rms_error_deg", "disturbed tracking: RMS error (deg)"),
-    ("tracking_disturbed", "control_effort_rad", "effort (rad)"),
+    ("nominal", "itae_deg_s2", "nominal step: ITAE (deg s²)", "nominal ITAE"),
+    ("nominal", "control_effort_rad", "effort (rad)", "effort"),
+    ("tracking_disturbed", "rms_error_deg", "disturbed tracking: RMS error (deg)",
+     "disturbed RMS error"),
+    ("tracking_disturbed", "control_effort_rad", "effort (rad)", "effort"),
 )
 
 
 def render_headline(data: Mapping[str, Any]) -> str:
     """The FAA policy of every trained formulation beside the tuned PID, on the nominal step
-    and on the disturbed variable reference (means over the initial conditions)."""
+    and on the disturbed variable reference (means over the initial conditions), and a
+    caption that says which run it is: its command, what it trained, and whether that
+    includes the default formulation (a README must not show another run's numbers as the
+    default's)."""
     labels = [c for c in data["controllers"] if c.endswith("+FAA") or c == "PID"]
-    rows = [[c, *(metric_mean(data, c, s, m) for s, m, _ in HEADLINE_COLUMNS)] for c in labels]
-    return markdown_table(["controller", *(h for _, _, h in HEADLINE_COLUMNS)], rows)
+    rows = [[c, *(metric_mean(data, c, s, m) for s, m, _, _ in HEADLINE_COLUMNS)]
+            for c in labels]
+    trained = ", ".join(
+        f"`{name}` ({t['env_steps']:,} env steps, {fmt(t['wall_time_s'])} s)"
+        for name, t in data["training"].items())
+    sets = "; ".join(f"`{s}`: {EVALUATION_SETS[s].description}"
+                     for s in dict.fromkeys(s for s, _, _, _ in HEADLINE_COLUMNS))
+    caption = (f"Run `{data['command']}`, seed {data['budget']['seed']}: trained {trained}. "
+               f"Sets {sets} (`benchmarks/results/reproduction.json`).")
+    ratios = []
+    for c in labels[:-1] if labels and labels[-1] == "PID" else []:
+        parts = []
+        for s, m, _, short in HEADLINE_COLUMNS:
+            own, pid = metric_mean(data, c, s, m), metric_mean(data, "PID", s, m)
+            if own is not None and pid:
+                parts.append(f"{short} {fmt(own / pid, 2)}×")
+        ratios.append(f"{c}: " + ", ".join(parts))
+    if ratios:
+        caption += " Each against the PID's, column by column: " + "; ".join(ratios) + "."
+    if DEFAULT_FORMULATION not in data["training"]:
+        caption += (f" **This run did not train the default formulation, "
+                    f"`{DEFAULT_FORMULATION}`**: `make main ARGS=\"--out benchmarks/results\"` "
+                    "replaces it with one that does.")
+    return (markdown_table(["controller", *(h for _, _, h, _ in HEADLINE_COLUMNS)], rows)
+            + "\n\n" + caption)
 
 
 RENDERERS: dict[str, Callable[[Mapping[str, Any]], str]] = {
