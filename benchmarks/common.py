@@ -247,6 +247,29 @@ class EvaluationLogCallback(BaseCallback):
             self.evaluate()
 
 
+def table_axes(task_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``TableHeatmapCallback`` keywords for the pitch task: what each observation, the
+    action and the value are, in degrees (the env works in radians).
+
+    :param task_kwargs: the training task's keywords (``envs.make_task_config``)
+    """
+    import envs
+    from sb3_tabq.callbacks import TableAxis
+
+    cfg = envs.make_task_config(**task_kwargs)
+    deg = 180.0 / math.pi
+    obs = [TableAxis("θ − θ_des", "deg", deg)]
+    if cfg.observation == "mdp":
+        obs.append(TableAxis("q", "deg/s", deg))
+    if cfg.observe_error_integral:
+        obs.append(TableAxis("∫(θ − θ_des) dt", "deg s", deg))
+    if cfg.observe_previous_action:
+        obs.append(TableAxis("previous δE", "deg", deg))
+    action = {"trim_offset": "δE − δE_trim", "incremental": "δE step"}.get(cfg.action_mode, "δE")
+    return {"obs_axes": obs, "action_axis": TableAxis(action, "deg", deg),
+            "value_axis": TableAxis("max_a Q", "discounted return")}
+
+
 @dataclass
 class TrainingRun:
     """A trained model and what it took."""
@@ -354,7 +377,7 @@ def train_formulation(
         evaluation = EvaluationLogCallback(every, task_kwargs, set_name)
         callbacks.append(evaluation)
     if heatmaps:
-        callbacks.append(TableHeatmapCallback(log_freq=every))
+        callbacks.append(TableHeatmapCallback(log_freq=every, **table_axes(task_kwargs)))
     model.learn(
         plan["total_timesteps"], callback=callbacks, log_interval=plan["n_envs"],
         tb_log_name=name, progress_bar=progress_bar,

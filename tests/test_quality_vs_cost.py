@@ -43,8 +43,17 @@ def test_points_tables_and_plot_from_results(tmp_path):
     rows = qvc.quality_markdown(data).splitlines()
     assert sum(r.startswith("| SAC | ") for r in rows) == 2 and rows[-3].startswith("| tuned PID")
     head = qvc.headline_markdown(data)
-    assert "| TabularQ FAA | 0.1 / 1.1 |" in head
-    assert "| SAC | 0.5 / 0.5 |" in head and "600–600 s, 300,000 env steps" in head
+    # seeds as columns, the PID's value on each metric's first row
+    assert "| metric | controller | seed 0 | seed 1 | tuned PID |" in head
+    assert "| nominal ITAE (deg s²) | TabularQ greedy | 0.2 | 0.2 | 0.3 |" in head
+    assert "|  | TabularQ FAA | 0.1 | 1.1 |  |" in head
+    assert "|  | SAC | 0.5 | 0.5 |  |" in head
+    assert "| envelope exits | TabularQ greedy | 0 | 0 |  |" in head
+    assert "|  | SAC | 0 | 1 |  |" in head
+    # one training gives both TabularQ policies: one row of cost
+    assert "| training wall time (s) | TabularQ | 30 | 31 |  |" in head
+    assert "|  | SAC | 300,000 | 300,000 |  |" in head
+    assert "TabularQ FAA: nominal ITAE 0.33–3.7×" in head
 
 
 def test_formulation_study_is_the_fallback_and_missing_inputs_fail(tmp_path, capsys):
