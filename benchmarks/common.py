@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from experiments.formulations import Formulation, resolve_tabularq_kwargs
+from experiments.formulations import FORMULATIONS, Formulation, resolve_tabularq_kwargs
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
@@ -428,23 +428,47 @@ def save_model(run: TrainingRun, path: str | Path) -> Path:
     return path if path.suffix == ".zip" else path.with_name(path.name + ".zip")
 
 
-def load_model(path: str | Path) -> tuple[Any, dict[str, Any]]:
-    """A model saved by :func:`save_model` and its record.
+def load_model(path: str | Path, formulation: str | None = None
+               ) -> tuple[Any, dict[str, Any]]:
+    """A saved model and its record: the one :func:`save_model` put in the zip, or, for a
+    plain ``model.save`` zip, the registered ``formulation`` it was trained on.
 
+    :param path: the model zip.
+    :param formulation: a registered formulation (``experiments.formulations``): how to fly
+        a zip that records none; a zip that records another one is refused.
     :raises FileNotFoundError: if there is no such file.
-    :raises ValueError: if the zip carries no record (not saved by :func:`save_model`).
+    :raises ValueError: if the file is not an SB3 zip with a model in it, if it records no
+        formulation and none is given, or if the two disagree.
     """
+    import zipfile
+
     from sb3_tabq import TabularQ
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no saved model at {path}")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path} is not a zip file: expected a model saved by SB3's save()")
+    with zipfile.ZipFile(path) as z:
+        names = z.namelist()
+    if "data" not in names:
+        raise ValueError(f"{path} holds no saved model: an SB3 zip has a 'data' entry, this "
+                         f"one has {sorted(names)[:8]}")
+    if formulation is not None and formulation not in FORMULATIONS:
+        raise ValueError(f"unknown formulation {formulation!r}; valid: {sorted(FORMULATIONS)}")
     model = TabularQ.load(path)
     record = getattr(model, EXPERIMENT_ATTR, None)
-    if not isinstance(record, dict) or "task_kwargs" not in record:
-        raise ValueError(f"{path} records no formulation (save it with "
-                         "benchmarks.common.save_model)")
-    return model, record
+    if isinstance(record, dict) and "task_kwargs" in record:
+        if formulation is not None and formulation != record.get("formulation"):
+            raise ValueError(f"{path} records formulation {record.get('formulation')!r}, "
+                             f"not {formulation!r}")
+        return model, record
+    if formulation is None:
+        raise ValueError(f"{path} records no formulation (a plain model.save zip): pass the "
+                         f"one it was trained on, --formulation {{{','.join(FORMULATIONS)}}}")
+    f = FORMULATIONS[formulation]
+    return model, jsonable({"formulation": formulation, "task_kwargs": dict(f.task_kwargs),
+                            "tabularq_kwargs": dict(f.tabularq_kwargs), "flight": dict(f.flight)})
 
 
 def moving_mean(values: np.ndarray, window: int) -> np.ndarray:

@@ -141,6 +141,23 @@ def test_plot_rollouts_writes_png(tmp_path, pid_nominal):
     assert path.endswith("p.png")
 
 
+def test_set_summary_is_the_median_and_range_of_the_flying_aircraft(tmp_path):
+    from envs.plots import _band, plot_set_summary
+
+    values = np.array([[0.0, 1.0, 5.0], [2.0, 3.0, np.nan], [4.0, 9.0, 7.0]])
+    valid = np.array([[True, True, True], [True, True, False], [True, True, True]])
+    mid, lo, hi = _band(values, valid)
+    np.testing.assert_array_equal(mid, [2.0, 3.0, 6.0])  # the left-out aircraft is not counted
+    np.testing.assert_array_equal(lo, [0.0, 1.0, 5.0])
+    np.testing.assert_array_equal(hi, [4.0, 9.0, 7.0])
+    servo = rollout(PIDController.tuned(), "servo")
+    path = plot_set_summary({"PID": servo}, str(tmp_path / "s.png"), "servo",
+                            colours={"PID": "tab:red"}, legend_notes={"PID": "ITAE 1"})
+    assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG" and path.endswith("s.png")
+    # through the servo, the surface lags the command: the figure draws both
+    assert np.nanmax(np.abs(servo.delta_e_command_rad - servo.delta_e_rad)) > 1e-6
+
+
 def _trajectories(time_s, theta_deg, theta_des_deg, delta_e_rad, valid):
     """Hand-made :class:`Trajectories`; the recorded signals not given here are zeros."""
     import dataclasses

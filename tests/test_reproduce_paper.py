@@ -143,7 +143,6 @@ def test_smoke_saves_every_model_and_logs_evaluation_beside_the_pid(smoke):
 
 def test_fly_a_saved_model_beside_the_pid(smoke, tmp_path, capsys):
     from benchmarks import fly
-    from sb3_tabq import TabularQ
 
     out, _ = smoke
     png = tmp_path / "fly.png"
@@ -153,15 +152,41 @@ def test_fly_a_saved_model_beside_the_pid(smoke, tmp_path, capsys):
     assert set(got["metrics"]) == {"paper_mdp FAA", "paper_mdp greedy", "PID"}
     assert got["metrics"]["PID"]["n_envs"] == 2
     assert "| PID |" in capsys.readouterr().out
-    # a zip that does not record its formulation is refused, saying how to save one
-    import envs
-
-    plain = TabularQ(env=envs.ChakaPitchVecEnv(2, seed=0), n_bins=3)
-    plain.save(tmp_path / "plain.zip")
-    with pytest.raises(ValueError, match="save_model"):
-        fly.main([str(tmp_path / "plain.zip")])
     with pytest.raises(FileNotFoundError):
         fly.main([str(tmp_path / "missing.zip")])
+
+
+def test_fly_takes_a_plain_zip_with_its_formulation_and_refuses_what_it_cannot_fly(
+        tmp_path, capsys):
+    import zipfile
+
+    import envs
+    from benchmarks import fly
+    from sb3_tabq import TabularQ
+
+    # a plain model.save zip records no formulation: --formulation says which it was
+    plain = TabularQ(env=envs.ChakaPitchVecEnv(2, seed=0), n_bins=3)
+    plain.save(tmp_path / "plain.zip")
+    with pytest.raises(ValueError, match="records no formulation.*--formulation"):
+        fly.main([str(tmp_path / "plain.zip")])
+    got = fly.main([str(tmp_path / "plain.zip"), "--formulation", DEFAULT, "--quick",
+                    "--out", str(tmp_path / "plain.png")])
+    assert set(got["metrics"]) == {f"{DEFAULT} FAA", "PID"}
+    assert (tmp_path / "plain.png").read_bytes()[:4] == b"\x89PNG"
+    # a zip without a model in it, and a file that is no zip, are named as such
+    with zipfile.ZipFile(tmp_path / "empty.zip", "w") as z:
+        z.writestr("notes.txt", "no model here")
+    with pytest.raises(ValueError, match="holds no saved model"):
+        fly.main([str(tmp_path / "empty.zip")])
+    (tmp_path / "text.zip").write_text("not a zip")
+    with pytest.raises(ValueError, match="is not a zip file"):
+        fly.main([str(tmp_path / "text.zip")])
+    # bad options are refused at start-up, before any model is read
+    for bad in (["--max-ics", "-1"], ["--max-ics", "0"], ["--formulation", "nope"]):
+        with pytest.raises(SystemExit) as exc:
+            fly.main([str(tmp_path / "missing.zip"), *bad])
+        assert exc.value.code == 2
+    assert "--max-ics: must be >= 1, got -1" in capsys.readouterr().err
 
 
 def test_readme_blocks_render_from_json(smoke, tmp_path):
