@@ -351,7 +351,7 @@ def train_formulation(
     """
     import envs
     from sb3_tabq import TabularQ
-    from sb3_tabq.callbacks import TableHeatmapCallback
+    from sb3_tabq.callbacks import RunConfigCallback, TableHeatmapCallback
 
     task_kwargs = {**formulation.task_kwargs, **(task_overrides or {})}
     tabq_kwargs = dict(formulation.tabularq_kwargs)
@@ -378,6 +378,13 @@ def train_formulation(
         callbacks.append(evaluation)
     if heatmaps:
         callbacks.append(TableHeatmapCallback(log_freq=every, **table_axes(task_kwargs)))
+    if tensorboard_log is not None:
+        metrics = ("rollout/ep_rew_mean",) if evaluation is None else tuple(
+            f"eval/{evaluation.eval_set.name}/{m}_{p}"
+            for m in EvaluationLogCallback.METRICS for p in ("faa", "greedy"))
+        callbacks.append(RunConfigCallback(jsonable({
+            "formulation": name, "seed": seed, "task": task_kwargs, "tabularq": tabq_kwargs,
+            "flight": dict(formulation.flight), **plan}), metrics))
     model.learn(
         plan["total_timesteps"], callback=callbacks, log_interval=plan["n_envs"],
         tb_log_name=name, progress_bar=progress_bar,

@@ -1,4 +1,5 @@
-"""TensorBoard images of the greedy-policy and value tables of a ``TabularQ`` model.
+"""TensorBoard for ``TabularQ``: images of the greedy-policy and value tables, and the run's
+configuration as text and hyper-parameters.
 
 The tables are drawn on the physical bin edges of the observation (a ``Box`` observation's
 ``BoxDiscretizer`` edges; the values themselves for ``Discrete`` and ``MultiDiscrete``), so a
@@ -14,17 +15,19 @@ caller (:class:`TableAxis`).
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import BoundaryNorm, Normalize, TwoSlopeNorm
 from matplotlib.figure import Figure
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import Image
+from stable_baselines3.common.logger import HParam, Image
 
 from sb3_tabq.discretize import BoxDiscretizer
 
@@ -317,3 +320,59 @@ class TableHeatmapCallback(BaseCallback):
 
     def _on_training_end(self) -> None:
         self.log_tables()
+
+
+def flat_hparams(config: Mapping[str, Any], prefix: str = "") -> dict[str, bool | str | float]:
+    """A nested configuration as TensorBoard hyper-parameters: ``a/b`` keys, numbers and
+    booleans as they are, everything else (lists, ``None``, objects) as its text.
+
+    :param config: a JSON-like mapping
+    :param prefix: key prefix of this level
+    """
+    out: dict[str, bool | str | float] = {}
+    for key, value in config.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(flat_hparams(value, f"{name}/"))
+        elif isinstance(value, (bool, str)) or (
+                isinstance(value, (int, float, np.integer, np.floating))
+                and math.isfinite(float(value))):
+            out[name] = value if isinstance(value, (bool, str)) else float(value)
+        else:
+            out[name] = str(value)
+    return out
+
+
+class RunConfigCallback(BaseCallback):
+    """At the start of training, write the run's configuration to TensorBoard: as text
+    (key ``config``, a JSON block in the TEXT tab) and as hyper-parameters (the HPARAMS tab,
+    beside the final value of each of ``metrics``).
+
+    :param config: the run's configuration, JSON-like (nested mappings are flattened to
+        ``a/b`` hyper-parameter names)
+    :param metrics: scalar tags the HPARAMS tab shows against the hyper-parameters; each
+        must be logged during training (default: ``rollout/ep_rew_mean``)
+    :param verbose: verbosity
+    :raises ValueError: if ``config`` is not a mapping or ``metrics`` is empty
+    """
+
+    def __init__(self, config: Mapping[str, Any],
+                 metrics: Sequence[str] = ("rollout/ep_rew_mean",), verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if not isinstance(config, Mapping):
+            raise ValueError(f"config must be a mapping, got {type(config).__name__}")
+        if isinstance(metrics, str) or not metrics:
+            raise ValueError(f"metrics must be a non-empty sequence of tags, got {metrics!r}")
+        self.config = config
+        self.metrics = tuple(metrics)
+
+    def _on_training_start(self) -> None:
+        text = json.dumps(self.config, indent=2, default=str, sort_keys=False)
+        # 4-space indent: TensorBoard renders text as markdown, this keeps it a code block
+        self.logger.record("config", "    " + text.replace("\n", "\n    "), _NOT_TEXT)
+        hparams = HParam(flat_hparams(self.config), {m: 0.0 for m in self.metrics})
+        self.logger.record("hparams", hparams, _NOT_TEXT)
+        self.logger.dump(self.num_timesteps)
+
+    def _on_step(self) -> bool:
+        return True

@@ -1,9 +1,11 @@
-"""The Q-table images of ``TableHeatmapCallback``: drawn on the physical bin edges (read back
-from the TensorBoard event file), catch-all cells clipped on a symmetric-log axis, colours
-centred on zero, 1-D tables as lines, labels and units from the caller."""
+"""What TabularQ's callbacks write to TensorBoard: the Q-table images of
+``TableHeatmapCallback`` drawn on the physical bin edges (read back from the event file),
+catch-all cells clipped on a symmetric-log axis, colours centred on zero, 1-D tables as
+lines, labels and units from the caller; and the run's configuration as text and hparams."""
 
 import glob
 import io
+import json
 import math
 
 import matplotlib.image as mpimg
@@ -138,3 +140,40 @@ def test_bad_axes_are_refused():
     cb = TableHeatmapCallback(obs_axes=[TableAxis("x")])
     with pytest.raises(ValueError, match="obs_axes has 1 entries, the table has 2"):
         model.learn(10, callback=cb)
+
+
+def test_the_run_configuration_reaches_tensorboard_as_text_and_hparams(tmp_path):
+    import gymnasium as gym
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
+    from tensorboard.plugins.hparams import plugin_data_pb2
+
+    from sb3_tabq.callbacks import RunConfigCallback
+
+    config = {"formulation": "demo", "seed": 3, "task": {"dt_s": 0.1, "edges": [1, 2]},
+              "schedule": None}
+    model = TabularQ(env=gym.make("FrozenLake-v1", is_slippery=False),
+                     tensorboard_log=str(tmp_path), seed=0)
+    model.learn(500, tb_log_name="run", callback=RunConfigCallback(config))
+    run = glob.glob(str(tmp_path / "run_*"))[0]
+    acc = EventAccumulator(run, size_guidance={"tensors": 0})
+    acc.Reload()
+    text = acc.Tensors("config/text_summary")[0].tensor_proto.string_val[0].decode()
+    assert json.loads(text) == config  # the whole configuration, as JSON
+    hparams, metrics = {}, []
+    for event in EventFileLoader(glob.glob(f"{run}/events*")[0]).Load():
+        for value in event.summary.value:
+            if value.metadata.plugin_data.plugin_name != "hparams":
+                continue
+            data = plugin_data_pb2.HParamsPluginData.FromString(
+                value.metadata.plugin_data.content)
+            if data.WhichOneof("data") == "session_start_info":
+                hparams = {k: v.WhichOneof("kind") and getattr(v, v.WhichOneof("kind"))
+                           for k, v in data.session_start_info.hparams.items()}
+            if data.WhichOneof("data") == "experiment":
+                metrics = [m.name.tag for m in data.experiment.metric_infos]
+    assert hparams == {"formulation": "demo", "seed": 3.0, "task/dt_s": 0.1,
+                       "task/edges": "[1, 2]", "schedule": "None"}
+    assert metrics == ["rollout/ep_rew_mean"]
+    with pytest.raises(ValueError, match="metrics must be a non-empty sequence"):
+        RunConfigCallback(config, metrics=())
