@@ -103,3 +103,11 @@ def test_every_readme_figure_sentence_names_its_set():
         assert named and set(named) <= set(EVALUATION_SETS), f"{target}: names no set: {alt}"
         after = text[text.index(target):][:600]
         assert all(f"`{s}`" in after for s in named), (target, named)
+
+
+def test_every_result_figure_is_on_a_page():
+    """A figure the benchmarks track is shown on the page that owns its study."""
+    shown = " ".join(p.read_text() for p in (REPO / "docs").rglob("*.md"))
+    missing = sorted(p.name for p in (REPO / "benchmarks" / "results").glob("*.png")
+                     if f"results/{p.name})" not in shown)
+    assert not missing, f"figures on no docs page: {missing}"

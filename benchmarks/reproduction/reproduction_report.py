@@ -58,7 +58,9 @@ def render_training(data: Mapping[str, Any]) -> str:
         "last 10 %",
     ]
     load = next(iter(data["training"].values()), {}).get("load_before", {}).get("loadavg")
-    return markdown_table(header, rows) + f"\n\nLoad average before training: {fmt(load)}."
+    load_text = " / ".join(fmt(x) for x in load) if isinstance(load, list) else fmt(load)
+    return markdown_table(header, rows) + (
+        f"\n\nLoad average (1, 5, 15 min) before training: {load_text}.")
 
 
 def render_nominal(data: Mapping[str, Any], set_name: str = "nominal") -> str:
@@ -75,11 +77,13 @@ def render_nominal(data: Mapping[str, Any], set_name: str = "nominal") -> str:
 
 
 def render_sets(data: Mapping[str, Any], metric: str = "itae_deg_s2") -> str:
+    """One row per evaluation set, one column per controller (the sets outnumber the
+    controllers, and a page has more room down than across)."""
     sets = [s for s in data["evaluation_sets"] if s != "step_theta0_0"]
-    rows = [
-        [lab, *(metric_mean(data, lab, s, metric) for s in sets)] for lab in data["controllers"]
-    ]
-    return f"Mean {metric} per evaluation set:\n\n" + markdown_table(["controller", *sets], rows)
+    rows = [[f"`{s}`", *(metric_mean(data, lab, s, metric) for lab in data["controllers"])]
+            for s in sets]
+    return f"Mean {metric} per evaluation set:\n\n" + markdown_table(
+        ["set", *data["controllers"]], rows)
 
 
 def render_takeoff(data: Mapping[str, Any]) -> str:
