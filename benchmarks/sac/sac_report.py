@@ -199,27 +199,29 @@ def plot_responses(data: Mapping[str, Any], results_dir: Path,
     return names
 
 
-def _per_seed(data: Mapping[str, Any], set_name: str, metric: str) -> str:
-    vals = [data["per_seed"][s]["sets"][set_name].get(metric) for s in data["per_seed"]]
-    return " / ".join(fmt(v) for v in vals)
+#: the rows of each set in the seeds table: (metric, label)
+SEED_ROWS = (("itae_deg_s2", "ITAE (deg s²)"), ("rms_error_deg", "RMS error (deg)"),
+             ("control_effort_rad", "effort (rad)"), ("n_terminated", "left the envelope"))
 
 
 def sac_seeds_markdown(data: Mapping[str, Any]) -> str:
     """The docs' table of ``sac_<formulation>.json``: every set, every seed, beside the PID."""
     seeds = list(data["per_seed"])
-    lines = ["| set | ITAE (deg s²), seeds | PID | RMS error (deg), seeds | PID "
-             "| effort (rad), seeds | PID | left the envelope, seeds |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| set | metric | " + " | ".join(f"seed {s}" for s in seeds) + " | tuned PID |",
+             "|---|---|" + "---:|" * (len(seeds) + 1)]
     for name in data["sets"]:
         pid = data["pid"].get(name, {})
-        exits = " / ".join(f"{data['per_seed'][s]['sets'][name]['n_terminated']}/"
-                           f"{data['per_seed'][s]['sets'][name]['n_envs']}" for s in seeds)
-        lines.append(f"| {name} | {_per_seed(data, name, 'itae_deg_s2')} "
-                     f"| {fmt(pid.get('itae_deg_s2'))} | {_per_seed(data, name, 'rms_error_deg')} "
-                     f"| {fmt(pid.get('rms_error_deg'))} "
-                     f"| {_per_seed(data, name, 'control_effort_rad')} "
-                     f"| {fmt(pid.get('control_effort_rad'))} | {exits} |")
-    lines += ["", f"Seeds {', '.join(seeds)} in that order; means over each set's initial "
+        for i, (metric, label) in enumerate(SEED_ROWS):
+            if metric == "n_terminated":
+                cells = [f"{data['per_seed'][s]['sets'][name]['n_terminated']}/"
+                         f"{data['per_seed'][s]['sets'][name]['n_envs']}" for s in seeds]
+                pid_cell = ""
+            else:
+                cells = [fmt(data["per_seed"][s]["sets"][name].get(metric)) for s in seeds]
+                pid_cell = fmt(pid.get(metric))
+            lines.append(f"| {name if i == 0 else ''} | {label} | " + " | ".join(cells)
+                         + f" | {pid_cell} |")
+    lines += ["", "Means over each set's initial "
               "conditions; every set flown at 100 Hz with the formulation's flight-time "
               "settings.", "", "| target | " + " | ".join(f"seed {s}" for s in seeds) + " |",
               "|---|" + "---|" * len(seeds)]
