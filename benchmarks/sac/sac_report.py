@@ -256,7 +256,7 @@ def sac_seeds_markdown(data: Mapping[str, Any]) -> str:
 
 
 def sac_table_markdown(source: str | Path | Mapping[str, Any] = RESULTS_DIR / "sac.json") -> str:
-    """The table of one SAC result file: one row per evaluation set, means over ICs.
+    """The table of one SAC result file: one column per evaluation set, means over ICs.
 
     A settling time that is undefined for some ICs shows as ``mean (k/n)``.
 
@@ -265,21 +265,25 @@ def sac_table_markdown(source: str | Path | Mapping[str, Any] = RESULTS_DIR / "s
     data = source if isinstance(source, Mapping) else json.loads(Path(source).read_text())
     refs = data.get("reference_iae_deg_s", {})
     ref_labels = list(next(iter(refs.values()), {}))
-    head = ["set", *[label for _, label, _ in TABLE_METRICS]]
-    head += [f"IAE {label}" for label in ref_labels] + ["terminated"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    sets = list(data["evaluation"])
+    rows: list[list[str]] = [[label] for _, label, _ in TABLE_METRICS]
+    rows += [[f"IAE {label}"] for label in ref_labels] + [["terminated"]]
     for name, res in data["evaluation"].items():
-        cells = [name]
-        for key, _, fmt_ in TABLE_METRICS:
+        for row, (key, _, fmt_) in zip(rows, TABLE_METRICS, strict=False):
             agg = res["aggregate"].get(key, {})
             mean, k = agg.get("mean"), agg.get("n_finite", 0)
             cell = "n/a" if mean is None else fmt_.format(mean)
             if mean is not None and k < res["n_envs"]:
                 cell += f" ({k}/{res['n_envs']})"
-            cells.append(cell)
-        cells += [f"{refs.get(name, {}).get(label, float('nan')):.3f}" for label in ref_labels]
-        cells.append(f"{res['n_terminated']}/{res['n_envs']}")
-        lines.append("| " + " | ".join(cells) + " |")
+            row.append(cell)
+        for row, label in zip(rows[len(TABLE_METRICS):], ref_labels, strict=False):
+            row.append(f"{refs.get(name, {}).get(label, float('nan')):.3f}")
+        rows[-1].append(f"{res['n_terminated']}/{res['n_envs']}")
+    # one column per set: the sets are fewer than the metrics, and a page has more room
+    # down than across
+    lines = ["| metric | " + " | ".join(f"`{n}`" for n in sets) + " |",
+             "|---|" + "---:|" * len(sets)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
     t = data["training"]
     lines.append("")
     lines.append(
