@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import glob
-import importlib.util
 import os
 import pwd
 import shutil
@@ -16,6 +15,7 @@ import optuna
 import pytest
 
 from tuning import optimize
+from tuning import study as study_lib
 
 
 def _pg_bin(name: str) -> str | None:
@@ -31,13 +31,16 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def postgres_url():
-    """``postgresql+psycopg2://`` URL of a fresh cluster on a free localhost port."""
+    """``postgresql://`` URL (the form the docs show: SQLAlchemy picks the driver) of a fresh
+    cluster on a free localhost port."""
     initdb, pg_ctl = _pg_bin("initdb"), _pg_bin("pg_ctl")
     if initdb is None or pg_ctl is None:
         pytest.skip("PostgreSQL server binaries (initdb, pg_ctl) not found: "
                     "apt-get install postgresql")
-    if importlib.util.find_spec("psycopg2") is None:
-        pytest.skip("psycopg2 is not installed: pip install -e '.[postgres]'")
+    try:
+        study_lib.check_storage("postgresql://postgres@127.0.0.1/postgres")
+    except ValueError as exc:  # the driver SQLAlchemy picks for the plain URL is missing
+        pytest.skip(str(exc))
     run_as: list[str] = []
     root = tempfile.mkdtemp(prefix="tabq_pg_")
     if os.geteuid() == 0:  # initdb refuses root: run the server as the postgres user
@@ -55,7 +58,7 @@ def postgres_url():
                     os.path.join(root, "log"), "-w", "start"], check=True,
                    capture_output=True, timeout=120)
     try:
-        yield f"postgresql+psycopg2://postgres@127.0.0.1:{port}/postgres"
+        yield f"postgresql://postgres@127.0.0.1:{port}/postgres"
     finally:
         subprocess.run([*run_as, pg_ctl, "-D", data, "-m", "immediate", "stop"],
                        capture_output=True, timeout=60)

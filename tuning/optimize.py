@@ -290,16 +290,33 @@ def _pruner_name(args: argparse.Namespace, config: ObjectiveConfig) -> str:
 
 def _open(args: argparse.Namespace, config: ObjectiveConfig) -> tuple[optuna.Study, int]:
     """The study, with this process's own sampler; returns ``(study, sampler seed)``."""
-    storage = study_lib.make_storage(args.storage, args.run_dir, args.heartbeat_interval,
-                                     args.grace_period, args.max_retry)
     warmup = math.ceil(config.total_timesteps * args.prune_warmup_evals / config.n_evals)
     pruner = study_lib.make_pruner(_pruner_name(args, config), args.prune_startup_trials,
                                    warmup)
-    study = study_lib.open_study(args.study_name, storage, config, None, pruner)
+    label = study_lib.storage_label(args.storage, args.run_dir)
+    if args.outputs_only and label.startswith("sqlite:///") \
+            and not pathlib.Path(label[len("sqlite:///"):]).is_file():
+        raise ValueError(f"--outputs-only: no study {args.study_name!r}: {label} does not exist")
+    with study_lib.creation_lock(args.storage, args.run_dir):
+        storage = study_lib.make_storage(args.storage, args.run_dir, args.heartbeat_interval,
+                                         args.grace_period, args.max_retry)
+        if args.outputs_only:
+            _check_study_exists(args, storage)
+        study = study_lib.open_study(args.study_name, storage, config, None, pruner)
     seed = study_lib.process_sampler_seed(args.seed, args.worker_index,
                                           len(study.get_trials(deepcopy=False)))
     study.sampler = study_lib.make_sampler(args.sampler, seed)
     return study, seed
+
+
+def _check_study_exists(args: argparse.Namespace, storage: Any) -> None:
+    """``--outputs-only`` reads a study: one that is not in the storage is an error (a
+    misspelt ``--study-name``), not a new empty study."""
+    names = sorted(s.study_name for s in storage.get_all_studies())
+    if args.study_name not in names:
+        label = study_lib.storage_label(args.storage, args.run_dir)
+        raise ValueError(f"--outputs-only: no study {args.study_name!r} in {label}; "
+                         f"studies there: {names}")
 
 
 def _grace(args: argparse.Namespace) -> float:
@@ -315,8 +332,7 @@ def run_trials(args: argparse.Namespace, config: ObjectiveConfig, n_trials: int)
     if n_trials > 0:
         objective = study_lib.make_objective(config, log_dir, args.heartbeat_interval,
                                              args.grace_period, args.max_retry, seed)
-        study.optimize(objective, n_trials=n_trials, timeout=args.timeout,
-                       catch=(Exception,), gc_after_trial=True)
+        study_lib.optimize(study, objective, n_trials, args.timeout)
 
 
 def _die_with_parent() -> None:
@@ -416,20 +432,28 @@ def main(argv: list[str] | None = None) -> dict[str, Any] | None:
         run_trials(args, config, shares[0])
     finally:
         codes = [p.wait() for p in procs]
-    if any(codes):
-        logging.getLogger(__name__).warning("worker exit codes: %s", codes)
     summary = write_outputs(args, config)
     summary["wall_s"] = time.time() - t0
+    summary["worker_exit_codes"] = codes
     return summary
 
 
 def cli(argv: list[str] | None = None) -> int:
-    """``main`` for the shell: a bad option or configuration exits 2 with its message."""
+    """``main`` for the shell: a bad option or configuration exits 2 with its message; a
+    ``--workers`` run one of whose workers failed (killed, crashed) exits 1 once the outputs
+    of what the study holds are written (a rerun retries the worker's unfinished trial)."""
+    prog = pathlib.Path(sys.argv[0]).name
     try:
-        main(argv)
+        summary = main(argv)
     except ValueError as exc:
-        print(f"{pathlib.Path(sys.argv[0]).name}: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
+    codes = (summary or {}).get("worker_exit_codes") or []
+    if any(codes):
+        print(f"{prog}: error: worker processes exited with codes {codes} (negative: killed "
+              f"by that signal); the study keeps every finished trial, and a rerun fails and "
+              f"retries the unfinished ones", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -32,6 +32,7 @@ returns the stored value(s) and records ``duplicate_of``.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import importlib.util
 import json
@@ -43,7 +44,7 @@ import socket
 import threading
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -53,11 +54,17 @@ from experiments.params import save_params
 from tuning import objective as objective_module
 from tuning.search_space import base_params, suggest
 
+try:
+    import fcntl
+except ImportError:  # not POSIX: no creation lock (see creation_lock)
+    fcntl = None
+
 SAMPLERS = ("tpe", "random", "cmaes", "nsga2")
 #: samplers that handle two objectives (TPE is Optuna's multi-objective TPE there)
 MULTI_OBJECTIVE_SAMPLERS = ("tpe", "random", "nsga2")
 PRUNERS = ("median", "none")
 HEARTBEAT_INTERVAL_S = 60
+SQLITE_BUSY_TIMEOUT_S = 60.0
 MAX_RETRY = 2
 _CONFIG_ATTR = "tuning_config"
 _WORKER_ATTR = "worker"
@@ -69,6 +76,7 @@ __all__ = [
     "PRUNERS",
     "SAMPLERS",
     "config_fingerprint",
+    "creation_lock",
     "export_best",
     "export_pareto",
     "fail_stale_trials",
@@ -76,6 +84,7 @@ __all__ = [
     "make_pruner",
     "make_sampler",
     "make_storage",
+    "optimize",
     "open_study",
     "pareto_choice",
     "process_sampler_seed",
@@ -91,9 +100,19 @@ def retry_callback(max_retry: int = MAX_RETRY) -> Callable[[optuna.Study, Any], 
         return optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=max_retry)
 
 
+#: where pip gets the DB-API module of each SQLAlchemy driver a storage URL may name
+DRIVER_PACKAGES = {
+    "psycopg": "psycopg[binary]: pip install -e '.[postgres]'",
+    "psycopg2": "psycopg2-binary: pip install -e '.[postgres]'",
+    "mysqldb": "mysqlclient: pip install mysqlclient",
+    "pymysql": "PyMySQL: pip install pymysql",
+}
+
+
 def check_storage(storage: str | None) -> None:
     """Check ``--storage`` without touching it: a journal file path, or a database URL whose
-    driver is installed.
+    driver is installed (SQLAlchemy's own choice of driver for a plain URL: psycopg 3 for
+    ``postgresql://`` with SQLAlchemy 2.1, mysqlclient for ``mysql://``).
 
     :raises ValueError: naming what is wrong
     """
@@ -108,12 +127,59 @@ def check_storage(storage: str | None) -> None:
 
     try:
         url = make_url(storage)
-    except ArgumentError as exc:
+        dialect = url.get_dialect()
+    except ArgumentError as exc:  # NoSuchModuleError (unknown dialect or driver) included
         raise ValueError(f"--storage {storage!r} is neither journal:<file> nor a database "
-                         f"URL ({exc})") from None
-    if url.get_backend_name() == "postgresql" and url.get_driver_name() == "psycopg2" \
-            and importlib.util.find_spec("psycopg2") is None:
-        raise ValueError("a postgresql:// storage needs psycopg2: pip install -e '.[postgres]'")
+                         f"URL SQLAlchemy knows ({exc})") from None
+    try:
+        dialect.import_dbapi()
+    except ImportError as exc:
+        driver = url.get_driver_name()
+        where = DRIVER_PACKAGES.get(driver, f"the {driver!r} package")
+        raise ValueError(f"--storage {url.drivername}://... needs the {driver} driver, which "
+                         f"is not installed ({exc}); install {where}") from None
+
+
+@contextlib.contextmanager
+def creation_lock(storage: str | None, run_dir: str | pathlib.Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``<database>.lock`` (SQLite storages; POSIX) while a study
+    is opened: two processes creating the tables of a new SQLite file, or one new study, at
+    the same time otherwise collide (``table studies already exists``,
+    ``UNIQUE constraint failed: alembic_version``). Other storages: no lock (the journal
+    file locks itself; a server database creates its tables once, see the docs)."""
+    url = storage_label(storage, run_dir)
+    if not url.startswith("sqlite:///") or fcntl is None:
+        yield
+        return
+    lock_path = pathlib.Path(url[len("sqlite:///"):] + ".lock")
+    lock_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _serialize_sqlite(storage: optuna.storages.RDBStorage) -> None:
+    """Make every transaction on a SQLite storage ``BEGIN IMMEDIATE`` (SQLAlchemy's recipe
+    for pysqlite): Optuna reads a trial's state, then writes it, and SQLite ignores
+    ``SELECT ... FOR UPDATE``, so two processes could both move one ``WAITING`` trial (a
+    retry) to ``RUNNING`` and train it twice, or both fail one stale trial and retry it
+    twice. With the write lock taken at ``BEGIN`` the read and the write are one step."""
+    from sqlalchemy import event
+
+    engine = storage.engine
+
+    @event.listens_for(engine, "connect")
+    def _no_implicit_transactions(dbapi_connection: Any, _record: Any) -> None:
+        dbapi_connection.isolation_level = None  # SQLAlchemy's "begin" below issues BEGIN
+
+    @event.listens_for(engine, "begin")
+    def _begin_immediate(connection: Any) -> None:
+        connection.exec_driver_sql("BEGIN IMMEDIATE")
+
+    engine.dispose()  # connections opened while the storage was built lack the listeners
 
 
 def make_storage(storage: str | None, run_dir: str | pathlib.Path,
@@ -141,13 +207,18 @@ def make_storage(storage: str | None, run_dir: str | pathlib.Path,
         return JournalStorage(JournalFileBackend(str(path)))
     if storage.startswith("sqlite:///"):
         pathlib.Path(storage[len("sqlite:///"):]).parent.mkdir(parents=True, exist_ok=True)
-    if heartbeat_interval is None:
-        return optuna.storages.RDBStorage(storage)
+    sqlite = storage.startswith("sqlite:")
+    # several processes wait their turn for SQLite's write lock (pysqlite's default: 5 s)
+    engine_kwargs = {"connect_args": {"timeout": SQLITE_BUSY_TIMEOUT_S}} if sqlite else None
+    heartbeat = {} if heartbeat_interval is None else {
+        "heartbeat_interval": heartbeat_interval, "grace_period": grace_period,
+        "heartbeat_stale_trial_callback": retry_callback(max_retry)}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        return optuna.storages.RDBStorage(
-            storage, heartbeat_interval=heartbeat_interval, grace_period=grace_period,
-            heartbeat_stale_trial_callback=retry_callback(max_retry))
+        rdb = optuna.storages.RDBStorage(storage, engine_kwargs=engine_kwargs, **heartbeat)
+    if sqlite:
+        _serialize_sqlite(rdb)
+    return rdb
 
 
 # ------------------------------------------------------------------ crash safety
@@ -415,6 +486,45 @@ def make_objective(config: objective_module.ObjectiveConfig,
         return mean if config.multi_objective else mean[0]
 
     return objective
+
+
+def _finished_elsewhere(exc: BaseException) -> bool:
+    """True for Optuna's refusal to tell a trial that is already finished: another worker
+    (the stale-trial rule, a retry) finished it while this one was still running it."""
+    if isinstance(exc, optuna.exceptions.UpdateFinishedTrialError):
+        return True
+    return isinstance(exc, ValueError) and str(exc).startswith("Cannot tell a ")
+
+
+def optimize(study: optuna.Study, objective: Callable[[optuna.Trial], Any], n_trials: int,
+             timeout: float | None = None) -> int:
+    """``study.optimize`` one trial at a time, where a trial that another worker finished
+    first (its state is what that worker stored) is logged and skipped instead of ending
+    this worker with Optuna's ``Cannot tell a COMPLETE trial``. A failing objective is
+    recorded as ``FAIL`` and the study goes on, as with ``catch=(Exception,)``.
+
+    :param study: the study
+    :param objective: the Optuna objective
+    :param n_trials: trials to run
+    :param timeout: seconds after which no new trial starts (None: no limit)
+    :return: the trials this worker found finished by another
+    """
+    deadline = None if timeout is None else time.monotonic() + timeout
+    skipped = 0
+    for _ in range(n_trials):
+        left = None if deadline is None else deadline - time.monotonic()
+        if left is not None and left <= 0:
+            break
+        try:
+            study.optimize(objective, n_trials=1, timeout=left, catch=(Exception,),
+                           gc_after_trial=True)
+        except (ValueError, optuna.exceptions.UpdateFinishedTrialError) as exc:
+            if not _finished_elsewhere(exc):
+                raise
+            skipped += 1
+            _log.warning("a trial of this worker was finished by another worker first (%s); "
+                         "its stored result stands", exc)
+    return skipped
 
 
 def _mean_parts(runs: Sequence[dict[str, dict[str, float]]]) -> dict[str, dict[str, float]]:
