@@ -41,6 +41,20 @@ def check_count(value: Any, name: str, minimum: int = 1) -> int:
     return int(value)
 
 
+def _as_numbers(values: Any, name: str) -> np.ndarray:
+    """``values`` as a float64 array; strings and other non-numbers are refused by name
+    (numpy would turn ``"0.5"`` into 0.5 and ``"abc"`` into a message naming nothing)."""
+    if isinstance(values, (str, bytes)):
+        raise ValueError(f"{name} must be numbers, got {values!r}")
+    try:
+        arr = np.asarray(values)
+        if arr.dtype.kind not in "biuf":  # strings, objects, None entries
+            raise TypeError
+        return arr.astype(np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers, got {values!r}") from None
+
+
 def check_bin_counts(n_bins: int | Sequence[int], n_dims: int) -> np.ndarray:
     """``n_bins`` (one integer, or one per dimension) as ``(n_dims,)`` int64, each >= 1."""
     values = list(n_bins) if isinstance(n_bins, (Sequence, np.ndarray)) else [n_bins]
@@ -52,7 +66,7 @@ def check_bin_counts(n_bins: int | Sequence[int], n_dims: int) -> np.ndarray:
 
 def _check_edges(edges: ArrayLike, dim: int) -> np.ndarray:
     """Return ``edges`` as a float64 array after checking it is finite and strictly increasing."""
-    arr = np.asarray(edges, dtype=np.float64)
+    arr = _as_numbers(edges, f"bin edges of observation dim {dim}")
     if arr.ndim != 1 or arr.size < 2:
         raise ValueError(
             f"bin edges of observation dim {dim} must be a 1-D sequence of at least 2 values, "
@@ -314,6 +328,13 @@ def make_indexer(
         between the space's (finite) bounds
     :param n_bins: bins per dimension when ``obs_edges`` is ``None``
     """
+    if obs_edges is not None and not isinstance(observation_space, spaces.Box):
+        raise ValueError(f"obs_edges is only for Box observation spaces; this one is "
+                         f"{observation_space}, whose values are the cells already")
+    if isinstance(obs_edges, (str, bytes)) or not (
+            obs_edges is None or isinstance(obs_edges, (BoxDiscretizer, Sequence, np.ndarray))):
+        raise ValueError("obs_edges must be one sequence of bin edges per observation dim "
+                         f"(None entries: uniform bins), or a BoxDiscretizer; got {obs_edges!r}")
     if isinstance(observation_space, spaces.Discrete):
         return DiscreteIndexer(int(observation_space.n), int(observation_space.start))
     if isinstance(observation_space, spaces.MultiDiscrete):
@@ -351,7 +372,7 @@ class ActionGrid:
     """
 
     def __init__(self, levels: ArrayLike) -> None:
-        arr = np.asarray(levels, dtype=np.float64)
+        arr = _as_numbers(levels, "action_levels")
         if arr.ndim == 1:
             arr = arr[:, None]
         if arr.ndim != 2 or arr.shape[0] < 1:

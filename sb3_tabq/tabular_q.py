@@ -45,6 +45,7 @@ one ``np.isfinite(td).all()`` per vectorised step.
 
 from __future__ import annotations
 
+import inspect
 import math
 import numbers
 import pathlib
@@ -172,17 +173,18 @@ class TabularQ(BaseAlgorithm):
             epsilon, exploration_initial_eps, exploration_final_eps, exploration_fraction,
             EXPLORATION_KEYWORDS, default=0.1,
         )
+        check_keywords({"learning_rate": learning_rate, "epsilon": epsilon, "gamma": gamma,
+                        "q_init": q_init, "faa_window": faa_window,
+                        "faa_sigma_scale": faa_sigma_scale, "seed": seed,
+                        "duplicate_update": duplicate_update,
+                        "n_action_levels": n_action_levels,
+                        "stats_window_size": stats_window_size})
+        seed = None if seed is None else int(seed)  # random.seed refuses numpy integers
         if _init_setup_model:
             if env is None:
                 raise ValueError("TabularQ needs an env (use TabularQ.load to restore a model)")
             env = maybe_make_env(env, verbose)
             check_spaces(env.observation_space, env.action_space)
-            check_schedule(learning_rate, "learning_rate", 0.0, 1.0)
-            check_schedule(epsilon, "epsilon", 0.0, 1.0)
-            if not 0.0 <= gamma <= 1.0:
-                raise ValueError(f"gamma must be in [0, 1], got {gamma}")
-            if not np.isfinite(q_init):
-                raise ValueError(f"q_init must be finite, got {q_init}")
         super().__init__(
             policy,
             env,
@@ -205,9 +207,6 @@ class TabularQ(BaseAlgorithm):
         self.train_with_faa = bool(train_with_faa)
         self.faa_window = faa_window
         self.faa_sigma_scale = float(faa_sigma_scale)
-        if duplicate_update not in DUPLICATE_UPDATES:
-            raise ValueError(f"unknown duplicate_update {duplicate_update!r}; valid: "
-                             f"{DUPLICATE_UPDATES}")
         self.duplicate_update = duplicate_update
         self.exploration_rate = 0.0
         self._rng: np.random.Generator | None = None
@@ -680,12 +679,16 @@ class TabularQ(BaseAlgorithm):
         :param print_system_info: see SB3
         :param force_reset: reset ``env`` before the next ``learn`` (SB3 default True)
         :param policy: override the saved policy class (alias or class)
-        :param kwargs: attributes to override after loading; the DQN-style schedule keywords
-            (``exploration_initial_eps`` ...) replace the saved ``epsilon``/``learning_rate``
+        :param kwargs: constructor keywords to override after loading, checked as the
+            constructor checks them (``gamma=5.0`` is refused); the DQN-style schedule
+            keywords (``exploration_initial_eps`` ...) replace the saved
+            ``epsilon``/``learning_rate``. The keywords that shape the table (``obs_edges``,
+            ``n_bins``, ``action_levels``, ``n_action_levels``) cannot change at load.
         """
         warn_if_not_cpu(device)
         check_is_tabular_q_zip(path)
         kwargs = resolve_schedule_keywords(kwargs)
+        check_load_keywords(kwargs)
         if isinstance(policy, str):
             if policy not in cls.policy_aliases:
                 raise ValueError(f"unknown policy {policy!r}; valid: {sorted(cls.policy_aliases)}")
@@ -697,6 +700,65 @@ class TabularQ(BaseAlgorithm):
         )
         check_finite_table(model.q_table)  # after: SB3's load turns a ValueError into others
         return model
+
+
+#: keywords that decide the table's shape: a loaded table keeps the saved ones
+TABLE_KEYWORDS = ("obs_edges", "n_bins", "action_levels", "n_action_levels")
+#: constructor keywords that are not attributes to override at load
+_NOT_LOAD_KEYWORDS = ("self", "policy", "env", "device", "_init_setup_model")
+
+
+def _number(value: Any, name: str) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    return float(value)
+
+
+def check_keywords(values: dict[str, Any]) -> None:
+    """Check the TabularQ keywords present in ``values``: the constructor passes its own,
+    ``load`` its overrides, so both refuse the same values.
+
+    :raises ValueError: naming the keyword (a string for a number, ``gamma=5.0``, ...)
+    """
+    for name in ("learning_rate", "epsilon"):
+        if values.get(name) is not None:
+            check_schedule(values[name], name, 0.0, 1.0)
+    if "gamma" in values and not 0.0 <= _number(values["gamma"], "gamma") <= 1.0:
+        raise ValueError(f"gamma must be in [0, 1], got {values['gamma']}")
+    if "q_init" in values and not math.isfinite(_number(values["q_init"], "q_init")):
+        raise ValueError(f"q_init must be finite, got {values['q_init']}")
+    if "faa_sigma_scale" in values:
+        scale = _number(values["faa_sigma_scale"], "faa_sigma_scale")
+        if not (math.isfinite(scale) and scale > 0.0):
+            raise ValueError(f"faa_sigma_scale must be finite and > 0, got {scale}")
+    if values.get("faa_window") is not None:
+        check_count(values["faa_window"], "faa_window (cells, or None: all)", 0)
+    if values.get("seed") is not None:
+        check_count(values["seed"], "seed (or None)", 0)
+    for name in ("n_action_levels", "stats_window_size"):
+        if name in values:
+            check_count(values[name], name)
+    if "duplicate_update" in values and values["duplicate_update"] not in DUPLICATE_UPDATES:
+        raise ValueError(f"unknown duplicate_update {values['duplicate_update']!r}; valid: "
+                         f"{DUPLICATE_UPDATES}")
+
+
+def check_load_keywords(kwargs: dict[str, Any]) -> None:
+    """The overrides of ``TabularQ.load``: constructor keywords only (a misspelt one would
+    set an attribute nothing reads), not those that shape the table, each value checked
+    as the constructor checks it.
+
+    :raises ValueError: naming the keyword
+    """
+    valid = set(inspect.signature(TabularQ.__init__).parameters) - set(_NOT_LOAD_KEYWORDS)
+    unknown = sorted(set(kwargs) - valid - {"policy_class"})
+    if unknown:
+        raise ValueError(f"unknown TabularQ.load keyword(s) {unknown}; valid: {sorted(valid)}")
+    shaping = sorted(set(kwargs) & set(TABLE_KEYWORDS))
+    if shaping:
+        raise ValueError(f"{shaping} cannot change at load: the saved table's cells and "
+                         "actions are those of the saved values (train a new model instead)")
+    check_keywords(kwargs)
 
 
 def check_total_timesteps(total_timesteps: Any) -> int:
