@@ -22,6 +22,8 @@ every controller is given only the design point's trim elevator
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -31,10 +33,12 @@ import numpy as np
 from envs.aircraft import REFERENCE_AIRSPEED_MPS
 from envs.metrics import step_metrics
 from envs.servo import REGIONAL_JET_RATE_LIMIT_DPS, REGIONAL_JET_TIME_CONSTANT_S
+from envs.task_config import check_theta0_deg
 from envs.trim import cruise_trim_delta_e_rad, default_altitude_m
 
 __all__ = [
     "CONTROLLER_KEYS",
+    "action_rows",
     "TERMINATED_PENALTY",
     "controller_interface",
     "EVALUATION_SETS",
@@ -90,6 +94,22 @@ class EvaluationSet:
     theta0_deg: tuple[float, ...]
     seed: int
     description: str = ""
+
+    def __post_init__(self) -> None:
+        where = f"EvaluationSet {self.name!r}"
+        theta0 = self.theta0_deg
+        if isinstance(theta0, (str, bytes)) or not isinstance(theta0, (Sequence, np.ndarray)) \
+                or not all(isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+                           for v in theta0):
+            raise ValueError(f"{where}: theta0_deg must be a sequence of numbers (deg), got "
+                             f"{theta0!r}")
+        if len(theta0) == 0:
+            raise ValueError(f"{where}: theta0_deg needs at least one initial pitch angle")
+        check_theta0_deg(theta0, f"{where}: theta0_deg")  # a start outside terminates at once
+        object.__setattr__(self, "theta0_deg", tuple(float(v) for v in theta0))
+        if isinstance(self.seed, (bool, np.bool_)) or not isinstance(self.seed, numbers.Integral) \
+                or self.seed < 0:
+            raise ValueError(f"{where}: seed must be an integer >= 0, got {self.seed!r}")
 
 
 #: Task keywords of the regional-jet elevator actuator flown by the servo sets.
@@ -260,8 +280,9 @@ def rollout(
     from envs.task import PitchTrackingTask, make_task_config
 
     eval_set = get_evaluation_set(set_spec)
-    if repeats < 1:
-        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    if isinstance(repeats, (bool, np.bool_)) or not isinstance(repeats, numbers.Integral) \
+            or repeats < 1:
+        raise ValueError(f"repeats must be an integer >= 1, got {repeats!r}")
     kwargs = {**eval_set.task_kwargs, **(task_overrides or {})}
     config = make_task_config(**kwargs)
     theta0_deg = np.tile(np.asarray(eval_set.theta0_deg, dtype=np.float64), repeats)
@@ -276,12 +297,26 @@ def rollout(
         actions, state = controller.predict(
             obs, state=state, episode_start=episode_start, deterministic=True
         )
-        obs, reward, terminated, _truncated, info = task.step(np.asarray(actions).reshape(n, -1))
+        obs, reward, terminated, _truncated, info = task.step(action_rows(actions, n, controller))
         rec.record(k, k * config.dt_s, reward, info, np.asarray(terminated, dtype=bool))
         episode_start = np.zeros(n, dtype=bool)
         if not rec.alive.any():
             break
     return rec.finish(eval_set.name, kwargs)
+
+
+def action_rows(actions: Any, n: int, controller: Any) -> np.ndarray:
+    """A controller's ``predict`` output for ``n`` observation rows as ``(n, 1)`` floats.
+
+    :raises ValueError: naming the controller, for ``None``, non-numbers or another number
+        of actions (numpy's reshape error names nothing)
+    """
+    arr = None if actions is None else np.asarray(actions)
+    if arr is None or arr.dtype.kind not in "biuf" or arr.size != n:
+        got = "None" if arr is None else f"shape {arr.shape}, dtype {arr.dtype}"
+        raise ValueError(f"{type(controller).__name__}.predict must return one action per "
+                         f"observation row, ({n}, 1) numbers; got {got}")
+    return arr.astype(np.float64).reshape(n, 1)
 
 
 class _Recorder:
@@ -442,6 +477,12 @@ def evaluation_score(
     :return: ``itae_deg_s2``, ``control_effort_rad``, ``terminated_fraction`` and ``score``,
         ``(num_envs // group_size,)`` each.
     """
+    for name, value in (("effort_weight", effort_weight),
+                        ("terminated_penalty", terminated_penalty)):
+        # NaN would turn every score into the divergence penalty; < 0 would reward effort
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real) \
+                or not (math.isfinite(value) and value >= 0.0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
     n = trajs.num_envs if group_size is None else int(group_size)
     if n < 1 or trajs.num_envs % n:
         raise ValueError(f"group_size {group_size} must divide the {trajs.num_envs} envs")

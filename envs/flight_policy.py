@@ -19,9 +19,12 @@ restarts the hold counter and the filter of the envs it marks, as SB3 passes it.
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 import numpy as np
+
+from envs.evaluation import action_rows
 
 __all__ = ["HeldFilteredPolicy"]
 
@@ -40,13 +43,14 @@ class HeldFilteredPolicy:
                  dt_s: float = 0.01, initial_action: float = 0.0) -> None:
         if isinstance(hold_steps, bool) or int(hold_steps) != hold_steps or hold_steps < 1:
             raise ValueError(f"hold_steps must be an integer >= 1, got {hold_steps!r}")
-        for name, value, low in (("lowpass_tau_s", lowpass_tau_s, 0.0), ("dt_s", dt_s, None)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value)
+        for name, value, low in (("lowpass_tau_s", lowpass_tau_s, 0.0), ("dt_s", dt_s, None),
+                                 ("initial_action", initial_action, -math.inf)):
+            # numpy scalars (np.float32(0.05)) are numbers; strings and bools are not
+            if not (isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+                    and math.isfinite(value)
                     and (value > 0.0 if low is None else value >= low)):
-                raise ValueError(f"{name} must be a finite number "
-                                 f"{'> 0' if low is None else '>= 0'}, got {value!r}")
-        if not math.isfinite(initial_action):
-            raise ValueError(f"initial_action must be finite, got {initial_action}")
+                need = {None: " > 0", 0.0: " >= 0"}.get(low, "")
+                raise ValueError(f"{name} must be a finite number{need}, got {value!r}")
         self.predictor = predictor
         self.hold_steps = int(hold_steps)
         self.lowpass_tau_s = float(lowpass_tau_s)
@@ -88,8 +92,7 @@ class HeldFilteredPolicy:
         if decide.any():
             actions, state = self.predictor.predict(obs, state=state, episode_start=start,
                                                     deterministic=deterministic)
-            actions = np.asarray(actions, dtype=np.float64).reshape(n, -1)
-            self._held[decide] = actions[decide]
+            self._held[decide] = action_rows(actions, n, self.predictor)[decide]
         self._count += 1
         if self._gain == 1.0:
             self._out[:] = self._held

@@ -75,6 +75,8 @@ class ChakaPitchEnv(gym.Env):
         self.observation_space = self.task.observation_space
         self.action_space = self.task.action_space
         self._history: list[tuple[float, float, float, float]] = []
+        self._ended: str | None = None  # "terminated"/"truncated" until the next reset
+        self._warned_after_end = False
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
@@ -93,12 +95,21 @@ class ChakaPitchEnv(gym.Env):
         if options and options.get("theta0_deg") is not None:
             theta0 = math.radians(float(options["theta0_deg"]))
         obs = self.task.reset(theta0_rad=theta0)
+        self._ended, self._warned_after_end = None, False
         self._history = []
         self._record()
         return obs[0].astype(np.float32), self._state_info(self.task.state[0].tolist())
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._ended is not None and not self._warned_after_end:
+            gym.logger.warn(
+                f"You are calling 'step()' even though this environment has already returned "
+                f"{self._ended} = True. You should always call 'reset()' once you receive "
+                f"'{self._ended} = True' -- any further steps are undefined behavior.")
+            self._warned_after_end = True
         obs, reward, terminated, truncated, info = self.task.step_single(action)
+        if self._ended is None and (terminated or truncated):
+            self._ended = "terminated" if terminated else "truncated"
         out = self._state_info(info["state"])
         out["gust_w_mps"] = info["gust_w_mps"]
         out["action_clipped"] = info["action_clipped"]

@@ -212,6 +212,7 @@ class PitchTrackingTask:
         self._thrust_n = float(self.trim_point.thrust_n)
         # the trim a controller is given (trim-offset actions, elevator at reset)
         self._trim_delta_e_rad = self._reference_trim_delta_e_rad()
+        self._check_trim_error_within_travel()
         self._servo_on = cfg.servo_enabled
         self._servo_tau_s = float(cfg.servo_time_constant_s or 0.0)
         rate = cfg.servo_rate_limit_dps
@@ -250,6 +251,20 @@ class PitchTrackingTask:
         if cfg.trim_reference == "design":
             return float(trim(cfg.phase, REFERENCE_AIRSPEED_MPS, None).delta_e_rad)
         return float(self.trim_point.delta_e_rad)
+
+    def _check_trim_error_within_travel(self) -> None:
+        """The elevator at reset (the given trim plus up to ``trim_error_deg``) must lie
+        within the elevator's +-0.25 rad travel: beyond it the first step would clip a
+        surface that was never there."""
+        error_rad = math.radians(self.config.trim_error_deg)
+        worst = abs(self._trim_delta_e_rad) + error_rad
+        if worst > ELEVATOR_LIMIT_RAD:
+            allowed_deg = math.degrees(ELEVATOR_LIMIT_RAD - abs(self._trim_delta_e_rad))
+            raise ValueError(
+                f"trim_error_deg={self.config.trim_error_deg:g} can start the elevator at "
+                f"{math.copysign(worst, self._trim_delta_e_rad):+.3f} rad (trim "
+                f"{self._trim_delta_e_rad:+.4f} rad), beyond its +-{ELEVATOR_LIMIT_RAD:g} rad "
+                f"travel; at this trim it must be <= {allowed_deg:.2f} deg")
 
     @property
     def trim_delta_e_rad(self) -> float:

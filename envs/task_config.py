@@ -61,8 +61,12 @@ def check_reset_options(options: Mapping[str, Any] | None) -> None:
     unknown = sorted(set(options) - set(RESET_OPTIONS))
     if unknown:
         raise ValueError(f"unknown reset option(s) {unknown}; valid: {RESET_OPTIONS}")
-    if options.get("theta0_deg") is not None:
-        check_theta0_deg(options["theta0_deg"])
+    theta0 = options.get("theta0_deg")
+    if theta0 is not None:
+        if isinstance(theta0, (bool, np.bool_)) or not isinstance(theta0, numbers.Real):
+            raise ValueError(f"reset option theta0_deg must be one number (deg) per env, got "
+                             f"{theta0!r}")
+        check_theta0_deg(theta0)
 
 
 @dataclass(frozen=True)
@@ -188,6 +192,12 @@ class TaskConfig:
             if not math.isfinite(value) or value < 0.0 or (low_ok is None and value == 0.0):
                 need = ">= 0 (0: no lag)" if low_ok is not None else "> 0 (None: no limit)"
                 raise ValueError(f"{name} must be finite and {need}, got {value}")
+        rate = self.servo_rate_limit_dps
+        # the servo divides by the rate in rad/s: 5e-324 deg/s passes "> 0" but is 0 there
+        if rate is not None and (math.radians(rate) == 0.0
+                                 or not math.isfinite(1.0 / math.radians(rate))):
+            raise ValueError(f"servo_rate_limit_dps={rate} is too small to compute with (its "
+                             f"inverse in s/rad overflows); None: no limit")
 
     @property
     def servo_enabled(self) -> bool:

@@ -59,6 +59,10 @@ _SCHEDULE_KEYS = ("learning_rate", "epsilon")
 _ARRAY_LIST_KEYS = ("obs_edges",)
 _ARRAY_KEYS = ("action_levels",)
 _REQUIRED = ("task_kwargs", "tabularq_kwargs")
+#: every top-level entry of a parameter file (a misspelt one would drop its settings)
+_TOP_LEVEL_KEYS = ("schema", *_REQUIRED, "flight", "training", "score", "study")
+#: ``training`` entries that are counts (>= 1)
+_TRAINING_COUNTS = ("total_timesteps", "n_envs")
 #: keywords of envs.flight_policy.HeldFilteredPolicy a spec may set (the rest is the flight's)
 FLIGHT_KEYS = ("hold_steps", "lowpass_tau_s")
 
@@ -148,10 +152,22 @@ def decode_schedule(value: Any, name: str) -> Any:
     """The inverse of :func:`encode_schedule` (a float stays a float)."""
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
-    if isinstance(value, Mapping) and value.get("schedule") == "linear":
-        return linear_schedule(value["start"], value["end"], value.get("end_fraction", 1.0))
-    if isinstance(value, Mapping) and value.get("schedule") == "constant":
-        return constant_schedule(value["value"])
+    fields = {"linear": (("start", "end"), ("end_fraction",)), "constant": (("value",), ())}
+    kind = value.get("schedule") if isinstance(value, Mapping) else None
+    if kind in fields:
+        required, optional = fields[kind]
+        given = {k: v for k, v in value.items() if k != "schedule"}
+        missing = [k for k in required if k not in given]
+        unknown = sorted(set(given) - set(required) - set(optional))
+        numbers_ok = all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                         for v in given.values())
+        if missing or unknown or not numbers_ok:
+            raise ValueError(f"{name}: a {kind} schedule needs the numbers {list(required)}"
+                             f"{f' (optional: {list(optional)})' if optional else ''}; got "
+                             f"{dict(value)!r}")
+        if kind == "constant":
+            return constant_schedule(given["value"])
+        return linear_schedule(given["start"], given["end"], given.get("end_fraction", 1.0))
     raise ValueError(f"{name}: expected a number or {{'schedule': 'linear', 'start', 'end'}}, "
                      f"got {value!r}")
 
@@ -249,7 +265,10 @@ def load_param_file(path: str | os.PathLike[str]) -> dict[str, Any]:
     :raises ValueError: if the file is not a parameter file of this schema
     """
     with open(path) as fh:
-        doc = json.load(fh)
+        try:
+            doc = json.load(fh)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{path}: not a tuning parameter file: not JSON ({exc})") from None
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         found = doc.get("schema") if isinstance(doc, dict) else None
         raise ValueError(f"{path}: not a tuning parameter file (expected schema {SCHEMA!r}, "
@@ -257,18 +276,36 @@ def load_param_file(path: str | os.PathLike[str]) -> dict[str, Any]:
     if "faa" in doc:
         raise ValueError(f"{path}: a top-level 'faa' entry is not part of schema {SCHEMA!r}; "
                          "the FAA width is the TabularQ keyword tabularq_kwargs.faa_sigma_scale")
+    unknown = sorted(set(doc) - set(_TOP_LEVEL_KEYS))
+    if unknown:
+        raise ValueError(f"{path}: unknown top-level entries {unknown}; valid: "
+                         f"{list(_TOP_LEVEL_KEYS)}")
     missing = [k for k in _REQUIRED if not isinstance(doc.get(k), dict)]
     if missing:
         raise ValueError(f"{path}: missing or non-object entries {missing}")
-    doc["tabularq_kwargs"] = decode_tabularq_kwargs(doc["tabularq_kwargs"])
+    try:
+        doc["tabularq_kwargs"] = decode_tabularq_kwargs(doc["tabularq_kwargs"])
+    except ValueError as exc:
+        raise ValueError(f"{path}: tabularq_kwargs.{exc}") from None
     if not isinstance(doc.setdefault("flight", {}), dict):
         raise ValueError(f"{path}: 'flight' must be an object, got {doc['flight']!r}")
     try:
         doc["flight"] = check_flight(doc["flight"])
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
-    doc.setdefault("training", {})
+    _check_training(doc.setdefault("training", {}), path)
     return doc
+
+
+def _check_training(training: Any, path: Any) -> None:
+    """The ``training`` entry: an object whose counts are integers >= 1."""
+    if not isinstance(training, dict):
+        raise ValueError(f"{path}: 'training' must be an object, got {training!r}")
+    for key in _TRAINING_COUNTS:
+        value = training.get(key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int)
+                                  or value < 1):
+            raise ValueError(f"{path}: training.{key} must be an integer >= 1, got {value!r}")
 
 
 def load_params(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -91,19 +91,35 @@ def atomic_save(save_fn: Callable[..., None], path: Any, *args: Any) -> None:
 
 
 def _saved_data(path: Any) -> dict[str, Any] | None:
-    """The ``data`` JSON of an SB3 zip (``None`` if it cannot be read: SB3 then reports)."""
+    """The ``data`` JSON of an SB3 zip (``None`` if it cannot be read: SB3 then reports).
+
+    :raises ValueError: naming the file when its ``data`` member is not JSON (SB3 would
+        fail with a bare ``JSONDecodeError``)
+    """
+    raw = _read_data_member(path)
+    if raw is None:
+        return None
+    try:
+        return json.loads(raw)
+    except ValueError as exc:  # JSONDecodeError and UnicodeDecodeError
+        raise ValueError(f"{path}: its 'data' member is not JSON ({exc}): not a model zip SB3 "
+                         f"saved, or a damaged one") from None
+
+
+def _read_data_member(path: Any) -> bytes | None:
+    """The bytes of the zip's ``data`` member, ``None`` if there is no such zip or member."""
     try:
         if isinstance(path, (str, pathlib.Path)):
             target = pathlib.Path(path)
             if not target.exists() and target.suffix == "":
                 target = target.with_suffix(".zip")
             with zipfile.ZipFile(target) as archive:
-                return json.loads(archive.read("data"))
+                return archive.read("data")
         if hasattr(path, "seek") and hasattr(path, "tell"):
             start = path.tell()
             try:
                 with zipfile.ZipFile(path) as archive:
-                    return json.loads(archive.read("data"))
+                    return archive.read("data")
             finally:
                 path.seek(start)
     except (OSError, KeyError, ValueError, zipfile.BadZipFile):
