@@ -298,13 +298,16 @@ def test_objective_values_count_a_nan_part_as_ten_penalties():
     assert finite == pytest.approx([2.0 + 0.5 * TERMINATED_PENALTY])
 
 
-def test_a_grace_period_equal_to_the_heartbeat_interval_is_refused(tmp_path, capsys):
+def test_a_grace_period_equal_to_the_heartbeat_interval_is_refused(tmp_path):
     """A trial whose heartbeat is just due would be stale at once."""
-    argv = ["--run-dir", str(tmp_path), "--heartbeat-interval", "5"]
-    assert optimize.cli([*argv, "--grace-period", "5"]) == 2
-    assert "--grace-period (5 s) must exceed --heartbeat-interval (5 s)" in \
-        capsys.readouterr().err
-    optimize._check_options(optimize.build_parser().parse_args([*argv, "--grace-period", "6"]))
+    def check(grace):
+        optimize._check_options(optimize.build_parser().parse_args(
+            ["--run-dir", str(tmp_path), "--heartbeat-interval", "5", "--grace-period", grace]))
+
+    with pytest.raises(ValueError, match=r"--grace-period \(5 s\) must exceed "
+                                         r"--heartbeat-interval \(5 s\)"):
+        check("5")
+    check("6")
 
 
 @pytest.mark.parametrize("order", [("itae", "effort"), ("effort", "itae")])
