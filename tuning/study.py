@@ -5,7 +5,12 @@ Storages (``--storage``):
 - ``None`` -> ``sqlite:///<run_dir>/studies.db`` (one file, resumable, optuna-dashboard reads it);
 - ``journal:<path>`` -> ``JournalStorage(JournalFileBackend(path))``, the safest choice for
   several processes on one machine (appends with a file lock, no database);
-- any other string is an Optuna/SQLAlchemy URL (``postgresql://...`` for several machines).
+- any other string is an Optuna/SQLAlchemy URL (``postgresql://...`` for several machines),
+  checked at start-up for the driver SQLAlchemy picks for it (:func:`check_storage`).
+
+Several processes on one SQLite file: a study is opened under a file lock
+(:func:`creation_lock`), every transaction is ``BEGIN IMMEDIATE`` (a queued trial goes to
+one worker only), and :func:`optimize` skips a trial another worker finished first.
 
 A study is opened with ``load_if_exists=True``: rerunning with the same name and storage
 continues it. The trial configuration (groups, budget, base, evaluation sets) is stored as
