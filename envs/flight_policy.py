@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.evaluation import action_rows
+from .evaluation import action_rows
 
 __all__ = ["HeldFilteredPolicy"]
 
