@@ -11,17 +11,23 @@ JSON-able (preset names, not schedule objects) lets every result file record exa
 was trained.
 
 :data:`DEFAULT_FORMULATION` is the one ``make main`` trains first (beside the paper's MDP
-and POMDP, :data:`MAIN_FORMULATIONS`). Add a formulation with :func:`register_formulation`
+and POMDP, :data:`MAIN_FORMULATIONS`): the hand-made ``flyable``, unless the tuning study's
+chosen point (:data:`TUNED_PARAMS_FILE`, registered as ``tuned`` whenever the file exists)
+dominated ``flyable`` on fresh training seeds on both objectives, as the file records
+(:func:`default_formulation`). Add a formulation with :func:`register_formulation`
 (or a literal entry below); ``benchmarks/reproduction/reproduce_paper.py --formulation NAME``
 then trains it beside the paper's. A tuning result file becomes a formulation with
-:func:`experiments.params.formulation_from_params`.
+:func:`formulation_from_params`.
 """
 
 from __future__ import annotations
 
+import os
+import pathlib
 from collections.abc import Mapping
 from typing import Any, NamedTuple
 
+from experiments.params import DEFAULT_EPISODES, load_param_file
 from experiments.presets import (
     TRACKING_ELEVATOR_OFFSETS_RAD,
     TRACKING_Q_EDGES_RADPS,
@@ -32,16 +38,23 @@ from experiments.presets import (
 __all__ = [
     "DEFAULT_FORMULATION",
     "FORMULATIONS",
+    "HAND_MADE_DEFAULT",
     "MAIN_FORMULATIONS",
+    "TUNED_PARAMS_FILE",
     "Formulation",
+    "default_formulation",
+    "formulation_from_params",
     "get_formulation",
     "register_formulation",
+    "register_tuned",
     "resolve_tabularq_kwargs",
 ]
 
-#: The formulation ``make main`` trains and flies first, ``benchmarks/fly.py`` and the
-#: docs' quick start use: change this one line to make another registered one the default.
-DEFAULT_FORMULATION = "flyable"
+#: The hand-made default: what ``make main`` trains first unless a tuned point beat it.
+HAND_MADE_DEFAULT = "flyable"
+#: The tuning study's chosen point as a parameter file
+#: (``benchmarks/tuning_study/tuning_benchmark.py --register`` writes it).
+TUNED_PARAMS_FILE = pathlib.Path(__file__).resolve().with_name("tuned_params.json")
 
 #: Training conditions of the paper (section 4, Table 5): 5 s episodes, theta_des 1 deg,
 #: theta0 uniform in [0, 2] deg, cruise derivatives, the paper's reward.
@@ -185,6 +198,59 @@ FORMULATIONS.update({
         flight={"lowpass_tau_s": 0.05},
     ),
 })
+
+
+
+def formulation_from_params(path: str | os.PathLike[str]) -> tuple[str, Formulation]:
+    """A formulation from a parameter file, named ``params:<file stem>``.
+
+    The episode budget is the file's ``training.total_timesteps`` over the episode length
+    (:data:`experiments.params.DEFAULT_EPISODES` when absent).
+
+    :param path: a file written by :func:`experiments.params.save_params`
+    :return: ``(name, formulation)``; nothing is registered
+    """
+    import envs
+
+    doc = load_param_file(path)
+    task_kwargs, tabq_kwargs = dict(doc["task_kwargs"]), dict(doc["tabularq_kwargs"])
+    steps = envs.make_task_config(**task_kwargs).episode_steps
+    total = (doc.get("training") or {}).get("total_timesteps")
+    episodes = max(1, int(total) // steps) if total else DEFAULT_EPISODES
+    stem = pathlib.Path(path).stem
+    return f"params:{stem}", Formulation(task_kwargs, tabq_kwargs, episodes, stem,
+                                         f"tuned parameters from {path}",
+                                         flight=dict(doc["flight"]))
+
+
+def register_tuned(path: str | os.PathLike[str] = TUNED_PARAMS_FILE) -> bool:
+    """Register the parameter file ``path`` as the formulation ``tuned`` (when it exists).
+
+    :param path: a parameter file whose ``study.selection`` records the choice on fresh
+        seeds (``dominates_default``: whether it dominated the hand-made default there)
+    :return: whether ``tuned`` should be the default (False when there is no file)
+    :raises ValueError: for a file that is not a parameter file
+    """
+    path = pathlib.Path(path)
+    if not path.is_file():
+        return False
+    _, formulation = formulation_from_params(path)
+    selection = (load_param_file(path).get("study") or {}).get("selection") or {}
+    FORMULATIONS["tuned"] = formulation._replace(
+        label="tuned", description=f"the tuning study's chosen point ({path.name}); "
+                                   f"{selection.get('verdict', 'no recorded verdict')}")
+    return bool(selection.get("dominates_default", False))
+
+
+def default_formulation(path: str | os.PathLike[str] = TUNED_PARAMS_FILE) -> str:
+    """``tuned`` if the tuned parameter file ``path`` records that it dominated the hand-made
+    default on fresh seeds on both objectives, else :data:`HAND_MADE_DEFAULT`."""
+    return "tuned" if register_tuned(path) else HAND_MADE_DEFAULT
+
+
+#: The formulation ``make main`` trains and flies first, ``benchmarks/fly.py`` and the docs'
+#: quick start use (see :func:`default_formulation`).
+DEFAULT_FORMULATION = default_formulation()
 
 #: What ``make main`` trains by default: the default formulation beside the paper's two.
 MAIN_FORMULATIONS: tuple[str, ...] = tuple(

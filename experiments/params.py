@@ -32,8 +32,9 @@ fraction of the cell width, 0.5 is the paper's half a cell), like every other ke
 :func:`load_params` returns ``(task_kwargs, tabularq_kwargs)`` ready for
 ``TabularQ(env=ChakaPitchVecEnv(n, **task_kwargs), **tabularq_kwargs)``; schedules come back
 as SB3 ``LinearSchedule`` objects and edges as numpy arrays. :func:`load_param_file` returns
-the whole decoded file (``training`` included); :func:`formulation_from_params` makes a
-:class:`experiments.formulations.Formulation` of it, to train beside the registered ones.
+the whole decoded file (``training`` included);
+:func:`experiments.formulations.formulation_from_params` makes a formulation of it, to train
+beside the registered ones.
 """
 
 from __future__ import annotations
@@ -49,7 +50,6 @@ from typing import Any
 
 import numpy as np
 
-from experiments.formulations import Formulation
 from sb3_tabq.schedules import constant_schedule, linear_schedule
 
 SCHEMA = "sb3_tabq-tuning-params/2"
@@ -70,9 +70,9 @@ __all__ = [
     "decode_tabularq_kwargs",
     "encode_schedule",
     "encode_tabularq_kwargs",
-    "formulation_from_params",
     "load_param_file",
     "load_params",
+    "replace_with_default_mode",
     "save_params",
 ]
 
@@ -202,6 +202,15 @@ def _clean_score(score: float | None) -> float | None:
     return score if math.isfinite(score) else None
 
 
+def replace_with_default_mode(tmp: str | os.PathLike[str], path: str | os.PathLike[str]) -> None:
+    """Rename a ``tempfile.mkstemp`` file (mode 0600) over ``path`` with the mode a plain
+    ``open()`` gives (0666 less the umask), the mode of every other output."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(tmp, 0o666 & ~mask)
+    os.replace(tmp, path)
+
+
 def save_params(
     path: str | os.PathLike[str],
     task_kwargs: Mapping[str, Any],
@@ -238,7 +247,7 @@ def save_params(
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     with os.fdopen(fd, "w") as fh:
         fh.write(text)
-    os.replace(tmp, path)
+    replace_with_default_mode(tmp, path)
     return path
 
 
@@ -281,25 +290,3 @@ def load_params(path: str | os.PathLike[str]) -> tuple[dict[str, Any], dict[str,
     """
     doc = load_param_file(path)
     return dict(doc["task_kwargs"]), dict(doc["tabularq_kwargs"])
-
-
-def formulation_from_params(path: str | os.PathLike[str]) -> tuple[str, Formulation]:
-    """A formulation from a parameter file, named ``params:<file stem>``.
-
-    The episode budget is the file's ``training.total_timesteps`` over the episode length
-    (:data:`DEFAULT_EPISODES` when absent).
-
-    :param path: a file written by :func:`save_params`
-    :return: ``(name, formulation)``; nothing is registered
-    """
-    import envs
-
-    doc = load_param_file(path)
-    task_kwargs, tabq_kwargs = dict(doc["task_kwargs"]), dict(doc["tabularq_kwargs"])
-    steps = envs.make_task_config(**task_kwargs).episode_steps
-    total = (doc.get("training") or {}).get("total_timesteps")
-    episodes = max(1, int(total) // steps) if total else DEFAULT_EPISODES
-    stem = pathlib.Path(path).stem
-    return f"params:{stem}", Formulation(task_kwargs, tabq_kwargs, episodes, stem,
-                                         f"tuned parameters from {path}",
-                                         flight=dict(doc["flight"]))

@@ -36,6 +36,8 @@ __all__ = [
     "TRACKING_THETA_EDGES_RAD",
     "geometric_edges",
     "get_preset",
+    "ratio_edges",
+    "ratio_edges_of",
     "paper_epsilon_schedule",
     "paper_learning_rate_schedule",
     "symmetric_edges",
@@ -107,6 +109,61 @@ def geometric_edges(
     if not np.all(np.diff(positive) > 0):  # float underflow with extreme inputs
         raise ValueError(f"edges are not strictly increasing: {positive}")
     return symmetric_edges(positive, outer_limit, zero_edge)
+
+
+def ratio_edges(
+    n_per_side: int,
+    ratio: float,
+    span: float,
+    outer_limit: float = OUTER_LIMIT,
+    zero_edge: bool = True,
+) -> np.ndarray:
+    """Symmetric bin edges that grow by a constant ratio away from 0.
+
+    Per side ``n_per_side`` edges ``span r^(k - n + 1)``, k = 0 ... n - 1 (the last is
+    ``span``, the first ``span / r^(n - 1)``), then one catch-all cell to ``outer_limit``;
+    ``zero_edge`` as in :func:`geometric_edges`. The tracking preset's edges are this family
+    (``ratio_edges(10, 2.0, 0.0512)`` are 0, +-0.1 mrad, +-0.2 mrad ... +-51.2 mrad, +-10).
+    Edges are rounded to 1e-15 like the preset's.
+
+    :return: strictly increasing edges, ``2 n + 3`` of them with ``zero_edge``, else ``2 n + 2``
+    :raises ValueError: for ``n < 1``, ``ratio <= 1`` (except ``n = 1``), a non-positive
+        span, or an outer limit inside the span
+    """
+    n = int(n_per_side)
+    if n != n_per_side or n < 1:
+        raise ValueError(f"n_per_side must be an integer >= 1, got {n_per_side!r}")
+    if not (math.isfinite(ratio) and (ratio > 1.0 or n == 1)):
+        raise ValueError(f"ratio must be finite and > 1, got {ratio}")
+    if not (math.isfinite(span) and span > 0.0):
+        raise ValueError(f"span must be finite and > 0, got {span}")
+    positive = np.round(span * float(ratio) ** (np.arange(n) - (n - 1.0)), 15)
+    if not outer_limit > positive[-1]:
+        raise ValueError(f"outer_limit {outer_limit} must exceed the span {positive[-1]}")
+    if not (positive[0] > 0 and np.all(np.diff(positive) > 0)):
+        raise ValueError(f"edges are not positive and strictly increasing: {positive}")
+    return symmetric_edges(positive, outer_limit, zero_edge)
+
+
+def ratio_edges_of(edges: np.ndarray | list[float], outer_limit: float = OUTER_LIMIT
+                   ) -> tuple[int, float, float, bool] | None:
+    """``(n_per_side, ratio, span, zero_edge)`` with ``ratio_edges(...) == edges``, or None
+    when ``edges`` are not of that family (the inverse of :func:`ratio_edges`)."""
+    e = np.asarray(edges, dtype=np.float64)
+    zero_edge = bool(e.size % 2 == 1)
+    positive = e[e.size // 2 + zero_edge:]
+    if positive.size < 2 or positive[-1] != outer_limit:
+        return None
+    inner = positive[:-1]
+    n = int(inner.size)
+    ratio = float(inner[1] / inner[0]) if n > 1 else 2.0
+    try:
+        again = ratio_edges(n, ratio, float(inner[-1]), outer_limit, zero_edge)
+    except ValueError:
+        return None
+    if again.shape != e.shape or not np.allclose(again, e, rtol=1e-9, atol=0.0):
+        return None
+    return n, ratio, float(inner[-1]), zero_edge
 
 
 # --------------------------------------------------------------------------- the paper

@@ -25,7 +25,8 @@ from experiments.formulations import (
     register_formulation,
     resolve_tabularq_kwargs,
 )
-from experiments.params import formulation_from_params, save_params
+from experiments.formulations import formulation_from_params
+from experiments.params import save_params
 
 DEFAULT = DEFAULT_FORMULATION
 

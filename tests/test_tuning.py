@@ -343,7 +343,7 @@ def test_params_file_round_trip(tmp_path):
 
 
 def test_flight_settings_round_trip_and_bad_ones_are_refused(tmp_path):
-    from experiments.params import formulation_from_params
+    from experiments.formulations import formulation_from_params
 
     path = save_params(tmp_path / "p.json", {"reward": "paper"}, get_preset("paper_mdp"),
                        flight={"lowpass_tau_s": 0.05})

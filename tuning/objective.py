@@ -19,6 +19,19 @@ front): ``itae`` is the mean over sets of mean ITAE + terminated_penalty * termi
 fraction (a controller that leaves the envelope is never on the front for its small
 effort), ``effort`` the mean over sets of mean sum|d dE| (rad).
 
+The scale-free pair (``objectives=("itae_ratio", "effort_ratio")``, :data:`RATIO_OBJECTIVES`)
+divides, on each set, the controller's mean ITAE and effort by the tuned PID's on that set
+(:func:`reference_parts`) and combines the sets by the geometric mean::
+
+    itae_ratio   = (prod over sets of ITAE_set / ITAE_PID,set) ^ (1 / n_sets)
+    effort_ratio = (prod over sets of effort_set / effort_PID,set) ^ (1 / n_sets)
+
+so a set whose numbers are 100 times larger (a 20 s variable reference against a 5 s step)
+counts exactly as much as any other, and 1 is the PID's level on both. Envelope exits are
+not added to these values: they are a constraint, :func:`exit_fraction` (the largest
+fraction of episodes that left the envelope on any set; > 0 is infeasible), which the
+study hands to Optuna's ``constraints_func``.
+
 Each trial trains on ``n_seeds`` training seeds (``seed``, ``seed + 1``, ...); its value is
 the **mean** over the seeds (the worst seed is recorded beside it): the mean is the
 expected quality of retraining the parameters, the quantity a user gets, while the worst
@@ -31,6 +44,7 @@ TensorBoard run and hands the value to a ``report`` function, which may stop tra
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -42,19 +56,39 @@ from stable_baselines3.common.callbacks import BaseCallback
 from experiments.params import TrialSpec
 from tuning.search_space import DEFAULT_GROUPS
 
-OBJECTIVES = ("score", "itae", "effort")
+#: the scale-free pair: ratios to the tuned PID per set, geometric mean over sets
+RATIO_OBJECTIVES = ("itae_ratio", "effort_ratio")
+OBJECTIVES = ("score", "itae", "effort", *RATIO_OBJECTIVES)
+#: what each objective is, the names the study gives them (``study.set_metric_names``)
+METRIC_NAMES = {
+    "score": "score: ITAE + effort_weight * effort + 1000 * exits",
+    "itae": "ITAE + 1000 * exits (deg s^2, mean over sets)",
+    "effort": "effort sum|d dE| (rad, mean over sets)",
+    "itae_ratio": "ITAE / tuned PID's (geometric mean over sets)",
+    "effort_ratio": "effort / tuned PID's (geometric mean over sets)",
+}
+#: per-set ratios are floored here before the logarithm (a zero ITAE is not -inf)
+RATIO_FLOOR = 1e-6
+#: the ratio of a set whose numbers are not finite (a diverged rollout)
+RATIO_OF_NON_FINITE = 1e3
+_PAIRS = (("score",), ("itae", "effort"), RATIO_OBJECTIVES)
 #: the robust evaluation sets, in this order, of those ``envs.evaluation`` defines
 ROBUST_SET_CANDIDATES = ("nominal", "turbulence_noise", "tracking_disturbed", "servo",
                          "servo_turbulence_noise", "servo_tracking_disturbed")
 
 __all__ = [
+    "METRIC_NAMES",
     "OBJECTIVES",
+    "RATIO_OBJECTIVES",
     "ROBUST_SETS",
     "ObjectiveConfig",
     "ScoreCallback",
+    "exit_fraction",
     "objective_values",
     "parse_eval_sets",
     "parse_objectives",
+    "ratio_values",
+    "reference_parts",
     "robust_sets",
     "score_controller",
     "train_and_score",
@@ -93,14 +127,18 @@ def parse_eval_sets(spec: str | Sequence[str]) -> tuple[str, ...]:
 
 
 def parse_objectives(spec: str | Sequence[str]) -> tuple[str, ...]:
-    """``"score"`` (the weighted single objective) or ``"itae,effort"`` (the Pareto pair).
+    """``"score"`` (the weighted single objective), ``"itae,effort"`` (the Pareto pair) or
+    ``"itae_ratio,effort_ratio"`` (the scale-free pair; ``"ratio"`` for short).
 
     :raises ValueError: for anything else, naming it
     """
     names = tuple(n.strip() for n in (spec.split(",") if isinstance(spec, str) else spec)
                   if n.strip())
-    if names not in (("score",), ("itae", "effort"), ("effort", "itae")):
-        raise ValueError(f"objectives must be 'score' or 'itae,effort', got {spec!r}")
+    if names == ("ratio",):
+        return RATIO_OBJECTIVES
+    if names not in (*_PAIRS, *(p[::-1] for p in _PAIRS[1:])):
+        raise ValueError(f"objectives must be 'score', 'itae,effort' or "
+                         f"'itae_ratio,effort_ratio' ('ratio'), got {spec!r}")
     return names
 
 
@@ -120,7 +158,10 @@ class ObjectiveConfig:
         :data:`tuning.search_space.GROUPS`, so their order never matters)
     :param n_seeds: training seeds per trial (``seed ... seed + n_seeds - 1``); the value
         is the mean over them
-    :param objectives: ``("score",)`` or ``("itae", "effort")`` (see the module docstring)
+    :param objectives: ``("score",)``, ``("itae", "effort")`` or :data:`RATIO_OBJECTIVES`
+        (see the module docstring)
+    :param flight_variants: trials with the same training and new flight parameters (the
+        ``faa`` group) queued after each trial that trained, flown from the cached tables
     """
 
     total_timesteps: int = 2_000_000
@@ -133,11 +174,15 @@ class ObjectiveConfig:
     groups: tuple[str, ...] = DEFAULT_GROUPS
     n_seeds: int = 1
     objectives: tuple[str, ...] = ("score",)
+    flight_variants: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         from tuning.search_space import parse_groups
 
+        fv = self.flight_variants
+        if isinstance(fv, bool) or not isinstance(fv, int) or fv < 0:
+            raise ValueError(f"flight_variants must be an integer >= 0, got {fv!r}")
         for name in ("total_timesteps", "n_envs", "n_evals", "n_seeds"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -170,15 +215,76 @@ class ObjectiveConfig:
         return [self.seed + k for k in range(self.n_seeds)]
 
 
+@functools.cache
+def _pid_parts(eval_sets: tuple[str, ...]) -> dict[str, dict[str, float]]:
+    from envs.pid import TUNED_GAINS, PIDController
+
+    return score_controller(PIDController(**TUNED_GAINS), eval_sets)[1]
+
+
+def reference_parts(eval_sets: Sequence[str]) -> dict[str, dict[str, float]]:
+    """The tuned PID's (``envs.pid.TUNED_GAINS``) parts on each set, the denominators of
+    the ratio objectives (computed once per process; the sets are seeded)."""
+    return {k: dict(v) for k, v in _pid_parts(tuple(eval_sets)).items()}
+
+
+def _geometric_mean(ratios: Sequence[float]) -> float:
+    clean = [r if math.isfinite(r) else RATIO_OF_NON_FINITE for r in ratios]
+    return float(np.exp(np.mean(np.log(np.maximum(clean, RATIO_FLOOR)))))
+
+
+def ratio_values(parts: Mapping[str, Mapping[str, float]],
+                 reference: Mapping[str, Mapping[str, float]]) -> dict[str, float]:
+    """The scale-free objectives: on each set the ratio of mean ITAE and of mean effort to
+    the reference's on that set, combined by the geometric mean over the sets.
+
+    :param parts: the controller's per-set parts (:func:`score_controller`)
+    :param reference: the reference's per-set parts on (at least) the same sets
+    :return: ``{"itae_ratio", "effort_ratio"}``
+    :raises ValueError: if the reference lacks a set or has a non-positive number there
+    """
+    out = {}
+    for name, key in (("itae_ratio", "itae_deg_s2"), ("effort_ratio", "control_effort_rad")):
+        ratios = []
+        for set_name, part in parts.items():
+            ref = reference.get(set_name, {}).get(key)
+            if ref is None or not (math.isfinite(ref) and ref > 0):
+                raise ValueError(f"the reference has no positive {key} on set {set_name!r}: "
+                                 f"{ref!r}")
+            ratios.append(float(part[key]) / float(ref))
+        out[name] = _geometric_mean(ratios)
+    return out
+
+
+def exit_fraction(parts: Mapping[str, Mapping[str, float]]) -> float:
+    """The constraint: the largest fraction of episodes that left the envelope on any set
+    (1 where a set's numbers are not finite); feasible when it is 0."""
+    worst = 0.0
+    for part in parts.values():
+        values = [float(part[k]) for k in ("itae_deg_s2", "control_effort_rad",
+                                           "terminated_fraction")]
+        worst = max(worst, values[2] if all(map(math.isfinite, values)) else 1.0)
+    return worst
+
+
 def objective_values(parts: Mapping[str, Mapping[str, float]],
-                     objectives: Sequence[str]) -> list[float]:
+                     objectives: Sequence[str],
+                     reference: Mapping[str, Mapping[str, float]] | None = None) -> list[float]:
     """The values of ``objectives`` from the per-set parts of :func:`score_controller`.
 
     :param parts: ``{set: {"itae_deg_s2", "control_effort_rad", "terminated_fraction",
         "score"}}``
     :param objectives: names of :data:`OBJECTIVES`
+    :param reference: the ratio objectives' per-set denominators (None: the tuned PID's,
+        :func:`reference_parts`)
     """
     from envs.evaluation import TERMINATED_PENALTY
+
+    if any(name in RATIO_OBJECTIVES for name in objectives):
+        ratios = ratio_values(parts, reference if reference is not None
+                              else reference_parts(tuple(parts)))
+        return [ratios[name] if name in ratios else objective_values(parts, [name])[0]
+                for name in objectives]
 
     def mean(fn: Callable[[Mapping[str, float]], float]) -> float:
         return float(np.mean([fn(p) for p in parts.values()]))
@@ -225,11 +331,11 @@ class ScoreCallback(BaseCallback):
 
     :param eval_at: increasing env-step counts at which to score
     :param score_fn: model -> (score, parts)
-    :param report: ``(score, step) -> stop``; returning True stops training (pruned)
+    :param report: ``(score, parts, step) -> stop``; returning True stops training (pruned)
     """
 
     def __init__(self, eval_at: Sequence[int], score_fn: Callable[[Any], tuple[float, dict]],
-                 report: Callable[[float, int], bool] | None = None):
+                 report: Callable[[float, dict, int], bool] | None = None):
         super().__init__(verbose=0)
         self.eval_at = list(eval_at)
         self.score_fn = score_fn
@@ -250,7 +356,7 @@ class ScoreCallback(BaseCallback):
             self.logger.record(f"eval/{set_name}_itae_deg_s2", part["itae_deg_s2"])
             self.logger.record(f"eval/{set_name}_control_effort_rad", part["control_effort_rad"])
         self.logger.dump(step=self.num_timesteps)
-        if self.report is not None and self.report(score, self.num_timesteps):
+        if self.report is not None and self.report(score, self.last_parts, self.num_timesteps):
             self.stopped = True
             return False
         return True
@@ -275,30 +381,19 @@ def flown_policy(model: Any, spec: TrialSpec) -> Any:
     return HeldFilteredPolicy(model.faa_policy(), **spec.flight)
 
 
-def train_and_score(
-    spec: TrialSpec,
-    config: ObjectiveConfig,
-    report: Callable[[float, int], bool] | None = None,
-    tensorboard_log: str | None = None,
-    seed: int | None = None,
-) -> tuple[float, dict[str, Any], Any]:
-    """Train TabularQ with ``spec`` on ``ChakaPitchVecEnv`` and score its FAA policy.
-
-    :param spec: the parameters
-    :param config: budget, envs, evaluation sets
-    :param report: see :class:`ScoreCallback`
-    :param tensorboard_log: TensorBoard folder of this run (None: none)
-    :param seed: training seed (None: ``config.seed``)
-    :return: ``(final score, info, model)``; ``info`` has ``parts`` (per set), ``history``
-        ``[(steps, score), ...]`` and ``stopped`` (True when ``report`` stopped it)
-    """
+def _make_model(spec: TrialSpec, n_envs: int, seed: int,
+                tensorboard_log: str | None = None) -> Any:
     import envs
     from sb3_tabq import TabularQ
 
-    seed = config.seed if seed is None else seed
-    env = envs.ChakaPitchVecEnv(config.n_envs, seed=seed, **spec.task_kwargs)
+    env = envs.ChakaPitchVecEnv(n_envs, seed=seed, **spec.task_kwargs)
     kwargs = {"policy": "TabularQPolicy", **spec.tabularq_kwargs}
-    model = TabularQ(env=env, seed=seed, tensorboard_log=tensorboard_log, **kwargs)
+    return TabularQ(env=env, seed=seed, tensorboard_log=tensorboard_log, **kwargs)
+
+
+def _train(spec: TrialSpec, config: ObjectiveConfig, report: Any, tensorboard_log: str | None,
+           seed: int) -> tuple[float, dict[str, Any], Any]:
+    model = _make_model(spec, config.n_envs, seed, tensorboard_log)
 
     def score_fn(m: Any) -> tuple[float, dict]:
         return score_controller(flown_policy(m, spec), config.eval_sets, spec.task_kwargs,
@@ -309,8 +404,63 @@ def train_and_score(
     # log the rollout statistics each time every env has finished one more episode
     model.learn(config.total_timesteps, callback=cb, log_interval=config.n_envs,
                 tb_log_name="tabq")
-    env.close()
+    model.env.close()
     if not cb.history:
         raise RuntimeError("training ended before the first evaluation")
-    info = {"parts": cb.last_parts, "history": cb.history, "stopped": cb.stopped}
+    info = {"parts": cb.last_parts, "history": cb.history, "stopped": cb.stopped,
+            "trained": True}
     return cb.history[-1][1], info, model
+
+
+def _fly_cached(spec: TrialSpec, config: ObjectiveConfig, report: Any, seed: int,
+                table: tuple[np.ndarray, np.ndarray]) -> tuple[float, dict[str, Any], Any]:
+    """Score a cached final table as ``spec`` flies it (no training): one evaluation, at
+    the end of the budget, reported like the training's last one."""
+    model = _make_model(spec, 1, seed)
+    model.env.close()
+    q, visited = table
+    model.policy.q_np[...] = q
+    model.policy.visited_np[...] = visited
+    score, parts = score_controller(flown_policy(model, spec), config.eval_sets,
+                                    spec.task_kwargs, config.effort_weight)
+    step = eval_points(config.total_timesteps, config.n_envs, 1)[-1]
+    stopped = bool(report is not None and report(score, parts, step))
+    info = {"parts": parts, "history": [(step, score)], "stopped": stopped, "trained": False}
+    return score, info, model
+
+
+def train_and_score(
+    spec: TrialSpec,
+    config: ObjectiveConfig,
+    report: Callable[[float, dict, int], bool] | None = None,
+    tensorboard_log: str | None = None,
+    seed: int | None = None,
+    cache: Any = None,
+) -> tuple[float, dict[str, Any], Any]:
+    """Train TabularQ with ``spec`` on ``ChakaPitchVecEnv`` and score its FAA policy, or,
+    when ``cache`` holds the table this training makes, fly the cached table instead.
+
+    :param spec: the parameters
+    :param config: budget, envs, evaluation sets
+    :param report: see :class:`ScoreCallback`
+    :param tensorboard_log: TensorBoard folder of this run (None: none)
+    :param seed: training seed (None: ``config.seed``)
+    :param cache: a :class:`tuning.table_cache.TableCache` (None: always train)
+    :return: ``(final score, info, model)``; ``info`` has ``parts`` (per set), ``history``
+        ``[(steps, score), ...]``, ``stopped`` (True when ``report`` stopped it) and
+        ``trained`` (False when the table came from the cache)
+    """
+    seed = config.seed if seed is None else seed
+    if cache is None:
+        return _train(spec, config, report, tensorboard_log, seed)
+    from tuning.table_cache import training_key
+
+    key = training_key(spec, seed, config.total_timesteps, config.n_envs)
+    with cache.lock(key):  # a process that needs the same table waits for this training
+        table = cache.get(key)
+        if table is not None:
+            return _fly_cached(spec, config, report, seed, table)
+        score, info, model = _train(spec, config, report, tensorboard_log, seed)
+        if not info["stopped"]:  # only a training that ran to its end is the key's table
+            cache.put(key, (model.q_table.copy(), model.policy.visited_np.copy()))
+        return score, info, model

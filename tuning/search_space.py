@@ -3,22 +3,24 @@
 Groups (``--groups``; the four first are the default):
 
 ``reward``
-    Fields of :class:`envs.reward.RewardConfig` on top of a base preset (``--reward-base``,
-    default ``"paper"``): ``err_weight`` (log-uniform 1 ... 1000) and ``q_weight``
-    (log-uniform 0.5 ... 500), the quadratic cost on the elevator change
-    ``delta_e_change_weight`` (log-uniform from 0.01, i.e. nearly off, to 100 1/rad),
+    Fields of :class:`envs.reward.RewardConfig` on top of the base's reward preset:
+    ``err_weight`` (log-uniform 1 ... 1000) and ``q_weight`` (log-uniform 0.5 ... 500), the
+    quadratic cost on the elevator change, off or on (``reward.delta_e_change_on``) with
+    ``delta_e_change_weight`` log-uniform 0.01 ... 100 1/rad,
     ``bonus_scale`` (log-uniform 1e-4 ... 1 times the base bonuses), one scale each for the
     error and pitch-rate bonus thresholds (log-uniform 0.5 ... 20 times the base
     thresholds), and ``quadratic_always`` (pay the quadratic cost on every step or, as the
     paper, only when no bonus is paid).
 ``bins``
-    theta-error and q edges from the symmetric geometric family :func:`geometric_edges`:
-    per side ``n`` cells whose widths grow by a ratio ``growth`` and add up to ``span``
-    (so the smallest width is ``span (g - 1) / (g^n - 1)``), then a catch-all cell to the
-    outer limit (10, as Table 5). The theta edges (``n`` 3 ... 14, ``growth`` 1 ... 2,
-    ``span`` log-uniform 0.004 ... 0.1 rad) have an edge at 0 like Table 5's; the q edges
-    (``n`` 2 ... 8, ``growth`` 1 ... 3, ``span`` log-uniform 0.01 ... 0.5 rad/s) a central
-    cell like Table 5's ``+-0.005``. Always strictly increasing.
+    theta-error and q edges from the symmetric family :func:`experiments.presets.ratio_edges`:
+    per side ``n`` edges growing by a ratio ``growth`` up to ``span`` (so the smallest is
+    ``span / g^(n - 1)``), then a catch-all cell to the outer limit (10, as Table 5); the
+    tracking preset's edges (10 per side doubling to 51.2 mrad and 102.4 mrad/s) are in
+    it. The theta edges (``n`` 3 ... 14, ``growth`` 1.1 ... 3, ``span`` log-uniform
+    0.004 ... 0.1 rad) have an edge at 0; the q edges (``n`` 2 ... 12, ``growth``
+    1.1 ... 3, ``span`` log-uniform 0.01 ... 0.5 rad/s) have the base's layout at 0 (an
+    edge, as the tracking preset, or a central cell, as Table 5's ``+-0.005``). Always
+    strictly increasing.
 ``schedules``
     Linear epsilon and learning-rate schedules: start value (log-uniform, epsilon
     0.02 ... 0.5, learning rate 0.002 ... 0.5) and end value as a fraction of the start
@@ -49,16 +51,16 @@ Groups (``--groups``; the four first are the default):
     (``training.servo``: the regional-jet actuator of ``envs.evaluation.SERVO``, tau 0.05 s
     and 40 deg/s, as the servo sets fly it; or none).
 ``elevator_cost`` (optional)
-    the reward's ``elevator_offset_weight`` (log-uniform 0.1 ... 100 1/rad): a cost on the
-    elevator's distance from trim. (The cost on the elevator *rate* is the reward group's
+    a cost on the elevator's distance from trim, off or on (``elevator_cost.on``) with the
+    reward's ``elevator_offset_weight`` log-uniform 0.1 ... 100 1/rad. (The cost on the elevator *rate* is the reward group's
     ``delta_e_change_weight``.)
 ``state`` (optional)
     what the table sees beyond the error and pitch rate: ``observe_previous_action`` and
     ``observe_error_integral`` (each on or off). An added dimension gets its bins from the
-    ``bins`` group when that is tuned (previous action: ``n`` 2 ... 6 cells per side of
-    growth 1 ... 3 spanning log-uniform 0.01 ... 0.2 rad around the trim elevator, central
-    cell; error integral: ``n`` 2 ... 6, growth 1 ... 3, span log-uniform 0.002 ... 0.05
-    rad s, edge at 0), else fixed ones (4 cells per side, growth 2, spans 0.1 rad and
+    ``bins`` group when that is tuned (previous action: ``n`` 2 ... 6 edges per side of
+    ratio 1.1 ... 3 spanning log-uniform 0.01 ... 0.2 rad around the trim elevator, central
+    cell; error integral: ``n`` 2 ... 6, ratio 1.1 ... 3, span log-uniform 0.002 ... 0.05
+    rad s, edge at 0), else fixed ones (4 edges per side, ratio 2, spans 0.1 rad and
     0.02 rad s).
 
 The groups are applied in the order of :data:`GROUPS` (``state`` before ``bins``, which
@@ -66,7 +68,9 @@ bins the state's dimensions), whatever order ``--groups`` lists them in.
 
 Every ``suggest_*`` function takes an Optuna trial and a
 :class:`experiments.params.TrialSpec` to modify, so a group that is not tuned keeps the base
-values. The edge family is :func:`experiments.presets.geometric_edges`.
+values. The edge family is :func:`experiments.presets.ratio_edges`. The ``faa`` group is
+the flight group (:data:`FLIGHT_GROUPS`): a trial that differs from an earlier one only
+there trains nothing (:mod:`tuning.table_cache`).
 """
 
 from __future__ import annotations
@@ -78,7 +82,7 @@ import numpy as np
 import optuna
 
 from experiments.params import TrialSpec
-from experiments.presets import geometric_edges
+from experiments.presets import ratio_edges, ratio_edges_of
 from sb3_tabq.schedules import linear_schedule
 
 GROUPS = ("reward", "bins", "schedules", "faa", "gamma", "actions", "training",
@@ -87,16 +91,25 @@ GROUPS = ("reward", "bins", "schedules", "faa", "gamma", "actions", "training",
 APPLY_ORDER = ("state", "reward", "bins", "schedules", "faa", "gamma", "actions", "training",
                "elevator_cost")
 DEFAULT_GROUPS = ("reward", "bins", "schedules", "faa")
+#: groups that only change how a trained table is flown, never the training
+FLIGHT_GROUPS = ("faa",)
 ELEVATOR_LIMIT_RAD = 0.25
 
 __all__ = [
     "DEFAULT_GROUPS",
+    "FLIGHT_GROUPS",
     "base_params",
     "GROUPS",
+    "is_flight_param",
     "parse_groups",
     "suggest",
     "trim_centred_levels",
 ]
+
+
+def is_flight_param(name: str) -> bool:
+    """Whether the Optuna parameter ``name`` belongs to a :data:`FLIGHT_GROUPS` group."""
+    return name.split(".", 1)[0] in FLIGHT_GROUPS
 
 
 def parse_groups(spec: str | Sequence[str]) -> tuple[str, ...]:
@@ -154,11 +167,12 @@ def suggest_reward(trial: optuna.Trial, spec: TrialSpec) -> None:
     base = get_reward_config(reward)
     err_scale = trial.suggest_float("reward.err_threshold_scale", 0.5, 20.0, log=True)
     q_scale = trial.suggest_float("reward.q_threshold_scale", 0.5, 20.0, log=True)
+    change_on = trial.suggest_categorical("reward.delta_e_change_on", [False, True])
     reward.update(
         err_weight=trial.suggest_float("reward.err_weight", 1.0, 1000.0, log=True),
         q_weight=trial.suggest_float("reward.q_weight", 0.5, 500.0, log=True),
         delta_e_change_weight=trial.suggest_float(
-            "reward.delta_e_change_weight", 0.01, 100.0, log=True),
+            "reward.delta_e_change_weight", 0.01, 100.0, log=True) if change_on else 0.0,
         bonus_scale=trial.suggest_float("reward.bonus_scale", 1e-4, 1.0, log=True),
         quadratic_always=trial.suggest_categorical("reward.quadratic_always", [False, True]),
         err_thresholds_deg=[t * err_scale for t in base.err_thresholds_deg],
@@ -168,27 +182,34 @@ def suggest_reward(trial: optuna.Trial, spec: TrialSpec) -> None:
     spec.task_kwargs["reward"] = reward
 
 
+def _zero_edge(spec: TrialSpec, dim: int, default: bool) -> bool:
+    """Whether the base's edges of dimension ``dim`` have an edge at 0 (an odd count)."""
+    edges = list(spec.tabularq_kwargs.get("obs_edges") or [])
+    return default if dim >= len(edges) or edges[dim] is None else len(edges[dim]) % 2 == 1
+
+
 def suggest_bins(trial: optuna.Trial, spec: TrialSpec) -> None:
-    """Geometric theta-error edges (edge at 0) and q edges (central cell)."""
+    """Theta-error edges (edge at 0) and q edges (the base's layout at 0) growing by a
+    ratio, and the state's extra dimensions."""
     obs = spec.task_kwargs.get("observation", "mdp")
-    theta = geometric_edges(
+    theta = ratio_edges(
         trial.suggest_int("bins.theta_n_per_side", 3, 14),
-        trial.suggest_float("bins.theta_growth", 1.0, 2.0),
+        trial.suggest_float("bins.theta_growth", 1.1, 3.0),
         span=trial.suggest_float("bins.theta_span_rad", 0.004, 0.1, log=True),
         zero_edge=True,
     )
     edges = [theta]
     if obs == "mdp":
-        edges.append(geometric_edges(
-            trial.suggest_int("bins.q_n_per_side", 2, 8),
-            trial.suggest_float("bins.q_growth", 1.0, 3.0),
+        edges.append(ratio_edges(
+            trial.suggest_int("bins.q_n_per_side", 2, 12),
+            trial.suggest_float("bins.q_growth", 1.1, 3.0),
             span=trial.suggest_float("bins.q_span_radps", 0.01, 0.5, log=True),
-            zero_edge=False,
+            zero_edge=_zero_edge(spec, 1, False),
         ))
     if spec.task_kwargs.get("observe_error_integral"):
-        edges.append(geometric_edges(
+        edges.append(ratio_edges(
             trial.suggest_int("bins.integral_n_per_side", 2, 6),
-            trial.suggest_float("bins.integral_growth", 1.0, 3.0),
+            trial.suggest_float("bins.integral_growth", 1.1, 3.0),
             span=trial.suggest_float("bins.integral_span_rads", 0.002, 0.05, log=True),
             zero_edge=True,
         ))
@@ -196,7 +217,7 @@ def suggest_bins(trial: optuna.Trial, spec: TrialSpec) -> None:
         edges.append(_previous_action_edges(
             spec,
             trial.suggest_int("bins.previous_action_n_per_side", 2, 6),
-            trial.suggest_float("bins.previous_action_growth", 1.0, 3.0),
+            trial.suggest_float("bins.previous_action_growth", 1.1, 3.0),
             trial.suggest_float("bins.previous_action_span_rad", 0.01, 0.2, log=True),
         ))
     spec.tabularq_kwargs["obs_edges"] = edges
@@ -210,7 +231,7 @@ def _trim_rad(spec: TrialSpec) -> float:
 
 def _previous_action_edges(spec: TrialSpec, n: int, growth: float, span: float) -> np.ndarray:
     """Edges of the previous elevator (rad, absolute), a central cell at the trim elevator."""
-    edges = geometric_edges(n, growth, span=span, zero_edge=False)
+    edges = ratio_edges(n, growth, span=span, zero_edge=False)
     edges[1:-1] += _trim_rad(spec)  # the catch-all cells keep the outer limits
     return edges
 
@@ -225,7 +246,7 @@ def suggest_state(trial: optuna.Trial, spec: TrialSpec) -> None:
     n_base = 2 if spec.task_kwargs.get("observation", "mdp") == "mdp" else 1
     edges = list(spec.tabularq_kwargs["obs_edges"])[:n_base]
     if integral:
-        edges.append(geometric_edges(4, 2.0, span=0.02, zero_edge=True))
+        edges.append(ratio_edges(4, 2.0, span=0.02, zero_edge=True))
     if prev:
         edges.append(_previous_action_edges(spec, 4, 2.0, 0.1))
     spec.tabularq_kwargs["obs_edges"] = edges
@@ -307,8 +328,9 @@ def suggest_elevator_cost(trial: optuna.Trial, spec: TrialSpec) -> None:
     from envs.reward import get_reward_config
 
     reward = _base_reward(spec)
+    on = trial.suggest_categorical("elevator_cost.on", [False, True])
     reward["elevator_offset_weight"] = trial.suggest_float(
-        "reward.elevator_offset_weight", 0.1, 100.0, log=True)
+        "reward.elevator_offset_weight", 0.1, 100.0, log=True) if on else 0.0
     get_reward_config(reward)
     spec.task_kwargs["reward"] = reward
 
@@ -334,17 +356,67 @@ def _linear_point(value: Any) -> tuple[float, float] | None:
     return None
 
 
+def _reward_point(base: TrialSpec, chosen: Sequence[str]) -> dict[str, Any]:
+    """The ``reward`` and ``elevator_cost`` values that give back the base's reward."""
+    from envs.reward import get_reward_config
+
+    reward = get_reward_config(_base_reward(base))
+    point: dict[str, Any] = {}
+    if "reward" in chosen:
+        point.update({"reward.err_threshold_scale": 1.0, "reward.q_threshold_scale": 1.0,
+                      "reward.err_weight": reward.err_weight,
+                      "reward.q_weight": reward.q_weight,
+                      "reward.delta_e_change_on": reward.delta_e_change_weight > 0,
+                      "reward.bonus_scale": reward.bonus_scale,
+                      "reward.quadratic_always": reward.quadratic_always})
+        if reward.delta_e_change_weight > 0:
+            point["reward.delta_e_change_weight"] = reward.delta_e_change_weight
+    if "elevator_cost" in chosen:
+        point["elevator_cost.on"] = reward.elevator_offset_weight > 0
+        if reward.elevator_offset_weight > 0:
+            point["reward.elevator_offset_weight"] = reward.elevator_offset_weight
+    return point
+
+
+def _bins_point(base: TrialSpec) -> dict[str, Any]:
+    """The ``bins`` values of the base's theta and q edges, where they are of the family."""
+    edges = list(base.tabularq_kwargs.get("obs_edges") or [])
+    point: dict[str, Any] = {}
+    names = ["theta"] + (["q"] if base.task_kwargs.get("observation", "mdp") == "mdp" else [])
+    span_names = {"theta": "bins.theta_span_rad", "q": "bins.q_span_radps"}
+    for dim, name in enumerate(names):
+        family = ratio_edges_of(edges[dim]) if dim < len(edges) else None
+        if family is None:
+            continue
+        n, ratio, span, _ = family
+        point.update({f"bins.{name}_n_per_side": n, f"bins.{name}_growth": ratio,
+                      span_names[name]: span})
+    return point
+
+
 def base_params(base: TrialSpec, groups: Sequence[str]) -> dict[str, Any]:
     """The Optuna parameters of ``groups`` that reproduce ``base``, for
     ``study.enqueue_trial``: the study's first trial is then the base itself.
 
-    Covered: ``schedules`` (linear schedules over the whole run), ``faa`` and ``gamma``;
-    other groups, and values outside a group's range, are left to the sampler.
+    Covered: ``reward`` (the base preset's weights, its bonuses and thresholds unscaled),
+    ``bins`` (theta and q edges of the :func:`experiments.presets.ratio_edges` family, as the
+    tracking preset's), ``state`` (what the base observes), ``elevator_cost`` (the base's
+    cost, off when it has none), ``schedules`` (linear schedules over the whole run),
+    ``faa`` and ``gamma``; other groups (``actions``, ``training``), edges of another
+    family, and values outside a group's range are left to the sampler.
 
     :param base: the values of the untuned groups (e.g. a registered formulation's)
     :param groups: the tuned groups
     """
     chosen, tq, point = parse_groups(groups), base.tabularq_kwargs, {}
+    point.update(_reward_point(base, chosen))
+    if "state" in chosen:
+        point["state.observe_previous_action"] = bool(
+            base.task_kwargs.get("observe_previous_action", False))
+        point["state.observe_error_integral"] = bool(
+            base.task_kwargs.get("observe_error_integral", False))
+    if "bins" in chosen:
+        point.update(_bins_point(base))
     if "schedules" in chosen:
         for key in ("epsilon", "learning_rate"):
             got = _linear_point(tq.get(key))
@@ -356,10 +428,15 @@ def base_params(base: TrialSpec, groups: Sequence[str]) -> dict[str, Any]:
         point["faa.lowpass_tau_s"] = float(base.flight.get("lowpass_tau_s", 0.0))
     if "gamma" in chosen and "gamma" in tq:
         point["gamma.one_minus_gamma"] = 1.0 - float(tq["gamma"])
-    # the groups' own distributions, from one draw: a value outside its range is left out
-    trial = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0)).ask()
-    suggest(trial, base, groups)
-    dists = trial.distributions
+    # the groups' own distributions, from draws that reach every branch: a value outside
+    # its range is left out
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
+    dists: dict[str, Any] = {}
+    for _ in range(32):
+        trial = study.ask()
+        suggest(trial, base, groups)
+        dists.update(trial.distributions)
+        study.tell(trial, 0.0)
     return {k: v for k, v in point.items() if k in dists and _inside(dists[k], v)}
 
 

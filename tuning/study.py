@@ -33,6 +33,7 @@ returns the stored value(s) and records ``duplicate_of``.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import importlib.util
 import json
 import logging
@@ -51,7 +52,7 @@ import optuna
 
 from experiments.params import save_params
 from tuning import objective as objective_module
-from tuning.search_space import base_params, suggest
+from tuning.search_space import base_params, is_flight_param, suggest
 
 SAMPLERS = ("tpe", "random", "cmaes", "nsga2")
 #: samplers that handle two objectives (TPE is Optuna's multi-objective TPE there)
@@ -62,6 +63,8 @@ MAX_RETRY = 2
 _CONFIG_ATTR = "tuning_config"
 _WORKER_ATTR = "worker"
 _HEARTBEAT_ATTR = "heartbeat_unix"
+_EXIT_ATTR = "exit_fraction"
+_INTERMEDIATE_ATTR = "intermediate"
 _log = logging.getLogger(__name__)
 
 __all__ = [
@@ -69,17 +72,23 @@ __all__ = [
     "PRUNERS",
     "SAMPLERS",
     "config_fingerprint",
+    "exit_constraint",
     "export_best",
     "export_pareto",
     "fail_stale_trials",
+    "front_trials",
+    "is_feasible",
     "make_objective",
     "make_pruner",
     "make_sampler",
     "make_storage",
     "open_study",
+    "ParetoMedianPruner",
     "pareto_choice",
     "process_sampler_seed",
     "retry_callback",
+    "scalarised",
+    "trial_spec",
 ]
 
 
@@ -264,20 +273,38 @@ def storage_label(storage: str | None, run_dir: str | pathlib.Path) -> str:
     return f"sqlite:///{pathlib.Path(run_dir) / 'studies.db'}" if storage is None else storage
 
 
-def make_sampler(name: str, seed: int | None = None) -> optuna.samplers.BaseSampler:
+def exit_constraint(trial: optuna.trial.FrozenTrial) -> list[float]:
+    """Optuna's ``constraints_func``: the trial's envelope exits (``exit_fraction``, the
+    largest fraction of episodes that left the envelope on any set and training seed);
+    feasible when 0. A trial that recorded none (it failed before flying) is infeasible."""
+    return [float(trial.user_attrs.get(_EXIT_ATTR, 1.0))]
+
+
+def is_feasible(trial: optuna.trial.FrozenTrial) -> bool:
+    """No envelope exit (:func:`exit_constraint` <= 0)."""
+    return exit_constraint(trial)[0] <= 0.0
+
+
+def make_sampler(name: str, seed: int | None = None,
+                 constraints_func: Callable[[Any], Sequence[float]] | None = None
+                 ) -> optuna.samplers.BaseSampler:
     """``tpe`` (default; multi-objective TPE for two objectives), ``random``, ``nsga2``
     (NSGA-II) or ``cmaes`` (single objective; needs the ``cmaes`` package).
 
+    :param constraints_func: Optuna's ``constraints_func`` (TPE and NSGA-II; e.g.
+        :func:`exit_constraint`); the random sampler ignores it, and the study's choices
+        still skip infeasible trials (:func:`is_feasible`)
     :raises ValueError: for an unknown name or a missing ``cmaes`` package
     """
     if name == "nsga2":
-        return optuna.samplers.NSGAIISampler(seed=seed)
+        return optuna.samplers.NSGAIISampler(seed=seed, constraints_func=constraints_func)
     if name == "tpe":
         # multivariate TPE models the interactions of e.g. bin widths and reward weights
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             return optuna.samplers.TPESampler(seed=seed, multivariate=True, group=True,
-                                              n_startup_trials=8)
+                                              n_startup_trials=8,
+                                              constraints_func=constraints_func)
     if name == "random":
         return optuna.samplers.RandomSampler(seed=seed)
     if name == "cmaes":
@@ -288,13 +315,61 @@ def make_sampler(name: str, seed: int | None = None) -> optuna.samplers.BaseSamp
     raise ValueError(f"unknown sampler {name!r}; valid: {list(SAMPLERS)}")
 
 
-def make_pruner(name: str, n_startup_trials: int = 5,
-                n_warmup_steps: int = 0) -> optuna.pruners.BasePruner:
+class ParetoMedianPruner(optuna.pruners.BasePruner):
+    """rl-zoo3's median rule for two objectives: at an intermediate evaluation, a trial
+    whose values are dominated by the per-objective median of the completed trials' values
+    at the same step is stopped.
+
+    Optuna cannot report or prune multi-objective trials, so the objective records each
+    intermediate point (the ``intermediate`` user attribute, ``{step: values}``) and asks
+    :meth:`should_prune_values`. A step is a position in the trial's whole run: seed ``k``
+    (0-based) at ``e`` env steps is ``k * total_timesteps + e``, so the first seed's
+    evaluations come first, then each further seed's end (the values there are the mean
+    over the seeds flown so far). A point better than the median on either objective is
+    kept, so the ends of the front survive.
+
+    (Optuna's ``WilcoxonPruner`` compares a trial's per-seed values with the best trial's;
+    with 3 to 5 seeds a one-sided signed-rank test cannot reach p < 0.1 (its smallest p is
+    1 / 2^n, 0.125 for 3 seeds), so it would never prune, and it needs one objective.)
+
+    :param n_startup_trials: completed trials with a value at the step before any pruning
+    :param n_warmup_steps: steps before which a trial is never pruned
+    """
+
+    def __init__(self, n_startup_trials: int = 5, n_warmup_steps: int = 0):
+        self.n_startup_trials = n_startup_trials
+        self.n_warmup_steps = n_warmup_steps
+
+    def prune(self, study: optuna.Study, trial: optuna.trial.FrozenTrial) -> bool:
+        return False  # Optuna never asks for multi-objective trials: see should_prune_values
+
+    def should_prune_values(self, study: optuna.Study, trial_number: int, step: int,
+                            values: Sequence[float]) -> bool:
+        """Whether the trial ``trial_number`` at ``step`` with ``values`` is stopped."""
+        if step < self.n_warmup_steps:
+            return False
+        others = [t.user_attrs[_INTERMEDIATE_ATTR][str(step)]
+                  for t in study.get_trials(deepcopy=False,
+                                            states=(optuna.trial.TrialState.COMPLETE,))
+                  if t.number != trial_number
+                  and str(step) in t.user_attrs.get(_INTERMEDIATE_ATTR, {})]
+        if len(others) < max(1, self.n_startup_trials):
+            return False
+        median = np.median(np.asarray(others, dtype=float), axis=0)
+        v = np.asarray(values, dtype=float)
+        return bool(np.all(v >= median) and np.any(v > median))
+
+
+def make_pruner(name: str, n_startup_trials: int = 5, n_warmup_steps: int = 0,
+                multi_objective: bool = False) -> optuna.pruners.BasePruner:
     """``median`` (default) or ``none``.
 
     :param n_startup_trials: trials that are never pruned (the median needs a population)
     :param n_warmup_steps: env steps before which a trial is never pruned
+    :param multi_objective: two objectives: the median rule is :class:`ParetoMedianPruner`
     """
+    if name == "median" and multi_objective:
+        return ParetoMedianPruner(n_startup_trials, n_warmup_steps)
     if name == "median":
         return optuna.pruners.MedianPruner(n_startup_trials=n_startup_trials,
                                            n_warmup_steps=n_warmup_steps)
@@ -311,7 +386,9 @@ def config_fingerprint(config: objective_module.ObjectiveConfig) -> dict[str, An
     data["eval_sets"] = list(data["eval_sets"])
     data["groups"] = sorted(data["groups"])
     data["objectives"] = list(data["objectives"])
-    data["base"] = config.base.to_json() if config.base is not None else None
+    # the base as a content hash: one short attribute, not the whole spec on the study page
+    base = None if config.base is None else json.dumps(config.base.to_json(), sort_keys=True)
+    data["base_sha256"] = None if base is None else hashlib.sha256(base.encode()).hexdigest()
     return json.loads(json.dumps(data))
 
 
@@ -336,6 +413,8 @@ def open_study(name: str, storage: Any, config: objective_module.ObjectiveConfig
                       if stored.get(k) != fingerprint.get(k))
         raise ValueError(f"study {name!r} was run with another configuration (differs in "
                          f"{diff}); use a new --study-name")
+    if study.metric_names != list(config.objectives):  # optuna-dashboard and plots show them
+        study.set_metric_names(list(config.objectives))
     return study
 
 
@@ -348,13 +427,34 @@ def _find_duplicate(trial: optuna.Trial) -> Any:
     return None
 
 
+#: the per-trial user attributes a duplicate takes over from its twin
+_RESULT_ATTRS = ("sets", "values_mean", "values_worst", "values_per_seed", _EXIT_ATTR,
+                 _INTERMEDIATE_ATTR)
+
+
+def trial_spec(trial: optuna.trial.FrozenTrial, config: objective_module.ObjectiveConfig) -> Any:
+    """The :class:`experiments.params.TrialSpec` a trial trained and flew, rebuilt from its
+    Optuna parameters (the spec is not stored on the trial: its edges and levels would make
+    one huge attribute)."""
+    return suggest(optuna.trial.FixedTrial(trial.params, trial.number), config.base,
+                   config.groups)
+
+
+def _compact_sets(parts: dict[str, dict[str, float]]) -> dict[str, list[float]]:
+    """Per set ``[ITAE deg s^2, effort rad, exit fraction]``, 4 significant digits."""
+    return {name: [float(f"{p[k]:.4g}") for k in ("itae_deg_s2", "control_effort_rad",
+                                                   "terminated_fraction")]
+            for name, p in parts.items()}
+
+
 def make_objective(config: objective_module.ObjectiveConfig,
                    trial_log_dir: str | pathlib.Path | None = None,
                    heartbeat_interval: float | None = HEARTBEAT_INTERVAL_S,
                    grace_period: float | None = None, max_retry: int = MAX_RETRY,
-                   sampler_seed: int | None = None):
-    """The Optuna objective: drop stale trials, suggest, skip a duplicate, train on each
-    training seed (intermediate reports on the first), return the mean value(s).
+                   sampler_seed: int | None = None, cache: Any = None):
+    """The Optuna objective: drop stale trials, suggest, skip a duplicate, train (or fly a
+    cached table) on each training seed with intermediate reports, return the mean
+    value(s); queue ``config.flight_variants`` flight-only trials after a trial that trained.
 
     :param config: budget, base, groups, evaluation sets, seeds, objectives
     :param trial_log_dir: TensorBoard logs go to ``<trial_log_dir>/trial_<n>[_seed<k>]``
@@ -363,46 +463,82 @@ def make_objective(config: objective_module.ObjectiveConfig,
     :param grace_period: seconds without a heartbeat that make a trial stale
     :param max_retry: retries of a trial whose worker died
     :param sampler_seed: recorded on each trial
+    :param cache: a :class:`tuning.table_cache.TableCache` (None: every seed is trained)
     """
-    base = config.base
     # without a heartbeat only a dead worker on this host makes a trial stale
     grace = math.inf if heartbeat_interval is None else (grace_period or 2 * heartbeat_interval)
     retry = retry_callback(max_retry)
+    total = config.total_timesteps
+
+    def reporter(trial: optuna.Trial, k: int, done: list[list[float]]) -> Callable:
+        """The ``report`` of seed ``k``: the single objective through Optuna's pruner (first
+        seed), two objectives through :class:`ParetoMedianPruner` (every seed)."""
+        pruner = trial.study.pruner
+        if not config.multi_objective:
+            if k > 0:
+                return None
+
+            def report_score(score: float, parts: dict, step: int) -> bool:
+                trial.report(score, step)
+                return trial.should_prune()
+            return report_score
+        if not isinstance(pruner, ParetoMedianPruner):
+            return None
+
+        def report_values(score: float, parts: dict, step: int) -> bool:
+            values = objective_module.objective_values(parts, config.objectives)
+            point = np.mean([*done, values], axis=0).tolist()  # mean over seeds so far
+            where = k * total + step
+            history = dict(trial.user_attrs.get(_INTERMEDIATE_ATTR, {}))
+            history[str(where)] = [float(f"{v:.6g}") for v in point]
+            trial.set_user_attr(_INTERMEDIATE_ATTR, history)
+            return pruner.should_prune_values(trial.study, trial.number, where, point)
+        return report_values
 
     def train(trial: optuna.Trial, spec: Any) -> list[list[float]]:
-        per_seed, parts_per_seed = [], []
+        per_seed, parts_per_seed, exits, trained = [], [], [], 0
         for k, seed in enumerate(config.train_seeds):
             first = k == 0
-            report = None
-            if first and not config.multi_objective:
-                def report(score: float, step: int) -> bool:
-                    trial.report(score, step)
-                    return trial.should_prune()
             run_config = config if first else dataclasses.replace(config, n_evals=1)
             tb = None if trial_log_dir is None else str(
                 pathlib.Path(trial_log_dir)
                 / (f"trial_{trial.number}" if first else f"trial_{trial.number}_seed{seed}"))
-            _, info, _ = objective_module.train_and_score(spec, run_config, report, tb,
-                                                          seed=seed)
+            _, info, _ = objective_module.train_and_score(
+                spec, run_config, reporter(trial, k, per_seed), tb, seed=seed, cache=cache)
+            trained += bool(info.get("trained", True))
+            trial.set_user_attr("trainings", trained)
+            trial.set_user_attr("trainings_saved", k + 1 - trained)
+            exits.append(objective_module.exit_fraction(info["parts"]))
+            trial.set_user_attr(_EXIT_ATTR, max(exits))  # the constraint, kept when pruned
             if info["stopped"]:
-                raise optuna.TrialPruned(f"pruned at {info['history'][-1][0]} env steps")
+                raise optuna.TrialPruned(f"pruned at {info['history'][-1][0]} env steps "
+                                         f"of seed {seed}")
             per_seed.append(objective_module.objective_values(info["parts"],
                                                               config.objectives))
             parts_per_seed.append(info["parts"])
-        trial.set_user_attr("parts", _mean_parts(parts_per_seed))
+        trial.set_user_attr("sets", _compact_sets(_mean_parts(parts_per_seed)))
         return per_seed
+
+    def queue_flight_variants(trial: optuna.Trial) -> None:
+        """Queue trials with this trial's training and new flight parameters."""
+        fixed = {k: v for k, v in trial.params.items() if not is_flight_param(k)}
+        if len(fixed) == len(trial.params):
+            return  # no flight group tuned
+        for _ in range(config.flight_variants):
+            trial.study.enqueue_trial(fixed, user_attrs={"flight_variant_of": trial.number})
 
     def objective(trial: optuna.Trial) -> float | list[float]:
         fail_stale_trials(trial.study, grace, retry)
         with _Heartbeat(trial, heartbeat_interval):
-            spec = suggest(trial, base, config.groups)
-            trial.set_user_attr("params", spec.to_json())
+            spec = suggest(trial, config.base, config.groups)
+            trial.set_user_attr("phase", "training")
             if sampler_seed is not None:
                 trial.set_user_attr("sampler_seed", sampler_seed)
             twin = _find_duplicate(trial)
             if twin is not None:  # the same parameters were trained: their value holds
                 trial.set_user_attr("duplicate_of", twin.number)
-                for key in ("parts", "values_mean", "values_worst", "values_per_seed"):
+                trial.set_user_attr("trainings", 0)
+                for key in _RESULT_ATTRS:
                     if key in twin.user_attrs:
                         trial.set_user_attr(key, twin.user_attrs[key])
                 return list(twin.values) if config.multi_objective else twin.value
@@ -412,6 +548,9 @@ def make_objective(config: objective_module.ObjectiveConfig,
         trial.set_user_attr("values_per_seed", arr.tolist())
         trial.set_user_attr("values_mean", mean)
         trial.set_user_attr("values_worst", worst)
+        if trial.user_attrs.get("trainings", 0) > 0 and "flight_variant_of" not in \
+                trial.user_attrs:
+            queue_flight_variants(trial)
         return mean if config.multi_objective else mean[0]
 
     return objective
@@ -422,13 +561,35 @@ def _mean_parts(runs: Sequence[dict[str, dict[str, float]]]) -> dict[str, dict[s
             for s in runs[0]}
 
 
-def pareto_choice(study: optuna.Study, effort_weight: float) -> Any:
-    """The Pareto-front trial a single parameter file stands for: the smallest weighted
-    score ``itae + effort_weight * effort`` (the single objective's score) on the front."""
-    names = study.user_attrs.get(_CONFIG_ATTR, {}).get("objectives", ["itae", "effort"])
-    i_itae, i_effort = names.index("itae"), names.index("effort")
-    return min(study.best_trials,
-               key=lambda t: t.values[i_itae] + effort_weight * t.values[i_effort])
+def front_trials(study: optuna.Study) -> list[optuna.trial.FrozenTrial]:
+    """The Pareto front of the feasible completed trials (:func:`is_feasible`), whatever
+    the sampler recorded: an infeasible trial is never on it."""
+    feasible = [t for t in study.get_trials(deepcopy=False,
+                                            states=(optuna.trial.TrialState.COMPLETE,))
+                if is_feasible(t)]
+    values = [np.asarray(t.values, dtype=float) for t in feasible]
+    return [t for t, v in zip(feasible, values, strict=True)
+            if not any(np.all(w <= v) and np.any(w < v) for w in values)]
+
+
+def scalarised(values: Sequence[float], objectives: Sequence[str], effort_weight: float) -> float:
+    """The single number a front point is ranked by: ``itae + effort_weight * effort`` (the
+    single objective's score), or for the scale-free ratios their product (the square of
+    their geometric mean: a ratio halved counts as the other doubled)."""
+    v = dict(zip(objectives, values, strict=True))
+    if "itae_ratio" in v:
+        return float(v["itae_ratio"] * v["effort_ratio"])
+    return float(v["itae"] + effort_weight * v["effort"])
+
+
+def pareto_choice(study: optuna.Study, config: objective_module.ObjectiveConfig) -> Any:
+    """The feasible front trial a single parameter file stands for: the smallest
+    :func:`scalarised` value on the front. None when no feasible trial completed."""
+    front = front_trials(study)
+    if not front:
+        return None
+    return min(front, key=lambda t: scalarised(t.values, config.objectives,
+                                               config.effort_weight))
 
 
 def _states(study: optuna.Study) -> dict[str, Any]:
@@ -439,10 +600,17 @@ def _states(study: optuna.Study) -> dict[str, Any]:
     ends = [t.datetime_complete for t in trials if t.datetime_complete is not None]
     # first trial started to last trial finished, over every run of the study
     span = (max(ends) - min(starts)).total_seconds() if starts and ends else None
+    done = [t for t in trials if t.state in (optuna.trial.TrialState.COMPLETE,
+                                             optuna.trial.TrialState.PRUNED)]
     return {"n_trials": len(states), "n_complete": states.count("COMPLETE"),
             "n_pruned": states.count("PRUNED"), "n_failed": states.count("FAIL"),
             "n_retried": retried,
             "n_duplicates": sum("duplicate_of" in t.user_attrs for t in trials),
+            "n_infeasible": sum(not is_feasible(t) for t in done),
+            "n_flight_variants": sum("flight_variant_of" in t.user_attrs for t in trials),
+            "n_trainings": sum(int(t.user_attrs.get("trainings", 0)) for t in trials),
+            "n_trainings_saved": sum(int(t.user_attrs.get("trainings_saved", 0))
+                                     for t in trials),
             "span_s": span}
 
 
@@ -456,14 +624,17 @@ def export_best(study: optuna.Study, path: str | pathlib.Path,
         _log.warning("no completed trial: no best parameters written")
         return None
     if config.multi_objective:
-        best = pareto_choice(study, config.effort_weight)
+        best = pareto_choice(study, config)
+        if best is None:
+            _log.warning("no feasible completed trial: no best parameters written")
+            return None
         values = dict(zip(config.objectives, best.values, strict=True))
-        score = values["itae"] + config.effort_weight * values["effort"]
+        score = scalarised(best.values, config.objectives, config.effort_weight)
     else:
         best, score, values = study.best_trial, study.best_trial.value, None
-    p = best.user_attrs["params"]
+    spec = trial_spec(best, config)
     return save_params(
-        path, p["task_kwargs"], p["tabularq_kwargs"], flight=p.get("flight"),
+        path, spec.task_kwargs, spec.tabularq_kwargs, flight=spec.flight,
         training={"total_timesteps": config.total_timesteps, "n_envs": config.n_envs,
                   "seed": config.seed, "seeds": config.train_seeds},
         score=score,
@@ -471,9 +642,9 @@ def export_best(study: optuna.Study, path: str | pathlib.Path,
                **_states(study), "groups": list(config.groups),
                "eval_sets": list(config.eval_sets), "objectives": list(config.objectives),
                "values": values,
-               "metric": "mean over sets and training seeds of mean ITAE (deg s^2) + "
-                         "effort_weight * mean sum|d dE| (rad) + 1000 * terminated "
-                         "fraction, FAA policy",
+               "metric": "; ".join(f"{o}: {objective_module.METRIC_NAMES[o]}"
+                                   for o in config.objectives)
+                         + " (means over training seeds, FAA policy)",
                "effort_weight": config.effort_weight,
                "values_worst_seed": best.user_attrs.get("values_worst"),
                "optuna_params": best.params},
@@ -497,14 +668,13 @@ def export_pareto(study: optuna.Study, path: str | pathlib.Path,
     """Write the Pareto front of a two-objective study as JSON (None for one objective or
     no completed trial): per front trial its number, values, worst-seed values, Optuna
     parameters and parameter spec."""
-    if not config.multi_objective or not study.get_trials(
-            deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
+    if not config.multi_objective or not front_trials(study):
         return None
     front = [{"trial": t.number, "values": dict(zip(config.objectives, t.values, strict=True)),
               "values_worst_seed": t.user_attrs.get("values_worst"),
-              "optuna_params": t.params, "params": t.user_attrs.get("params")}
-             for t in sorted(study.best_trials, key=lambda t: t.number)]
-    chosen = pareto_choice(study, config.effort_weight).number
+              "optuna_params": t.params, "params": trial_spec(t, config).to_json()}
+             for t in sorted(front_trials(study), key=lambda t: t.number)]
+    chosen = pareto_choice(study, config).number
     base = base_trial(study, config)
     doc = {"study": study.study_name, "objectives": list(config.objectives),
            "eval_sets": list(config.eval_sets), "effort_weight": config.effort_weight,
@@ -516,6 +686,12 @@ def export_pareto(study: optuna.Study, path: str | pathlib.Path,
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=2) + "\n")
+    tmp.write_text(json.dumps(doc, indent=2, default=_json_number) + "\n")
     os.replace(tmp, path)
     return path
+
+
+def _json_number(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON: {value!r}")
