@@ -21,11 +21,11 @@ from experiments.formulations import (
     DEFAULT_FORMULATION,
     FORMULATIONS,
     Formulation,
+    formulation_from_params,
     get_formulation,
     register_formulation,
     resolve_tabularq_kwargs,
 )
-from experiments.formulations import formulation_from_params
 from experiments.params import save_params
 
 DEFAULT = DEFAULT_FORMULATION

@@ -36,11 +36,13 @@ from typing import Any
 
 import optuna
 
+from experiments.formulations import DEFAULT_FORMULATION
 from experiments.params import TrialSpec
 from tuning import study as study_lib
 from tuning.objective import ObjectiveConfig, parse_eval_sets, parse_objectives
 from tuning.report import save_study_plots
 from tuning.search_space import DEFAULT_GROUPS, base_params, parse_groups, suggest
+from tuning.table_cache import TableCache
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -63,16 +65,27 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated envs.evaluation sets averaged in the score; "
                         "'robust' is tuning.objective.ROBUST_SETS")
     p.add_argument("--objectives", default="score",
-                   help="'score' (ITAE + effort_weight * effort, one objective) or "
-                        "'itae,effort' (a Pareto front)")
+                   help="'score' (ITAE + effort_weight * effort, one objective), "
+                        "'itae,effort' (a Pareto front) or 'ratio' (the scale-free pair "
+                        "itae_ratio,effort_ratio: ratios to the tuned PID per set, geometric "
+                        "mean over sets, envelope exits a constraint)")
     p.add_argument("--effort-weight", type=float, default=None,
                    help="weight of sum|d dE| (rad), finite and >= 0; default: the PID's")
-    p.add_argument("--train-seeds", type=int, default=2,
-                   help="training seeds per trial; the value is their mean")
+    p.add_argument("--train-seeds", type=int, default=3,
+                   help="training seeds per trial; the value is their mean (the worst is "
+                        "recorded)")
+    p.add_argument("--flight-variants", type=int, default=0,
+                   help="after each trial that trained, queue this many trials with its "
+                        "training and new flight (faa group) parameters, flown from the "
+                        "cached tables")
+    p.add_argument("--table-cache", default=None,
+                   help="folder of the trained tables (train once, fly many); default "
+                        "<run-dir>/<study>/tables; 'none': always train")
     p.add_argument("--sampler", choices=study_lib.SAMPLERS, default="tpe")
-    p.add_argument("--pruner", choices=study_lib.PRUNERS, default=None,
-                   help="default: median for one objective, none for two (Optuna cannot "
-                        "prune multi-objective trials)")
+    p.add_argument("--pruner", choices=study_lib.PRUNERS, default="median",
+                   help="median: Optuna's median rule for one objective; for two, a trial "
+                        "dominated by the per-objective median at the same step is stopped "
+                        "(tuning.study.ParetoMedianPruner)")
     p.add_argument("--prune-startup-trials", type=int, default=5)
     # the score of a Q-table is far from monotone while epsilon and alpha are still high
     # (measured: 256 -> 295 -> 29 -> 5.9 at 25/50/75/100 %), so prune in the second half only
@@ -95,11 +108,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="trial TensorBoard logs go to <run-dir>/<study>/trial_<n>")
     p.add_argument("--groups", default=",".join(DEFAULT_GROUPS),
                    help="tuned groups (tuning.search_space.GROUPS) or all; order is free")
-    p.add_argument("--formulation", default=None,
-                   help="experiments.formulations entry whose task and TabularQ keywords "
-                        "are the base (instead of --reward-base/--tabq-base)")
-    p.add_argument("--reward-base", default="paper", help="envs.reward preset to start from")
-    p.add_argument("--tabq-base", default="paper_mdp", help="experiments.presets preset")
+    p.add_argument("--formulation", default=DEFAULT_FORMULATION,
+                   help="experiments.formulations entry whose task, TabularQ and flight "
+                        "keywords are the base of the untuned groups")
+    p.add_argument("--reward-base", default=None,
+                   help="instead of --formulation: an envs.reward preset as the base "
+                        "(with --tabq-base; paper when only --tabq-base is given)")
+    p.add_argument("--tabq-base", default=None,
+                   help="instead of --formulation: an experiments.presets preset as the base "
+                        "(paper_mdp when only --reward-base is given)")
     p.add_argument("--task", default="{}", help="JSON task keywords fixed for every trial")
     p.add_argument("--enqueue-base", action="store_true",
                    help="a new study's first trial is the base itself (its schedules, FAA "
@@ -204,6 +221,7 @@ def _check_options(args: argparse.Namespace) -> None:
     at_least("n-envs", args.n_envs, 1)
     at_least("n-evals", args.n_evals, 1)
     at_least("train-seeds", args.train_seeds, 1)
+    at_least("flight-variants", args.flight_variants, 0)
     at_least("timesteps", args.timesteps, 1)
     at_least("episodes", args.episodes, 1)
     at_least("seed", args.seed, 0)
@@ -229,9 +247,6 @@ def _check_options(args: argparse.Namespace) -> None:
             raise ValueError(f"--sampler {args.sampler} handles one objective only; with "
                              f"--objectives {args.objectives} use one of "
                              f"{list(study_lib.MULTI_OBJECTIVE_SAMPLERS)}")
-        if args.pruner == "median":
-            raise ValueError("--pruner median cannot prune multi-objective trials "
-                             "(Optuna has no intermediate values for them); use none")
     study_lib.check_storage(args.storage)
 
 
@@ -241,10 +256,10 @@ def objective_config(args: argparse.Namespace) -> ObjectiveConfig:
     from envs.task import make_task_config
 
     task = _parse_task(args.task)
-    if args.formulation is not None:
+    if args.reward_base is None and args.tabq_base is None:
         base = formulation_spec(args.formulation, task)
     else:
-        base = base_spec(args.reward_base, args.tabq_base, task)
+        base = base_spec(args.reward_base or "paper", args.tabq_base or "paper_mdp", task)
     _check_task(base.task_kwargs, "--task")
     if args.episodes is not None:
         if args.episodes < 1:
@@ -261,6 +276,7 @@ def objective_config(args: argparse.Namespace) -> ObjectiveConfig:
                             else args.effort_weight),
         seed=args.seed, base=base, groups=parse_groups(args.groups),
         n_seeds=args.train_seeds, objectives=parse_objectives(args.objectives),
+        flight_variants=args.flight_variants,
     )
 
 
@@ -282,24 +298,26 @@ def split_trials(n_trials: int, workers: int) -> list[int]:
     return [n_trials // workers + (i < n_trials % workers) for i in range(workers)]
 
 
-def _pruner_name(args: argparse.Namespace, config: ObjectiveConfig) -> str:
-    if args.pruner is not None:
-        return args.pruner
-    return "none" if config.multi_objective else "median"
-
-
 def _open(args: argparse.Namespace, config: ObjectiveConfig) -> tuple[optuna.Study, int]:
     """The study, with this process's own sampler; returns ``(study, sampler seed)``."""
     storage = study_lib.make_storage(args.storage, args.run_dir, args.heartbeat_interval,
                                      args.grace_period, args.max_retry)
     warmup = math.ceil(config.total_timesteps * args.prune_warmup_evals / config.n_evals)
-    pruner = study_lib.make_pruner(_pruner_name(args, config), args.prune_startup_trials,
-                                   warmup)
+    pruner = study_lib.make_pruner(args.pruner, args.prune_startup_trials, warmup,
+                                   config.multi_objective)
     study = study_lib.open_study(args.study_name, storage, config, None, pruner)
     seed = study_lib.process_sampler_seed(args.seed, args.worker_index,
                                           len(study.get_trials(deepcopy=False)))
     study.sampler = study_lib.make_sampler(args.sampler, seed)
     return study, seed
+
+
+def table_cache(args: argparse.Namespace) -> TableCache | None:
+    """The study's table cache (``--table-cache``), None for ``none``."""
+    if args.table_cache == "none":
+        return None
+    root = args.table_cache or pathlib.Path(args.run_dir) / args.study_name / "tables"
+    return TableCache(root)
 
 
 def _grace(args: argparse.Namespace) -> float:
@@ -314,7 +332,8 @@ def run_trials(args: argparse.Namespace, config: ObjectiveConfig, n_trials: int)
     log_dir = None if args.no_tensorboard else pathlib.Path(args.run_dir) / args.study_name
     if n_trials > 0:
         objective = study_lib.make_objective(config, log_dir, args.heartbeat_interval,
-                                             args.grace_period, args.max_retry, seed)
+                                             args.grace_period, args.max_retry, seed,
+                                             cache=table_cache(args))
         study.optimize(objective, n_trials=n_trials, timeout=args.timeout,
                        catch=(Exception,), gc_after_trial=True)
 
@@ -377,10 +396,12 @@ def write_outputs(args: argparse.Namespace, config: ObjectiveConfig) -> dict[str
     best_value = None
     if best_path is not None:
         best_value = json.loads(best_path.read_text())["score"]
+    counts = study_lib.study_counts(study)
     summary = {"study": study.study_name, "storage": label, "n_trials": len(states),
                "states": {s: states.count(s) for s in sorted(set(states))},
-               "n_retried": sum("failed_trial" in t.system_attrs for t in trials),
-               "n_duplicates": sum("duplicate_of" in t.user_attrs for t in trials),
+               **{k: counts[k] for k in ("n_retried", "n_duplicates", "n_infeasible",
+                                         "n_flight_variants", "n_trainings",
+                                         "n_trainings_saved")},
                "objectives": list(config.objectives),
                "best_params": None if best_path is None else str(best_path),
                "best_value": best_value,

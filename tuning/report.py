@@ -71,8 +71,9 @@ def save_study_plots(study: optuna.Study, out_dir: str | pathlib.Path,
 def load_reference_points(config: Any, path: str | pathlib.Path | None = None
                           ) -> dict[str, list[tuple[float, float]]]:
     """The reference points of :data:`REFERENCE_POINTS_FILE` measured on the study's
-    evaluation sets and effort weight: ``{label: [(itae, effort), ...]}`` (empty when the
-    file is missing or was measured on other sets)."""
+    evaluation sets and objectives: ``{label: [(itae, effort), ...]}`` in the order of the
+    file's ``objectives`` (default ``itae, effort``; empty when the file is missing or was
+    measured on other sets or objectives)."""
     path = pathlib.Path(path or REFERENCE_POINTS_FILE)
     if not path.is_file():
         return {}
@@ -81,6 +82,8 @@ def load_reference_points(config: Any, path: str | pathlib.Path | None = None
     doc = json.loads(path.read_text())
     if list(doc.get("eval_sets", [])) != list(config.eval_sets):
         return {}
+    if sorted(doc.get("objectives", ["itae", "effort"])) != sorted(config.objectives):
+        return {}  # points in another objective space
     return {label: [tuple(pt) for pt in pts] for label, pts in doc["points"].items()}
 
 
@@ -101,7 +104,9 @@ def save_pareto_plot(study: optuna.Study, path: str | pathlib.Path, config: Any,
     import matplotlib.pyplot as plt
     from optuna.visualization import matplotlib as ovm
 
-    names = {"itae": "ITAE + penalty (deg s²)", "effort": "control effort Σ|ΔδE| (rad)"}
+    names = {"itae": "ITAE + penalty (deg s²)", "effort": "control effort Σ|ΔδE| (rad)",
+             "itae_ratio": "ITAE / tuned PID's (geometric mean over sets)",
+             "effort_ratio": "effort / tuned PID's (geometric mean over sets)"}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ax = ovm.plot_pareto_front(study, target_names=[names[o] for o in config.objectives])

@@ -52,8 +52,8 @@ Groups (``--groups``; the four first are the default):
     and 40 deg/s, as the servo sets fly it; or none).
 ``elevator_cost`` (optional)
     a cost on the elevator's distance from trim, off or on (``elevator_cost.on``) with the
-    reward's ``elevator_offset_weight`` log-uniform 0.1 ... 100 1/rad. (The cost on the elevator *rate* is the reward group's
-    ``delta_e_change_weight``.)
+    reward's ``elevator_offset_weight`` log-uniform 0.1 ... 100 1/rad. (The cost on the
+    elevator *rate* is the reward group's ``delta_e_change_weight``.)
 ``state`` (optional)
     what the table sees beyond the error and pitch rate: ``observe_previous_action`` and
     ``observe_error_integral`` (each on or off). An added dimension gets its bins from the

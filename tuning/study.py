@@ -64,6 +64,8 @@ _CONFIG_ATTR = "tuning_config"
 _WORKER_ATTR = "worker"
 _HEARTBEAT_ATTR = "heartbeat_unix"
 _EXIT_ATTR = "exit_fraction"
+#: the name of the envelope-exit constraint (``Trial.set_constraint``; feasible when <= 0)
+EXIT_CONSTRAINT = "envelope_exit"
 _INTERMEDIATE_ATTR = "intermediate"
 _log = logging.getLogger(__name__)
 
@@ -72,6 +74,7 @@ __all__ = [
     "PRUNERS",
     "SAMPLERS",
     "config_fingerprint",
+    "EXIT_CONSTRAINT",
     "exit_constraint",
     "export_best",
     "export_pareto",
@@ -88,6 +91,7 @@ __all__ = [
     "process_sampler_seed",
     "retry_callback",
     "scalarised",
+    "study_counts",
     "trial_spec",
 ]
 
@@ -273,38 +277,35 @@ def storage_label(storage: str | None, run_dir: str | pathlib.Path) -> str:
     return f"sqlite:///{pathlib.Path(run_dir) / 'studies.db'}" if storage is None else storage
 
 
-def exit_constraint(trial: optuna.trial.FrozenTrial) -> list[float]:
-    """Optuna's ``constraints_func``: the trial's envelope exits (``exit_fraction``, the
-    largest fraction of episodes that left the envelope on any set and training seed);
-    feasible when 0. A trial that recorded none (it failed before flying) is infeasible."""
-    return [float(trial.user_attrs.get(_EXIT_ATTR, 1.0))]
+def exit_constraint(trial: optuna.trial.FrozenTrial) -> float:
+    """The trial's envelope-exit constraint (:data:`EXIT_CONSTRAINT`): the largest fraction
+    of episodes that left the envelope on any set and training seed; feasible when 0.
+    Studies of the ratio objectives set it; the ``score`` and ``itae`` objectives add the
+    exits to their values instead, and their trials count as feasible (0)."""
+    return float(trial.constraints.get(EXIT_CONSTRAINT, 0.0))
 
 
 def is_feasible(trial: optuna.trial.FrozenTrial) -> bool:
     """No envelope exit (:func:`exit_constraint` <= 0)."""
-    return exit_constraint(trial)[0] <= 0.0
+    return exit_constraint(trial) <= 0.0
 
 
-def make_sampler(name: str, seed: int | None = None,
-                 constraints_func: Callable[[Any], Sequence[float]] | None = None
-                 ) -> optuna.samplers.BaseSampler:
+def make_sampler(name: str, seed: int | None = None) -> optuna.samplers.BaseSampler:
     """``tpe`` (default; multi-objective TPE for two objectives), ``random``, ``nsga2``
-    (NSGA-II) or ``cmaes`` (single objective; needs the ``cmaes`` package).
+    (NSGA-II) or ``cmaes`` (single objective; needs the ``cmaes`` package). TPE and NSGA-II
+    sample around the trials' constraint (:data:`EXIT_CONSTRAINT`, set by the objective with
+    ``Trial.set_constraint``, Optuna 5's form of a ``constraints_func``).
 
-    :param constraints_func: Optuna's ``constraints_func`` (TPE and NSGA-II; e.g.
-        :func:`exit_constraint`); the random sampler ignores it, and the study's choices
-        still skip infeasible trials (:func:`is_feasible`)
     :raises ValueError: for an unknown name or a missing ``cmaes`` package
     """
     if name == "nsga2":
-        return optuna.samplers.NSGAIISampler(seed=seed, constraints_func=constraints_func)
+        return optuna.samplers.NSGAIISampler(seed=seed)
     if name == "tpe":
         # multivariate TPE models the interactions of e.g. bin widths and reward weights
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             return optuna.samplers.TPESampler(seed=seed, multivariate=True, group=True,
-                                              n_startup_trials=8,
-                                              constraints_func=constraints_func)
+                                              n_startup_trials=8)
     if name == "random":
         return optuna.samplers.RandomSampler(seed=seed)
     if name == "cmaes":
@@ -414,7 +415,9 @@ def open_study(name: str, storage: Any, config: objective_module.ObjectiveConfig
         raise ValueError(f"study {name!r} was run with another configuration (differs in "
                          f"{diff}); use a new --study-name")
     if study.metric_names != list(config.objectives):  # optuna-dashboard and plots show them
-        study.set_metric_names(list(config.objectives))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            study.set_metric_names(list(config.objectives))
     return study
 
 
@@ -470,6 +473,12 @@ def make_objective(config: objective_module.ObjectiveConfig,
     retry = retry_callback(max_retry)
     total = config.total_timesteps
 
+    def constrain(trial: optuna.Trial, exits: float) -> None:
+        """The exits as Optuna's constraint, for the ratio objectives (the others add them
+        to their values)."""
+        if set(config.objectives) == set(objective_module.RATIO_OBJECTIVES):
+            trial.set_constraint(EXIT_CONSTRAINT, exits)
+
     def reporter(trial: optuna.Trial, k: int, done: list[list[float]]) -> Callable:
         """The ``report`` of seed ``k``: the single objective through Optuna's pruner (first
         seed), two objectives through :class:`ParetoMedianPruner` (every seed)."""
@@ -509,14 +518,16 @@ def make_objective(config: objective_module.ObjectiveConfig,
             trial.set_user_attr("trainings", trained)
             trial.set_user_attr("trainings_saved", k + 1 - trained)
             exits.append(objective_module.exit_fraction(info["parts"]))
-            trial.set_user_attr(_EXIT_ATTR, max(exits))  # the constraint, kept when pruned
+            trial.set_user_attr(_EXIT_ATTR, max(exits))
             if info["stopped"]:
+                constrain(trial, max(exits))  # a pruned trial's too
                 raise optuna.TrialPruned(f"pruned at {info['history'][-1][0]} env steps "
                                          f"of seed {seed}")
             per_seed.append(objective_module.objective_values(info["parts"],
                                                               config.objectives))
             parts_per_seed.append(info["parts"])
         trial.set_user_attr("sets", _compact_sets(_mean_parts(parts_per_seed)))
+        constrain(trial, max(exits))
         return per_seed
 
     def queue_flight_variants(trial: optuna.Trial) -> None:
@@ -541,6 +552,7 @@ def make_objective(config: objective_module.ObjectiveConfig,
                 for key in _RESULT_ATTRS:
                     if key in twin.user_attrs:
                         trial.set_user_attr(key, twin.user_attrs[key])
+                constrain(trial, exit_constraint(twin))
                 return list(twin.values) if config.multi_objective else twin.value
             per_seed = train(trial, spec)
         arr = np.asarray(per_seed)
@@ -592,7 +604,9 @@ def pareto_choice(study: optuna.Study, config: objective_module.ObjectiveConfig)
                                                config.effort_weight))
 
 
-def _states(study: optuna.Study) -> dict[str, Any]:
+def study_counts(study: optuna.Study) -> dict[str, Any]:
+    """Trials by state, retried, duplicates, infeasible, flight variants, trainings run and
+    trainings saved by the table cache, and the span from first start to last end (s)."""
     trials = study.get_trials(deepcopy=False)
     states = [t.state.name for t in trials]
     retried = sum("failed_trial" in t.system_attrs for t in trials)
@@ -639,7 +653,7 @@ def export_best(study: optuna.Study, path: str | pathlib.Path,
                   "seed": config.seed, "seeds": config.train_seeds},
         score=score,
         study={"name": study.study_name, "storage": storage_name, "trial": best.number,
-               **_states(study), "groups": list(config.groups),
+               **study_counts(study), "groups": list(config.groups),
                "eval_sets": list(config.eval_sets), "objectives": list(config.objectives),
                "values": values,
                "metric": "; ".join(f"{o}: {objective_module.METRIC_NAMES[o]}"
@@ -682,7 +696,7 @@ def export_pareto(study: optuna.Study, path: str | pathlib.Path,
            "base_trial": None if base is None else {
                "trial": base.number,
                "values": dict(zip(config.objectives, base.values, strict=True))},
-           **_states(study)}
+           **study_counts(study)}
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
