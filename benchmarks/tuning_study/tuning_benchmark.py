@@ -1,32 +1,34 @@
-"""The tuning study: a two-objective robust study, then its chosen front point retrained
-against the hand-made default formulation and the PID front.
+"""The tuning study: a scale-free two-objective study of the mission's groups, its top front
+points re-evaluated on fresh seeds, the choice registered as the formulation ``tuned``.
 
-    python benchmarks/tuning_study/tuning_benchmark.py     # about 55 min
+    python benchmarks/tuning_study/tuning_benchmark.py            # 60 min study, 2 workers,
+                                                                  # then the re-evaluation
+    python benchmarks/tuning_study/tuning_benchmark.py --smoke    # a few minutes, tiny budget
 
-(the defaults are the recorded run: ``--minutes 45 --groups faa,gamma,schedules``)
+1. runs (or continues) a study with ``tuning/optimize.py`` for ``--minutes``: objectives
+   ``itae_ratio`` and ``effort_ratio`` (per set the ratio to the tuned PID's, geometric mean
+   over the robust sets; envelope exits a constraint), multi-objective TPE, ``--train-seeds``
+   training seeds per trial (mean the value, worst recorded), the two-objective median
+   pruner on intermediate evaluations, the ``--groups`` (default the reward weights, the bins,
+   the state, the elevator cost and the flight-only FAA group) on top of the hand-made
+   default formulation, whose own values are the first trial (``--enqueue-base``), and
+   ``--flight-variants`` flight-only trials after each trial that trained, flown from the
+   table cache;
+2. re-evaluates the ``--n-points`` best feasible points (Pareto rank, then the product of
+   the ratios) and the hand-made default on ``--fresh-seeds`` the study never trained on,
+   and chooses on those numbers only (:mod:`tuning.selection`);
+3. flies the chosen point's and the default's fresh-seed tables (from the cache, no
+   training) on the target sets (undisturbed: nominal, servo, take-off, off-design;
+   disturbed: the turbulence, noise and variable-reference sets) and checks the flyable
+   targets against the tuned PID there;
+4. writes ``--out`` (default ``benchmarks/results/tuning_scale_free.json``) and the chosen
+   point's parameter file beside it; with ``--register`` (never with ``--smoke``) also
+   ``experiments/tuned_params.json``, which ``experiments.formulations`` registers as
+   ``tuned`` and makes the default only when the chosen point dominated the hand-made
+   default on the fresh seeds on both objectives without an envelope exit.
 
-1. retrains the default formulation (``experiments.formulations.DEFAULT_FORMULATION``) on
-   ``--seeds`` with the study's budget, scores the PID front (the effort-weight scan of
-   ``benchmarks/results/pid_front.json``) and the tuned PID on the study's sets, and writes their
-   (ITAE, effort) points to ``tuning_reference_points.json`` (the study's Pareto plot draws
-   them);
-2. runs (or continues) a study with ``tuning/optimize.py`` for ``--minutes``: objectives
-   ITAE and effort (multi-objective TPE by default), the robust sets, every trial on 2
-   training seeds, the ``--groups`` of the search space on top of the default formulation,
-   whose own values are the first trial (``--enqueue-base``);
-3. chooses a front point (:func:`choose_front_point`): of the front points whose study
-   values dominate the default formulation's own trial in the study (the enqueued first
-   trial, trained on the same seeds as every trial; the retrained point when the study has
-   none), the one with the smallest ITAE + effort_weight * effort; when none does, the
-   smallest ITAE + effort_weight * effort of the whole front. It retrains that point on the
-   same fresh seeds and says whether it dominates the default formulation on (ITAE, effort)
-   averaged over the robust sets, and by how much it falls short where it does not;
-4. writes ``--out`` (default ``benchmarks/results/tuning_study.json``) with the trials,
-   wall time, failed / retried / duplicate counts, the front, the rows, and copies the
-   Pareto PNG and the parameter files beside it.
-
-A smoke run (a couple of minutes): ``--smoke`` (tiny budget, 3 trials, nominal set,
-results under ``runs/tuning_smoke/``).
+The earlier raw-objective studies' result files (``tuning_study*.json``) are rendered by
+:func:`study_markdown`.
 """
 
 from __future__ import annotations
@@ -34,7 +36,6 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
-import shutil
 import sys
 import time
 from typing import Any
@@ -42,102 +43,134 @@ from typing import Any
 import numpy as np
 
 from benchmarks.common import RESULTS_DIR, repo_relative
-from experiments.formulations import DEFAULT_FORMULATION
-from experiments.params import TrialSpec, decode_tabularq_kwargs, load_param_file, save_params
-from tuning import optimize
-from tuning.objective import (
-    ObjectiveConfig,
-    objective_values,
-    score_controller,
-    train_and_score,
-)
+from experiments.formulations import HAND_MADE_DEFAULT, TUNED_PARAMS_FILE
+from experiments.params import TrialSpec, decode_tabularq_kwargs, save_params
+from tuning import objective as objective_module
+from tuning import optimize, selection
+from tuning import study as study_lib
 
-METRIC = ("itae = mean over sets of [mean ITAE (deg s²) + 1000 · terminated fraction]; "
-          "effort = mean over sets of mean Σ|ΔδE| (rad); FAA policy of the learned table")
+#: undisturbed target sets: ITAE <= the PID's, effort <= 1.5 x the PID's
+UNDISTURBED_TARGET_SETS = ("nominal", "servo", "takeoff", "offdesign_altitude_3km",
+                           "offdesign_altitude_6km", "offdesign_airspeed_145",
+                           "offdesign_airspeed_175")
+#: disturbed target sets: ITAE and effort <= the PID's
+DISTURBED_TARGET_SETS = ("turbulence_noise", "tracking_disturbed", "servo_turbulence_noise",
+                         "servo_tracking_disturbed")
+#: bounds on the ratios to the tuned PID: (ITAE, effort) per kind of set
+TARGET_BOUNDS = {"undisturbed": (1.0, 1.5), "disturbed": (1.0, 1.0)}
+#: the worst fresh seed may exceed each bound by this factor
+WORST_SEED_SLACK = 1.25
+#: off design, the steady-state error bound (deg, mean over the fresh seeds)
+OFF_DESIGN_STEADY_STATE_DEG = 0.05
+METRIC = ("itae_ratio, effort_ratio = geometric mean over the sets of (mean ITAE, mean "
+          "Σ|ΔδE|) / the tuned PID's on that set; envelope exits a constraint; FAA policy of "
+          "the learned table as the spec flies it")
 
 
-def _point(parts: dict[str, dict[str, float]]) -> list[float]:
-    return objective_values(parts, ("itae", "effort"))
+def target_sets() -> tuple[str, ...]:
+    """The target sets ``envs.evaluation`` defines."""
+    from envs.evaluation import EVALUATION_SETS
+
+    return tuple(s for s in (*UNDISTURBED_TARGET_SETS, *DISTURBED_TARGET_SETS)
+                 if s in EVALUATION_SETS)
 
 
-def retrain(spec: TrialSpec, config: ObjectiveConfig, seeds: list[int]) -> dict[str, Any]:
-    """Retrain ``spec`` on each seed with the study's budget and score its FAA policy."""
-    runs = []
+def steady_state_error_deg(controller: Any, set_name: str, task_kwargs: dict[str, Any]) -> float:
+    """Mean over the set's initial conditions of the steady-state error (deg)."""
+    from envs.evaluation import controller_interface, rollout, trajectory_metrics
+
+    trajs = rollout(controller, set_name, controller_interface(task_kwargs))
+    return float(np.mean([trajectory_metrics(trajs, i)["steady_state_error_deg"]
+                          for i in range(trajs.num_envs)]))
+
+
+def fly_targets(spec: TrialSpec, config: objective_module.ObjectiveConfig,
+                seeds: list[int], cache: Any) -> dict[str, Any]:
+    """The fresh-seed tables of ``spec`` (cached, trained only when missing) flown on the
+    target sets: per set and seed the ratios of ITAE and effort to the tuned PID's, and off
+    design the steady-state error."""
+    sets = target_sets()
+    run = objective_module.ObjectiveConfig(
+        total_timesteps=config.total_timesteps, n_envs=config.n_envs, n_evals=1,
+        eval_sets=sets, effort_weight=config.effort_weight, seed=config.seed,
+        base=config.base, groups=config.groups, objectives=config.objectives)
+    pid = objective_module.reference_parts(sets)
+    per_set: dict[str, dict[str, list[float]]] = {
+        s: {"itae_ratio": [], "effort_ratio": [], "exit_fraction": [],
+            "steady_state_error_deg": []} for s in sets}
     for seed in seeds:
-        t0 = time.time()
-        _, info, _ = train_and_score(spec, config, seed=seed)
-        itae, effort = _point(info["parts"])
-        runs.append({"seed": seed, "itae": itae, "effort": effort, "parts": info["parts"]})
-        print(f"  seed {seed}: itae {itae:.4g}, effort {effort:.4g} "
-              f"({time.time() - t0:.0f} s)", flush=True)
-    return {"itae": float(np.mean([r["itae"] for r in runs])),
-            "effort": float(np.mean([r["effort"] for r in runs])),
-            "itae_sd": float(np.std([r["itae"] for r in runs])),
-            "effort_sd": float(np.std([r["effort"] for r in runs])), "per_seed": runs}
+        _, info, model = objective_module.train_and_score(spec, run, seed=seed, cache=cache)
+        for s in sets:
+            part, ref = info["parts"][s], pid[s]
+            per_set[s]["itae_ratio"].append(part["itae_deg_s2"] / ref["itae_deg_s2"])
+            per_set[s]["effort_ratio"].append(part["control_effort_rad"]
+                                              / ref["control_effort_rad"])
+            per_set[s]["exit_fraction"].append(part["terminated_fraction"])
+            if s.startswith("offdesign_"):
+                per_set[s]["steady_state_error_deg"].append(steady_state_error_deg(
+                    objective_module.flown_policy(model, spec), s, spec.task_kwargs))
+    return per_set
 
 
-def pid_front(config: ObjectiveConfig) -> list[dict[str, Any]]:
-    """The tuned PID and the PID front (the gains of ``pid_front.json``, else the weight
-    scan of ``pid.json``), scored again on the study's sets."""
-    from envs.pid import TUNED_GAINS, PIDController
-
-    gains = [("tuned", dict(TUNED_GAINS))]
-    front_file, pid_file = RESULTS_DIR / "pid_front.json", RESULTS_DIR / "pid.json"
-    if front_file.is_file():
-        entries = json.loads(front_file.read_text())["points"]
-    elif pid_file.is_file():
-        entries = json.loads(pid_file.read_text()).get("weight_scan", [])
-    else:
-        entries = []
-    for entry in entries:
-        gains.append((f"weight {entry['effort_weight']}", entry["gains"]))
-    rows = []
-    for label, g in gains:
-        _, parts = score_controller(PIDController(**g), config.eval_sets, None,
-                                    config.effort_weight)
-        itae, effort = _point(parts)
-        rows.append({"label": label, "gains": g, "itae": itae, "effort": effort})
-    return rows
-
-
-def dominance(tuned: dict[str, float], ref: dict[str, float]) -> dict[str, Any]:
-    """Whether ``tuned`` dominates ``ref`` on (itae, effort), and the ratios tuned / ref."""
-    ratios = {k: tuned[k] / ref[k] if ref[k] else float("inf") for k in ("itae", "effort")}
-    better_or_equal = all(tuned[k] <= ref[k] for k in ("itae", "effort"))
-    strictly = any(tuned[k] < ref[k] for k in ("itae", "effort"))
-    return {"dominates": bool(better_or_equal and strictly), "ratio": ratios,
-            "shortfall": {k: max(0.0, r - 1.0) for k, r in ratios.items()}}
+def check_targets(per_set: dict[str, dict[str, list[float]]]) -> dict[str, Any]:
+    """The flyable targets on the mean of the fresh seeds, and on the worst seed within
+    :data:`WORST_SEED_SLACK` of each bound; off design a steady-state error below
+    :data:`OFF_DESIGN_STEADY_STATE_DEG` on the mean."""
+    rows, all_met = {}, True
+    for s, v in per_set.items():
+        kind = "undisturbed" if s in UNDISTURBED_TARGET_SETS else "disturbed"
+        itae_bound, effort_bound = TARGET_BOUNDS[kind]
+        mean_itae, mean_effort = float(np.mean(v["itae_ratio"])), float(np.mean(v["effort_ratio"]))
+        worst_itae, worst_effort = float(max(v["itae_ratio"])), float(max(v["effort_ratio"]))
+        met = (mean_itae <= itae_bound and mean_effort <= effort_bound
+               and worst_itae <= WORST_SEED_SLACK * itae_bound
+               and worst_effort <= WORST_SEED_SLACK * effort_bound
+               and max(v["exit_fraction"]) == 0.0)
+        sse = v["steady_state_error_deg"]
+        if sse:
+            met = met and float(np.mean(sse)) < OFF_DESIGN_STEADY_STATE_DEG
+        rows[s] = {"kind": kind, "itae_ratio_mean": mean_itae, "itae_ratio_worst": worst_itae,
+                   "effort_ratio_mean": mean_effort, "effort_ratio_worst": worst_effort,
+                   "bounds": [itae_bound, effort_bound],
+                   "steady_state_error_deg_mean": float(np.mean(sse)) if sse else None,
+                   "met": bool(met)}
+        all_met = all_met and met
+    return {"sets": rows, "all_met": bool(all_met)}
 
 
-def choose_front_point(front: list[dict[str, Any]], reference: dict[str, float],
-                       effort_weight: float) -> tuple[dict[str, Any], str]:
-    """The front point to retrain, and why it was chosen.
-
-    :param front: ``pareto.json``'s front entries (``values`` with ``itae`` and ``effort``)
-    :param reference: the default formulation's ``itae`` and ``effort`` (its own trial
-        in the study)
-    :param effort_weight: weight of the effort in the tie-breaking score
-    :return: ``(entry, reason)``: the smallest ``itae + effort_weight * effort`` among the
-        entries that dominate ``reference`` in the study, else among all entries
-    """
-    if not front:
-        raise ValueError("the study has no completed trial: no front point to choose")
-
-    def weighted(entry: dict[str, Any]) -> float:
-        return entry["values"]["itae"] + effort_weight * entry["values"]["effort"]
-
-    dominating = [e for e in front if dominance(e["values"], reference)["dominates"]]
-    if dominating:
-        return min(dominating, key=weighted), "dominates the default formulation in the study"
-    return min(front, key=weighted), "smallest weighted score (none dominates in the study)"
+def tuned_params_record(result: dict[str, Any], chosen: dict[str, Any]) -> dict[str, Any]:
+    """The ``study.selection`` record of the tuned parameter file: what
+    ``experiments.formulations.register_tuned`` reads to decide the default."""
+    wins = bool(result["dominates_reference"])
+    ref, fresh = result["reference"], chosen["fresh"]
+    verdict = (f"dominated {HAND_MADE_DEFAULT} on fresh seeds {result['fresh_seeds']}"
+               if wins else f"did not dominate {HAND_MADE_DEFAULT} on fresh seeds "
+                            f"{result['fresh_seeds']}")
+    return {"dominates_default": wins, "verdict": verdict, "reference": HAND_MADE_DEFAULT,
+            "objectives": result["objectives"], "fresh_seeds": result["fresh_seeds"],
+            "chosen_mean": fresh["mean"], "chosen_worst": fresh["worst"],
+            "chosen_exit_fraction": fresh["exit_fraction"], "reference_mean": ref["mean"],
+            "reference_exit_fraction": ref["exit_fraction"], "reason": result["reason"]}
 
 
-def spec_of(entry: dict[str, Any]) -> TrialSpec:
-    """The :class:`TrialSpec` a front entry of ``pareto.json`` was trained with."""
-    params = entry["params"]
-    return TrialSpec(dict(params["task_kwargs"]),
-                     decode_tabularq_kwargs(params["tabularq_kwargs"]),
-                     dict(params.get("flight") or {}))
+def write_chosen(path: pathlib.Path, result: dict[str, Any], config: Any,
+                 study_name: str) -> pathlib.Path | None:
+    """Write the chosen candidate as a parameter file (None when nothing was chosen)."""
+    chosen = next((c for c in result["candidates"] if c["trial"] == result["chosen_trial"]),
+                  None)
+    if chosen is None:
+        return None
+    p = chosen["params"]
+    return save_params(
+        path, p["task_kwargs"], decode_tabularq_kwargs(p["tabularq_kwargs"]),
+        flight=p.get("flight"),
+        training={"total_timesteps": config.total_timesteps, "n_envs": config.n_envs,
+                  "seeds": result["fresh_seeds"]},
+        score=float(np.prod(chosen["fresh"]["mean"])),
+        study={"name": study_name, "trial": chosen["trial"],
+               "optuna_params": chosen["optuna_params"],
+               "study_values": chosen["study_values"],
+               "selection": tuned_params_record(result, chosen)})
 
 
 def _set_means(rows: dict[str, Any]) -> dict[str, dict[str, float]]:
@@ -206,130 +239,172 @@ def study_markdown(data: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _f(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def scale_free_markdown(data: dict[str, Any]) -> str:
+    """The docs block of a scale-free study's results (``tuning_scale_free.json``)."""
+    st, sel = data["study"], data["selection"]
+    lines = [
+        f"Study `{st['name']}`: {st['n_trials']} trials ({st['n_complete']} complete, "
+        f"{st['n_pruned']} pruned, {st['n_failed']} failed, {st['n_retried']} retried, "
+        f"{st['n_flight_variants']} flight-only, {st['n_infeasible']} infeasible) in "
+        f"{st['wall_s'] / 60:.1f} min on {st['workers']} worker(s); "
+        f"{st['n_trainings']} trainings run, {st['n_trainings_saved']} saved by the table "
+        f"cache; groups {', '.join(st['groups'])} on top of `{st['base_formulation']}`; "
+        f"{st['total_timesteps']:,} env steps per training on {st['n_envs']} envs, training "
+        f"seeds {st['training_seeds']}; sets {', '.join(st['eval_sets'])}.",
+        "",
+        f"Re-evaluated on fresh seeds {sel['fresh_seeds']} (mean, worst seed):",
+        "",
+        "| point | study ITAE ratio, effort ratio | fresh ITAE ratio | fresh effort ratio "
+        "| exits |",
+        "|---|---|---:|---:|---:|",
+    ]
+    ref = sel["reference"]
+    lines.append(f"| hand-made `{st['base_formulation']}` | | {_f(ref['mean'][0])} "
+                 f"({_f(ref['worst'][0])}) | {_f(ref['mean'][1])} ({_f(ref['worst'][1])}) | "
+                 f"{ref['exit_fraction']:.2f} |")
+    for c in sel["candidates"]:
+        fr = c["fresh"]
+        mark = " (chosen)" if c["trial"] == sel["chosen_trial"] else ""
+        lines.append(f"| trial #{c['trial']}{mark} | {_f(c['study_values'][0])}, "
+                     f"{_f(c['study_values'][1])} | {_f(fr['mean'][0])} ({_f(fr['worst'][0])})"
+                     f" | {_f(fr['mean'][1])} ({_f(fr['worst'][1])}) | "
+                     f"{fr['exit_fraction']:.2f} |")
+    word = "dominates" if sel["dominates_reference"] else "does **not** dominate"
+    lines += ["", f"The chosen point {word} the hand-made default on the fresh seeds "
+              f"({sel['reason']})."]
+    targets = data.get("targets", {}).get("chosen")
+    if targets:
+        lines += ["", "The chosen point against the flyable targets (ratios to the tuned "
+                  "PID, mean and worst fresh seed):", "",
+                  "| set | ITAE ratio | effort ratio | bounds | met |", "|---|---:|---:|---|---|"]
+        for s, r in targets["sets"].items():
+            lines.append(f"| {s} | {_f(r['itae_ratio_mean'])} ({_f(r['itae_ratio_worst'])}) "
+                         f"| {_f(r['effort_ratio_mean'])} ({_f(r['effort_ratio_worst'])}) | "
+                         f"{r['bounds'][0]}, {r['bounds'][1]} | {'yes' if r['met'] else 'no'} |")
+    return "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--minutes", type=float, default=45.0, help="study wall-time limit")
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--minutes", type=float, default=60.0, help="study wall-time limit")
     p.add_argument("--timesteps", type=int, default=8_000_000,
-                   help="env steps per trial and training seed (and per retraining)")
+                   help="env steps per training (study and re-evaluation)")
     p.add_argument("--n-envs", type=int, default=4096)
-    p.add_argument("--n-trials", type=int, default=1000, help="upper bound on trials")
-    p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--study-name", default="robust_pareto")
+    p.add_argument("--n-trials", type=int, default=2000, help="upper bound on trials")
+    p.add_argument("--workers", type=int, default=2, help="processes sharing the study")
+    p.add_argument("--study-name", default="scale_free")
     p.add_argument("--storage", default=None, help="default: a journal file in --run-dir")
     p.add_argument("--run-dir", default="runs/tuning")
-    p.add_argument("--formulation", default=DEFAULT_FORMULATION,
-                   help="the hand-made base and the row the tuned point must dominate")
-    p.add_argument("--groups", default="faa,gamma,schedules",
-                   help="tuned groups (all: every group; see tuning/search_space.py)")
+    p.add_argument("--formulation", default=HAND_MADE_DEFAULT,
+                   help="the hand-made base, enqueued first, and the point to beat")
+    p.add_argument("--groups", default="reward,bins,state,elevator_cost,faa",
+                   help="tuned groups (see tuning/search_space.py)")
     p.add_argument("--eval-sets", default="robust")
-    p.add_argument("--sampler", default="tpe", help="tpe (multi-objective TPE) or nsga2")
-    p.add_argument("--n-evals", type=int, default=4)
-    p.add_argument("--seeds", default="100,101,102", help="fresh retraining seeds")
-    p.add_argument("--out", default=str(RESULTS_DIR / "tuning_study.json"))
-    p.add_argument("--skip-study", action="store_true", help="only redo the comparison")
+    p.add_argument("--train-seeds", type=int, default=3, help="training seeds per trial")
+    p.add_argument("--n-evals", type=int, default=2,
+                   help="evaluations during the first seed's training (pruning points)")
+    p.add_argument("--flight-variants", type=int, default=2,
+                   help="flight-only trials queued after each trial that trained")
+    p.add_argument("--fresh-seeds", default="100,101,102,103,104",
+                   help="re-evaluation seeds, none a training seed of the study")
+    p.add_argument("--n-points", type=int, default=5, help="front points re-evaluated")
+    p.add_argument("--out", default=str(RESULTS_DIR / "tuning_scale_free.json"))
+    p.add_argument("--register", action="store_true",
+                   help=f"write the choice to {repo_relative(TUNED_PARAMS_FILE)} (the "
+                        "formulation 'tuned'); refused with --smoke")
+    p.add_argument("--tuned-params-out", default=str(TUNED_PARAMS_FILE),
+                   help=argparse.SUPPRESS)
+    p.add_argument("--skip-study", action="store_true",
+                   help="run no trial: only the re-evaluation of the stored study")
     p.add_argument("--smoke", action="store_true",
-                   help="a couple of minutes: tiny budget, 3 trials, nominal set, output "
-                        "under runs/tuning_smoke/")
+                   help="a few minutes: tiny budget, nominal and servo sets, 2 fresh seeds, "
+                        "output under runs/tuning_smoke/")
     return p
+
+
+def _smoke(args: argparse.Namespace) -> None:
+    args.minutes, args.timesteps, args.n_envs = min(args.minutes, 3.0), 20480, 256
+    args.eval_sets, args.fresh_seeds, args.n_evals, args.n_points = "nominal,servo", "100,101", 2, 2
+    args.run_dir, args.study_name, args.workers = "runs/tuning_smoke", "smoke", 1
+    args.out = "runs/tuning_smoke/tuning_scale_free.json"
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = build_parser().parse_args(argv)
+    if args.smoke and args.register:
+        raise SystemExit("--register is refused with --smoke: a smoke run's choice is no "
+                         "tuned formulation")
     if args.smoke:
-        args.minutes, args.timesteps, args.n_envs, args.n_trials = 3.0, 20480, 256, 3
-        args.eval_sets, args.seeds, args.n_evals = "nominal", "100,101", 2
-        args.run_dir, args.study_name = "runs/tuning_smoke", "smoke"
-        args.out = "runs/tuning_smoke/tuning_study.json"
+        _smoke(args)
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     storage = args.storage or f"journal:{pathlib.Path(args.run_dir) / args.study_name}.log"
-    best_out = out.with_name(out.stem + "_best_params.json")
-    opt_argv = ["--objectives", "itae,effort", "--sampler", args.sampler,
-                "--n-trials", str(args.n_trials), "--timeout", str(args.minutes * 60),
-                "--timesteps", str(args.timesteps), "--n-envs", str(args.n_envs),
-                "--study-name", args.study_name, "--storage", storage,
-                "--run-dir", args.run_dir, "--formulation", args.formulation,
-                "--groups", args.groups, "--eval-sets", args.eval_sets,
-                "--n-evals", str(args.n_evals), "--best-out", str(best_out),
+    opt_argv = ["--objectives", "ratio", "--sampler", "tpe", "--pruner", "median",
+                "--prune-warmup-evals", "1", "--n-trials", str(args.n_trials),
+                "--timeout", str(args.minutes * 60), "--timesteps", str(args.timesteps),
+                "--n-envs", str(args.n_envs), "--study-name", args.study_name,
+                "--storage", storage, "--run-dir", args.run_dir,
+                "--formulation", args.formulation, "--groups", args.groups,
+                "--eval-sets", args.eval_sets, "--n-evals", str(args.n_evals),
+                "--train-seeds", str(args.train_seeds),
+                "--flight-variants", str(args.flight_variants),
+                "--best-out", str(out.with_name(out.stem + "_best_params.json")),
                 "--workers", str(args.workers), "--no-tensorboard", "--enqueue-base"]
-    config = optimize.check_args(optimize.build_parser().parse_args(opt_argv))
-    seeds = [int(s) for s in args.seeds.split(",")]
-    t_start = time.time()
-
-    print(f"default formulation {args.formulation!r}, seeds {seeds}:", flush=True)
-    preset = retrain(config.base, config, seeds)
-    pids = pid_front(config)
-    refs = {"eval_sets": list(config.eval_sets), "effort_weight": config.effort_weight,
-            "points": {"PID front": [[r["itae"], r["effort"]] for r in pids],
-                       f"hand-made '{args.formulation}' (retrained)":
-                           [[preset["itae"], preset["effort"]]]}}
-    refs_path = out.with_name("tuning_reference_points.json")
-    refs_path.write_text(json.dumps(refs, indent=2) + "\n")  # the Pareto plot draws these
-    opt_argv += ["--reference-points", str(refs_path)]
-
+    opt_args = optimize.build_parser().parse_args(opt_argv)
+    config = optimize.check_args(opt_args)
+    fresh = selection.check_fresh_seeds([int(s) for s in args.fresh_seeds.split(",")], config)
     t0 = time.time()
-    extra = ["--outputs-only"] if args.skip_study else []
-    summary = optimize.main(opt_argv + extra)
+    summary = optimize.main(opt_argv + (["--outputs-only"] if args.skip_study else []))
     study_wall_s = time.time() - t0
-    front = json.loads(pathlib.Path(summary["pareto"]).read_text())
-    # the default's own trial was trained on the study's seeds, as every front point was
-    base = front.get("base_trial")
-    reference = base["values"] if base else preset
-    chosen, reason = choose_front_point(front["front"], reference, config.effort_weight)
-    chosen_path = out.with_name(out.stem + "_chosen_params.json")
-    spec = spec_of(chosen)
-    save_params(chosen_path, spec.task_kwargs, spec.tabularq_kwargs, flight=spec.flight,
-                training={"total_timesteps": config.total_timesteps, "n_envs": config.n_envs,
-                          "seeds": seeds},
-                study={"name": args.study_name, "trial": chosen["trial"], "chosen": reason,
-                       "values": chosen["values"], "optuna_params": chosen["optuna_params"]})
+    study, _ = optimize._open(opt_args, config)
+    cache = optimize.table_cache(opt_args)
+    counts = study_lib.study_counts(study)
+    print(f"study: {counts}", flush=True)
 
-    print(f"chosen front point #{chosen['trial']} ({reason}), seeds {seeds}:", flush=True)
-    tuned = retrain(spec, config, seeds)
-    vs_preset = dominance(tuned, preset)
-    dominating_pids = [r["label"] for r in pids if dominance(tuned, r)["dominates"]]
-    dominated_by_pids = [r["label"] for r in pids if dominance(r, tuned)["dominates"]]
-
-    pareto_png = out.with_name(out.stem + "_pareto.png")
-    shutil.copyfile(summary["plots"]["pareto"], pareto_png)
-    st = load_param_file(best_out)["study"]
+    t1 = time.time()
+    result = selection.reevaluate_front(study, config, fresh, config.base, args.n_points,
+                                        cache, progress=lambda line: print(line, flush=True))
+    chosen_path = write_chosen(out.with_name(out.stem + "_chosen_params.json"), result,
+                               config, args.study_name)
+    targets = {"reference": check_targets(fly_targets(config.base, config, fresh, cache))}
+    chosen = next((c for c in result["candidates"] if c["trial"] == result["chosen_trial"]),
+                  None)
+    if chosen is not None:
+        spec = TrialSpec(chosen["params"]["task_kwargs"],
+                         decode_tabularq_kwargs(chosen["params"]["tabularq_kwargs"]),
+                         chosen["params"].get("flight") or {})
+        targets["chosen"] = check_targets(fly_targets(spec, config, fresh, cache))
+    registered = None
+    if args.register and chosen_path is not None:
+        registered = pathlib.Path(args.tuned_params_out)
+        registered.write_bytes(chosen_path.read_bytes())
     results = {
         "metric": METRIC,
         "command": " ".join(["python benchmarks/tuning_study/tuning_benchmark.py",
                              *(sys.argv[1:] if argv is None else argv)]),
-        "study": {"name": st["name"], "storage": st["storage"], "n_trials": st["n_trials"],
-                  "n_complete": st["n_complete"], "n_pruned": st["n_pruned"],
-                  "n_failed": st["n_failed"], "n_retried": st["n_retried"],
-                  "n_duplicates": st["n_duplicates"],
-                  # this run's study time; with --skip-study, the stored trials' span
-                  "wall_s": st.get("span_s") if args.skip_study else study_wall_s,
-                  "sampler": args.sampler, "workers": args.workers, "groups": st["groups"],
-                  "eval_sets": st["eval_sets"], "effort_weight": st["effort_weight"],
+        "study": {"name": args.study_name, "storage": summary["storage"], **counts,
+                  "wall_s": counts["span_s"] if args.skip_study else study_wall_s,
+                  "workers": args.workers, "groups": list(config.groups),
+                  "eval_sets": list(config.eval_sets), "objectives": list(config.objectives),
                   "total_timesteps": config.total_timesteps, "n_envs": config.n_envs,
-                  "training_seeds_per_trial": config.train_seeds,
-                  "base_formulation": args.formulation,
-                  "front_size": len(front["front"]), "chosen_trial": chosen["trial"],
-                  "chosen_because": reason, "chosen_values_in_study": chosen["values"],
-                  "chosen_values_worst_seed": chosen.get("values_worst_seed"),
-                  "chosen_optuna_params": chosen["optuna_params"],
-                  "base_trial": base},
-        "front": [{"trial": p["trial"], **p["values"]} for p in front["front"]],
-        "retrained": {"seeds": seeds, "tuned": tuned, "default_formulation": preset,
-                      "pid_front": pids},
-        "tuned_vs_default": vs_preset,
-        "tuned_dominates_pids": dominating_pids,
-        "pids_dominating_tuned": dominated_by_pids,
-        "best_params_file": repo_relative(best_out),
-        "chosen_params_file": repo_relative(chosen_path),
-        "plots": {"pareto": repo_relative(pareto_png)},
-        "wall_s": time.time() - t_start,
+                  "training_seeds": config.train_seeds, "base_formulation": args.formulation,
+                  "front_size": len(study_lib.front_trials(study))},
+        "selection": result,
+        "targets": targets,
+        "reevaluation_wall_s": time.time() - t1,
+        "chosen_params_file": None if chosen_path is None else repo_relative(chosen_path),
+        "registered": None if registered is None else repo_relative(registered),
+        "wall_s": time.time() - t0,
     }
     out.write_text(json.dumps(results, indent=2) + "\n")
-    verdict = ("dominates" if vs_preset["dominates"] else
-               "does not dominate (ratios tuned/default: itae "
-               f"{vs_preset['ratio']['itae']:.3g}, effort {vs_preset['ratio']['effort']:.3g})")
-    print(f"tuned point {verdict} the default formulation; PIDs it dominates: "
-          f"{dominating_pids}; PIDs that dominate it: {dominated_by_pids}")
+    word = "dominates" if result["dominates_reference"] else "does not dominate"
+    print(f"chosen trial {result['chosen_trial']} {word} {args.formulation} on fresh seeds "
+          f"{fresh}; {counts['n_trainings_saved']} trainings saved by the cache")
     print(out)
     return results
 

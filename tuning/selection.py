@@ -1,0 +1,167 @@
+"""Choosing the tuned point: the top front points flown again on fresh seeds, the choice made
+on those numbers only.
+
+A study's values are means over its few training seeds, and the best of many noisy trials
+is biased low (the winner's curse: a point that looked better on the study's seeds can lose
+on others). So, as rl-zoo3's maintainers do before calling settings tuned, the top
+``n_points`` feasible points (:func:`top_candidates`: Pareto rank, then the scalarised
+value within a rank) are retrained on ``fresh_seeds`` that the study never used
+(:func:`check_fresh_seeds`), beside the reference (the hand-made default), and
+:func:`choose` looks at nothing but those fresh-seed rows: of the candidates that never
+left the envelope on any fresh seed, those that dominate the reference on the mean of the
+fresh seeds, and among them (or, when none does, among all feasible ones) the smallest
+scalarised value. ``dominates_reference`` says whether the choice dominated it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import optuna
+
+from tuning import objective as objective_module
+from tuning.study import is_feasible, scalarised, trial_spec
+
+__all__ = ["check_fresh_seeds", "choose", "dominates", "reevaluate", "reevaluate_front",
+           "top_candidates"]
+
+
+def dominates(a: Sequence[float], b: Sequence[float]) -> bool:
+    """Pareto dominance when minimising: ``a`` no worse than ``b`` on every objective and
+    better on one."""
+    a_, b_ = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return bool(np.all(a_ <= b_) and np.any(a_ < b_))
+
+
+def _ranks(values: Sequence[Sequence[float]]) -> list[int]:
+    """Non-domination rank of each point (0: the Pareto front)."""
+    left, rank, out = set(range(len(values))), 0, [0] * len(values)
+    while left:
+        front = {i for i in left if not any(dominates(values[j], values[i]) for j in left)}
+        for i in front:
+            out[i] = rank
+        left -= front
+        rank += 1
+    return out
+
+
+def top_candidates(study: optuna.Study, config: objective_module.ObjectiveConfig,
+                   n_points: int = 5) -> list[optuna.trial.FrozenTrial]:
+    """The ``n_points`` best feasible completed trials of distinct parameters: the Pareto
+    front first, then the next fronts, each ordered by :func:`tuning.study.scalarised`."""
+    seen, trials = set(), []
+    for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
+        key = repr(sorted(t.params.items()))
+        if is_feasible(t) and key not in seen:
+            seen.add(key)
+            trials.append(t)
+    ranks = _ranks([t.values for t in trials])
+    order = sorted(range(len(trials)), key=lambda i: (
+        ranks[i], scalarised(trials[i].values, config.objectives, config.effort_weight)))
+    return [trials[i] for i in order[:n_points]]
+
+
+def check_fresh_seeds(fresh_seeds: Sequence[int],
+                      config: objective_module.ObjectiveConfig) -> list[int]:
+    """The fresh seeds, checked: distinct, at least one, none a training seed of the study.
+
+    :raises ValueError: naming the problem
+    """
+    seeds = [int(s) for s in fresh_seeds]
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"fresh seeds must be distinct and at least one, got {seeds}")
+    used = sorted(set(seeds) & set(config.train_seeds))
+    if used:
+        raise ValueError(f"fresh seeds {used} are training seeds of the study "
+                         f"{config.train_seeds}: the re-evaluation needs seeds it never used")
+    return seeds
+
+
+def reevaluate(spec: Any, config: objective_module.ObjectiveConfig, seeds: Sequence[int],
+               cache: Any = None) -> dict[str, Any]:
+    """Train ``spec`` on each seed with the study's budget (scored once, at the end) and
+    fly it as the study does.
+
+    :return: ``{"seeds", "per_seed" (values per seed), "mean", "worst" (per objective),
+        "exit_fraction" (largest over seeds), "sets" (per-set parts, mean over seeds),
+        "per_seed_sets"}``
+    """
+    run = dataclasses.replace(config, n_evals=1)
+    per_seed, parts, exits = [], [], []
+    for seed in seeds:
+        _, info, _ = objective_module.train_and_score(spec, run, seed=int(seed), cache=cache)
+        per_seed.append(objective_module.objective_values(info["parts"], config.objectives))
+        parts.append(info["parts"])
+        exits.append(objective_module.exit_fraction(info["parts"]))
+    arr = np.asarray(per_seed, dtype=float)
+    sets = {s: {k: float(np.mean([p[s][k] for p in parts])) for k in parts[0][s]}
+            for s in parts[0]}
+    return {"seeds": [int(s) for s in seeds], "per_seed": arr.tolist(),
+            "mean": arr.mean(axis=0).tolist(), "worst": arr.max(axis=0).tolist(),
+            "exit_fraction": float(max(exits)), "sets": sets, "per_seed_sets": parts}
+
+
+def choose(rows: Mapping[Any, Mapping[str, Any]], reference: Mapping[str, Any],
+           objectives: Sequence[str], effort_weight: float = 1.0
+           ) -> tuple[Any, bool, str]:
+    """The candidate to keep, from fresh-seed rows only (:func:`reevaluate`'s).
+
+    :param rows: ``{candidate: row}``
+    :param reference: the reference's row on the same fresh seeds
+    :param objectives: the study's objectives (for :func:`tuning.study.scalarised`)
+    :param effort_weight: the ``itae``/``effort`` pair's weight
+    :return: ``(candidate or None, dominates_reference, reason)``
+    """
+    def value(key: Any) -> float:
+        return scalarised(rows[key]["mean"], objectives, effort_weight)
+
+    feasible = [k for k, r in rows.items() if r["exit_fraction"] <= 0.0]
+    if not feasible:
+        return None, False, "every candidate left the envelope on a fresh seed"
+    winners = [k for k in feasible if dominates(rows[k]["mean"], reference["mean"])]
+    if winners:
+        return min(winners, key=value), True, ("dominates the reference on the fresh seeds; "
+                                               "the smallest scalarised value of those that do")
+    return min(feasible, key=value), False, ("none dominates the reference on the fresh seeds; "
+                                             "the smallest scalarised value of the feasible")
+
+
+def reevaluate_front(study: optuna.Study, config: objective_module.ObjectiveConfig,
+                     fresh_seeds: Sequence[int], reference_spec: Any, n_points: int = 5,
+                     cache: Any = None,
+                     progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Re-evaluate the top ``n_points`` on ``fresh_seeds`` beside the reference and choose.
+
+    :param study: the finished study
+    :param config: its trial configuration
+    :param fresh_seeds: seeds the study never trained on (:func:`check_fresh_seeds`)
+    :param reference_spec: the spec to beat (the hand-made default)
+    :param n_points: how many candidates
+    :param cache: a :class:`tuning.table_cache.TableCache` (candidates that differ only in
+        flight settings share their fresh trainings)
+    :param progress: called with one line per candidate
+    :return: ``{"fresh_seeds", "reference", "candidates": [{"trial", "study_values",
+        "optuna_params", "params", "fresh"}], "chosen_trial", "dominates_reference",
+        "reason"}``; the study values are recorded, never used by the choice
+    """
+    seeds = check_fresh_seeds(fresh_seeds, config)
+    say = progress or (lambda line: None)
+    reference = reevaluate(reference_spec, config, seeds, cache)
+    say(f"reference: mean {reference['mean']}, exits {reference['exit_fraction']}")
+    candidates = []
+    for t in top_candidates(study, config, n_points):
+        spec = trial_spec(t, config)
+        fresh = reevaluate(spec, config, seeds, cache)
+        say(f"trial {t.number}: study {list(t.values)}, fresh mean {fresh['mean']}, "
+            f"exits {fresh['exit_fraction']}")
+        candidates.append({"trial": t.number, "study_values": list(t.values),
+                           "optuna_params": dict(t.params), "params": spec.to_json(),
+                           "fresh": fresh})
+    chosen, wins, reason = choose({c["trial"]: c["fresh"] for c in candidates}, reference,
+                                  config.objectives, config.effort_weight)
+    return {"fresh_seeds": seeds, "objectives": list(config.objectives),
+            "reference": reference, "candidates": candidates, "chosen_trial": chosen,
+            "dominates_reference": wins, "reason": reason}
