@@ -46,7 +46,11 @@ def test_three_trial_study_writes_loadable_best_params_and_resumes(tmp_path):
     assert doc["score"] == pytest.approx(best.value)
     assert doc["study"]["trial"] == best.number
     assert doc["study"]["optuna_params"] == best.params
-    assert doc["task_kwargs"] == best.user_attrs["params"]["task_kwargs"]
+    from tuning import study as study_lib
+
+    config = optimize.objective_config(optimize.build_parser().parse_args(_argv(tmp_path, "s")))
+    spec = study_lib.trial_spec(best, config)  # the spec, rebuilt from the trial's parameters
+    assert doc["task_kwargs"] == json.loads(json.dumps(spec.task_kwargs))
     assert doc["training"] == {"total_timesteps": 2048, "n_envs": 64, "seed": 0, "seeds": [0]}
     # each trial reported after each of its training chunks, at env-step counts, the same
     # score as it returns (the pruner compares these, in the study's direction)
@@ -63,7 +67,7 @@ def test_three_trial_study_writes_loadable_best_params_and_resumes(tmp_path):
     task_kwargs, tq_kwargs = load_params(summary["best_params"])
     model = TabularQ(env=envs.ChakaPitchVecEnv(4, seed=0, **task_kwargs), **tq_kwargs)
     assert model.q_table.shape[0] == np.prod([len(e) - 1 for e in tq_kwargs["obs_edges"]])
-    stored = best.user_attrs["params"]["tabularq_kwargs"]
+    stored = spec.to_json()["tabularq_kwargs"]
     for got, want in zip(tq_kwargs["obs_edges"], stored["obs_edges"], strict=True):
         np.testing.assert_array_equal(got, want)
     assert tq_kwargs["faa_window"] == stored["faa_window"]
@@ -113,24 +117,25 @@ def test_best_trial_is_the_smallest_completed_score(tmp_path):
     from tuning import study as study_lib
     from tuning.objective import ObjectiveConfig
 
-    config = ObjectiveConfig(total_timesteps=64, n_envs=64, n_evals=1)
+    config = ObjectiveConfig(total_timesteps=64, n_envs=64, n_evals=1, groups=("gamma",),
+                             base=optimize.base_spec("paper", "paper_mdp", {}))
     study = study_lib.open_study("m", None, config)  # in-memory storage
-    spec = optimize.base_spec("paper", "paper_mdp", {}).to_json()
-    dist = optuna.distributions.FloatDistribution(0.0, 10.0)
+    dist = optuna.distributions.FloatDistribution(0.001, 0.1, log=True)
     trials = [(3.0, "COMPLETE"), (1.5, "COMPLETE"), (0.5, "PRUNED"), (None, "FAIL"),
               (7.0, "COMPLETE"), (2.0, "COMPLETE")]
     for number, (value, state) in enumerate(trials):
         study.add_trial(optuna.trial.create_trial(
             state=optuna.trial.TrialState[state], value=value if state == "COMPLETE" else None,
-            params={"x": float(number)}, distributions={"x": dist},
-            intermediate_values={1: value} if value is not None else {},
-            user_attrs={"params": spec}))
+            params={"gamma.one_minus_gamma": 0.001 * (number + 1)},
+            distributions={"gamma.one_minus_gamma": dist},
+            intermediate_values={1: value} if value is not None else {}))
     # the pruned trial's 0.5 is an intermediate value, not a score
     assert study.best_trial.number == 1 and study.best_value == 1.5
     path = study_lib.export_best(study, tmp_path / "best.json", config, "memory")
     doc = load_param_file(path)
     assert doc["score"] == 1.5 and doc["study"]["trial"] == 1
-    assert doc["study"]["optuna_params"] == {"x": 1.0}
+    assert doc["study"]["optuna_params"] == {"gamma.one_minus_gamma": 0.002}
+    assert doc["tabularq_kwargs"]["gamma"] == pytest.approx(0.998)  # the trial's own spec
     assert (doc["study"]["n_complete"], doc["study"]["n_pruned"], doc["study"]["n_failed"]) == (
         4, 1, 1)
 
@@ -190,7 +195,8 @@ def test_every_sampled_spec_is_valid():
         assert cfg.dt_s in (0.01, 0.05, 0.1) and 0.0 <= cfg.turbulence_sigma_mps <= 10.0
         low, high = cfg.theta0_range_deg
         assert low <= 0.0 and high >= 2.0 and high - low <= 6.0
-        assert get_reward_config(spec.task_kwargs["reward"]).elevator_offset_weight >= 0.1
+        offset = get_reward_config(spec.task_kwargs["reward"]).elevator_offset_weight
+        assert offset == 0.0 or offset >= 0.1  # off, or on inside its range
         study.tell(trial, 0.0)
     assert base.task_kwargs == {"reward": "paper"}  # the base is never modified
 
@@ -200,16 +206,17 @@ def test_every_sampled_spec_is_valid():
 DOCUMENTED_RANGES = {
     "reward.err_weight": (1.0, 1000.0, True),
     "reward.q_weight": (0.5, 500.0, True),
+    "reward.delta_e_change_on": [False, True],
     "reward.delta_e_change_weight": (0.01, 100.0, True),
     "reward.bonus_scale": (1e-4, 1.0, True),
     "reward.err_threshold_scale": (0.5, 20.0, True),
     "reward.q_threshold_scale": (0.5, 20.0, True),
     "reward.quadratic_always": [False, True],
     "bins.theta_n_per_side": (3, 14, False),
-    "bins.theta_growth": (1.0, 2.0, False),
+    "bins.theta_growth": (1.1, 3.0, False),
     "bins.theta_span_rad": (0.004, 0.1, True),
-    "bins.q_n_per_side": (2, 8, False),
-    "bins.q_growth": (1.0, 3.0, False),
+    "bins.q_n_per_side": (2, 12, False),
+    "bins.q_growth": (1.1, 3.0, False),
     "bins.q_span_radps": (0.01, 0.5, True),
     "schedules.epsilon_start": (0.02, 0.5, True),
     "schedules.epsilon_end_fraction": (0.02, 1.0, True),
@@ -224,6 +231,7 @@ DOCUMENTED_RANGES = {
     "training.dt_s": [0.01, 0.05, 0.1],
     "training.turbulence_sigma_mps": (0.0, 10.0, False),
     "training.theta0_margin_deg": (0.0, 2.0, False),
+    "elevator_cost.on": [False, True],
     "reward.elevator_offset_weight": (0.1, 100.0, True),
     "actions.spacing": ["uniform", "geometric"],
     "actions.geometric_growth": (1.3, 3.0, False),
@@ -232,14 +240,16 @@ DOCUMENTED_RANGES = {
     "state.observe_previous_action": [False, True],
     "state.observe_error_integral": [False, True],
     "bins.integral_n_per_side": (2, 6, False),
-    "bins.integral_growth": (1.0, 3.0, False),
+    "bins.integral_growth": (1.1, 3.0, False),
     "bins.integral_span_rads": (0.002, 0.05, True),
     "bins.previous_action_n_per_side": (2, 6, False),
-    "bins.previous_action_growth": (1.0, 3.0, False),
+    "bins.previous_action_growth": (1.1, 3.0, False),
     "bins.previous_action_span_rad": (0.01, 0.2, True),
 }
-# sampled only in some branches (uniform absolute levels; the state's extra dimensions)
-CONDITIONAL = {"actions.trim_centred", "bins.integral_n_per_side", "bins.integral_growth",
+# sampled only in some branches (uniform absolute levels; the costs when on; the state's
+# extra dimensions)
+CONDITIONAL = {"actions.trim_centred", "reward.delta_e_change_weight",
+               "reward.elevator_offset_weight", "bins.integral_n_per_side", "bins.integral_growth",
                "bins.integral_span_rads", "bins.previous_action_n_per_side",
                "bins.previous_action_growth", "bins.previous_action_span_rad"}
 
@@ -300,7 +310,10 @@ def test_sampled_values_stay_inside_the_documented_ranges():
             reward.err_thresholds_deg,
             np.array(paper.err_thresholds_deg) * p["reward.err_threshold_scale"])
         assert reward.err_weight == p["reward.err_weight"]
-        assert reward.elevator_offset_weight == p["reward.elevator_offset_weight"]
+        assert reward.elevator_offset_weight == (
+            p["reward.elevator_offset_weight"] if p["elevator_cost.on"] else 0.0)
+        assert reward.delta_e_change_weight == (
+            p["reward.delta_e_change_weight"] if p["reward.delta_e_change_on"] else 0.0)
         assert task["turbulence_sigma_mps"] == p["training.turbulence_sigma_mps"]
         margin = p["training.theta0_margin_deg"]
         assert task["theta0_range_deg"] == pytest.approx((-margin, 2.0 + margin))
@@ -496,11 +509,12 @@ def test_readme_block_is_rendered_from_the_results():
 
 
 def test_episodes_count_the_tasks_own_steps():
-    """--episodes is episodes of the base task: 5 s at dt 0.01 s is 500 steps, at 0.1 s 50."""
+    """--episodes is episodes of the base task: 5 s at dt 0.01 s is 500 steps, at 0.1 s (the
+    default formulation's training step) 50."""
     paper = optimize.objective_config(optimize.build_parser().parse_args(
-        ["--episodes", "10", "--n-envs", "8"]))
+        ["--episodes", "10", "--n-envs", "8", "--reward-base", "paper"]))
     fast = optimize.objective_config(optimize.build_parser().parse_args(
-        ["--episodes", "10", "--n-envs", "8", "--task", '{"dt_s": 0.1}']))
+        ["--episodes", "10", "--n-envs", "8"]))
     assert (paper.total_timesteps, fast.total_timesteps) == (5_000, 500)
     with pytest.raises(ValueError, match="episodes"):
         optimize.objective_config(optimize.build_parser().parse_args(["--episodes", "0"]))

@@ -51,7 +51,7 @@ def _wait_running(storage, name, n, timeout_s=120.0):
             trials = _load(storage, name).get_trials(states=(RUNNING,))
         except KeyError:  # the study is not created yet
             trials = []
-        busy = [t for t in trials if "params" in t.user_attrs]  # suggested, training
+        busy = [t for t in trials if "phase" in t.user_attrs]  # suggested, training
         if len(busy) >= n:
             return busy
         time.sleep(0.2)
@@ -88,7 +88,6 @@ BAD = [
     (["--groups", "reward,colour"], "colour"),
     (["--objectives", "itae"], "objectives"),
     (["--objectives", "itae,effort", "--sampler", "cmaes"], "cmaes"),
-    (["--objectives", "itae,effort", "--pruner", "median"], "median"),
     (["--train-seeds", "0"], "--train-seeds"),
     (["--workers", "0"], "--workers"),
     (["--seed", "-1"], "--seed"),
@@ -269,10 +268,11 @@ def test_a_completed_parameter_set_is_not_trained_again(tmp_path, monkeypatch):
 
 # ------------------------------------------------------------------ objectives, seeds
 def _fake_train(per_seed_parts):
-    def train(spec, config, report=None, tb=None, seed=None):
+    def train(spec, config, report=None, tb=None, seed=None, cache=None):
         parts = per_seed_parts[seed]
         if report is not None:
-            report(float(np.mean([p["score"] for p in parts.values()])), config.total_timesteps)
+            report(float(np.mean([p["score"] for p in parts.values()])), parts,
+                   config.total_timesteps)
         return None, {"parts": parts, "history": [(config.total_timesteps, 0.0)],
                       "stopped": False}, None
     return train
@@ -300,7 +300,7 @@ def test_trial_value_is_the_mean_over_training_seeds_and_the_worst_is_kept(monke
     assert t.value == pytest.approx(5.45)
     np.testing.assert_allclose(t.user_attrs["values_per_seed"], [[3.6], [7.3]])
     assert t.user_attrs["values_worst"] == pytest.approx([7.3])
-    assert t.user_attrs["parts"]["tracking"]["itae_deg_s2"] == pytest.approx(6.0)
+    assert t.user_attrs["sets"]["tracking"][0] == pytest.approx(6.0)  # [ITAE, effort, exits]
     # two objectives: itae (+ the termination penalty) and effort, each a mean over sets
     parts[1]["tracking"] = _part(8.0, 0.1, terminated=0.5)
     config2 = objective_module.ObjectiveConfig(
@@ -319,7 +319,7 @@ def test_robust_sets_are_the_default_and_follow_the_evaluation_sets():
 
     config = optimize.objective_config(optimize.build_parser().parse_args([]))
     assert config.eval_sets == objective_module.ROBUST_SETS
-    assert config.n_seeds == 2 and config.objectives == ("score",)
+    assert config.n_seeds == 3 and config.objectives == ("score",)
     assert {"nominal", "turbulence_noise", "tracking_disturbed"} <= set(config.eval_sets)
     want = [s for s in objective_module.ROBUST_SET_CANDIDATES if s in EVALUATION_SETS]
     assert list(config.eval_sets) == want
@@ -334,7 +334,7 @@ def test_two_objective_study_keeps_the_pareto_front(tmp_path, monkeypatch):
         "PID front": [[0.3, 0.09], [0.25, 0.2]], "preset tracking": [[5.0, 0.7]]}}))
     monkeypatch.setattr(report, "REFERENCE_POINTS_FILE", refs)
     summary = optimize.main(_argv(tmp_path, "mo", "--objectives", "itae,effort",
-                                  "--sampler", "nsga2", "--n-trials", "3"))
+                                  "--sampler", "nsga2", "--n-trials", "3", "--pruner", "none"))
     study = _load(f"sqlite:///{tmp_path / 'runs' / 'studies.db'}", "mo")
     assert len(study.directions) == 2 and summary["objectives"] == ["itae", "effort"]
     front = json.loads((tmp_path / "runs" / "mo" / "pareto.json").read_text())
@@ -352,8 +352,22 @@ def test_two_objective_study_keeps_the_pareto_front(tmp_path, monkeypatch):
     assert (tmp_path / "runs" / "mo" / "pareto.png").is_file()
     assert (tmp_path / "runs" / "mo" / "history_effort.png").is_file()
     assert summary["plots"]["pareto"].endswith("pareto.png")
+    assert study.metric_names == ["itae", "effort"]  # what optuna-dashboard shows
     assert report.load_reference_points(
         optimize.objective_config(optimize.build_parser().parse_args(
-            _argv(tmp_path, "x"))))["PID front"] == [(0.3, 0.09), (0.25, 0.2)]
+            _argv(tmp_path, "x", "--objectives", "itae,effort"))))["PID front"] == [
+        (0.3, 0.09), (0.25, 0.2)]
+    assert report.load_reference_points(optimize.objective_config(  # other objectives
+        optimize.build_parser().parse_args(_argv(tmp_path, "x", "--objectives", "ratio")))) == {}
     with pytest.raises(ValueError, match="objectives"):  # a single-objective rerun is refused
         optimize.main(_argv(tmp_path, "mo", "--n-trials", "1"))
+
+
+def test_help_shows_the_default_formulation_as_the_base():
+    from experiments.formulations import DEFAULT_FORMULATION
+
+    text = " ".join(optimize.build_parser().format_help().split())
+    assert f"are the base of the untuned groups (default: {DEFAULT_FORMULATION})" in text
+    assert "(default: paper" not in text  # no preset base unless asked for
+    base = optimize.objective_config(optimize.build_parser().parse_args([])).base
+    assert base.flight == optimize.formulation_spec(DEFAULT_FORMULATION, {}).flight
