@@ -54,8 +54,12 @@ from benchmarks import common
 from benchmarks.reproduction import faa_diagnostics as diag
 from benchmarks.reproduction import paper_claims as claims
 from benchmarks.reproduction import reproduction_report as report
-from experiments.formulations import MAIN_FORMULATIONS, Formulation, get_formulation
-from experiments.params import formulation_from_params
+from experiments.formulations import (
+    MAIN_FORMULATIONS,
+    Formulation,
+    formulation_from_params,
+    get_formulation,
+)
 
 #: Extra step set for Figs. 3 and 6: one aircraft from theta0 = 0 deg to theta_des = 1 deg.
 STEP_SET_NAME = "step_theta0_0"
