@@ -291,7 +291,8 @@ def scale_free_markdown(data: dict[str, Any]) -> str:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--minutes", type=float, default=60.0, help="study wall-time limit")
+    p.add_argument("--minutes", type=float, default=None,
+                   help="study wall-time limit (default 60, with --smoke 3)")
     p.add_argument("--timesteps", type=int, default=8_000_000,
                    help="env steps per training (study and re-evaluation)")
     p.add_argument("--n-envs", type=int, default=4096)
@@ -328,7 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _smoke(args: argparse.Namespace) -> None:
-    args.minutes, args.timesteps, args.n_envs = min(args.minutes, 3.0), 20480, 256
+    args.minutes = 3.0 if args.minutes is None else args.minutes
+    args.timesteps, args.n_envs = 20480, 256
     args.eval_sets, args.fresh_seeds, args.n_evals, args.n_points = "nominal,servo", "100,101", 2, 2
     args.run_dir, args.study_name, args.workers = "runs/tuning_smoke", "smoke", 1
     args.out = "runs/tuning_smoke/tuning_scale_free.json"
@@ -341,6 +343,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                          "tuned formulation")
     if args.smoke:
         _smoke(args)
+    args.minutes = 60.0 if args.minutes is None else args.minutes
     out = pathlib.Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     storage = args.storage or f"journal:{pathlib.Path(args.run_dir) / args.study_name}.log"
