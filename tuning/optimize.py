@@ -6,6 +6,7 @@ Usage (from the repository root, after ``pip install -e .``; ``make test`` does 
     python tuning/optimize.py --n-trials 20 --study-name s1          # continues s1
     python tuning/optimize.py --workers 2 --storage journal:runs/tuning/s1.log ...
     python tuning/optimize.py --objectives itae,effort --sampler nsga2 ...   # Pareto front
+    python tuning/optimize.py --objectives ratio --flight-variants 2 ...     # scale-free pair
 
 Each trial trains on ``envs.ChakaPitchVecEnv`` (on ``--train-seeds`` seeds) and is scored on
 the fixed evaluation sets (:mod:`tuning.objective`; never the training reward), with
@@ -39,7 +40,12 @@ import optuna
 from experiments.formulations import DEFAULT_FORMULATION
 from experiments.params import TrialSpec
 from tuning import study as study_lib
-from tuning.objective import ObjectiveConfig, parse_eval_sets, parse_objectives
+from tuning.objective import (
+    RATIO_OBJECTIVES,
+    ObjectiveConfig,
+    parse_eval_sets,
+    parse_objectives,
+)
 from tuning.report import save_study_plots
 from tuning.search_space import DEFAULT_GROUPS, base_params, parse_groups, suggest
 from tuning.table_cache import TableCache
@@ -404,9 +410,10 @@ def write_outputs(args: argparse.Namespace, config: ObjectiveConfig) -> dict[str
     pareto_path = study_lib.export_pareto(study, out_dir / "pareto.json", config)
     plots = save_study_plots(study, out_dir)
     if config.multi_objective and pareto_path is not None:
-        plots["pareto"] = save_pareto_plot(study, out_dir / "pareto.png", config,
-                                           load_reference_points(config,
-                                                                 args.reference_points))
+        refs = load_reference_points(config, args.reference_points)
+        if set(config.objectives) == set(RATIO_OBJECTIVES):
+            refs = {"tuned PID (1, 1 by definition)": [(1.0, 1.0)], **refs}
+        plots["pareto"] = save_pareto_plot(study, out_dir / "pareto.png", config, refs)
     trials = study.get_trials(deepcopy=False)
     states = [t.state.name for t in trials]
     best_value = None

@@ -30,6 +30,14 @@ Crash safety. A trial whose process died is marked ``FAIL`` and retried once mor
   worker ran on this host and is gone, or its last heartbeat is older than the grace
   period. Every worker applies the rule when it opens the study and before each trial.
 
+Two objectives. The study's metrics are named (``study.set_metric_names``); for the
+scale-free ratio objectives the envelope exits are the trial constraint
+:data:`EXIT_CONSTRAINT` (``Trial.set_constraint``), and the front (:func:`front_trials`)
+holds feasible trials only; :class:`ParetoMedianPruner` prunes on intermediate points.
+Trials that change only the flight group are flown from the table cache
+(:mod:`tuning.table_cache`), and ``flight_variants`` such trials are queued after each
+trial that trained.
+
 No wasted trials. Each process gets its own sampler seed (:func:`process_sampler_seed`), and
 a trial whose parameters equal those of a completed trial is not trained again: it
 returns the stored value(s) and records ``duplicate_of``.
@@ -459,7 +467,7 @@ def config_fingerprint(config: objective_module.ObjectiveConfig) -> dict[str, An
     """What must stay the same for the trials of one study to be comparable (JSON; the
     groups sorted, so their order never matters)."""
     data = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
-            if f.name not in ("base", "extra")}
+            if f.name not in ("base", "extra", "flight_variants")}  # no effect on a value
     data["eval_sets"] = list(data["eval_sets"])
     data["groups"] = sorted(data["groups"])
     data["objectives"] = list(data["objectives"])
