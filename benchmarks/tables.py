@@ -38,6 +38,7 @@ from benchmarks.reproduction import reproduction_report as report
 from benchmarks.sac.sac_report import sac_seeds_markdown, sac_table_markdown
 from benchmarks.throughput.throughput_report import throughput_markdown
 from benchmarks.trim.trim_report import trim_markdown
+from benchmarks.tuning_study.tuning_benchmark import scale_free_markdown
 from benchmarks.tuning_study.tuning_benchmark import study_markdown as tuning_study_markdown
 from experiments.formulations import DEFAULT_FORMULATION
 from tuning.report import render_markdown as render_tuning_markdown
@@ -80,6 +81,7 @@ TABLES.update({
     "tuning": ("tuning.json", render_tuning_markdown),
     "tuning-study": ("tuning_study.json", tuning_study_markdown),
     "tuning-study-faa": ("tuning_study_faa.json", tuning_study_markdown),
+    "tuning-scale-free": ("tuning_scale_free.json", scale_free_markdown),
     "throughput": ("throughput.json", throughput_markdown),
 })
 

@@ -118,6 +118,8 @@ def choose(rows: Mapping[Any, Mapping[str, Any]], reference: Mapping[str, Any],
     def value(key: Any) -> float:
         return scalarised(rows[key]["mean"], objectives, effort_weight)
 
+    if not rows:
+        return None, False, "the study has no feasible completed point to re-evaluate"
     feasible = [k for k, r in rows.items() if r["exit_fraction"] <= 0.0]
     if not feasible:
         return None, False, "every candidate left the envelope on a fresh seed"
