@@ -199,27 +199,29 @@ def plot_responses(data: Mapping[str, Any], results_dir: Path,
     return names
 
 
-def _per_seed(data: Mapping[str, Any], set_name: str, metric: str) -> str:
-    vals = [data["per_seed"][s]["sets"][set_name].get(metric) for s in data["per_seed"]]
-    return " / ".join(fmt(v) for v in vals)
+#: the rows of each set in the seeds table: (metric, label)
+SEED_ROWS = (("itae_deg_s2", "ITAE (deg s²)"), ("rms_error_deg", "RMS error (deg)"),
+             ("control_effort_rad", "effort (rad)"), ("n_terminated", "left the envelope"))
 
 
 def sac_seeds_markdown(data: Mapping[str, Any]) -> str:
     """The docs' table of ``sac_<formulation>.json``: every set, every seed, beside the PID."""
     seeds = list(data["per_seed"])
-    lines = ["| set | ITAE (deg s²), seeds | PID | RMS error (deg), seeds | PID "
-             "| effort (rad), seeds | PID | left the envelope, seeds |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| set | metric | " + " | ".join(f"seed {s}" for s in seeds) + " | tuned PID |",
+             "|---|---|" + "---:|" * (len(seeds) + 1)]
     for name in data["sets"]:
         pid = data["pid"].get(name, {})
-        exits = " / ".join(f"{data['per_seed'][s]['sets'][name]['n_terminated']}/"
-                           f"{data['per_seed'][s]['sets'][name]['n_envs']}" for s in seeds)
-        lines.append(f"| {name} | {_per_seed(data, name, 'itae_deg_s2')} "
-                     f"| {fmt(pid.get('itae_deg_s2'))} | {_per_seed(data, name, 'rms_error_deg')} "
-                     f"| {fmt(pid.get('rms_error_deg'))} "
-                     f"| {_per_seed(data, name, 'control_effort_rad')} "
-                     f"| {fmt(pid.get('control_effort_rad'))} | {exits} |")
-    lines += ["", f"Seeds {', '.join(seeds)} in that order; means over each set's initial "
+        for i, (metric, label) in enumerate(SEED_ROWS):
+            if metric == "n_terminated":
+                cells = [f"{data['per_seed'][s]['sets'][name]['n_terminated']}/"
+                         f"{data['per_seed'][s]['sets'][name]['n_envs']}" for s in seeds]
+                pid_cell = ""
+            else:
+                cells = [fmt(data["per_seed"][s]["sets"][name].get(metric)) for s in seeds]
+                pid_cell = fmt(pid.get(metric))
+            lines.append(f"| {name if i == 0 else ''} | {label} | " + " | ".join(cells)
+                         + f" | {pid_cell} |")
+    lines += ["", "Means over each set's initial "
               "conditions; every set flown at 100 Hz with the formulation's flight-time "
               "settings.", "", "| target | " + " | ".join(f"seed {s}" for s in seeds) + " |",
               "|---|" + "---|" * len(seeds)]
@@ -254,7 +256,7 @@ def sac_seeds_markdown(data: Mapping[str, Any]) -> str:
 
 
 def sac_table_markdown(source: str | Path | Mapping[str, Any] = RESULTS_DIR / "sac.json") -> str:
-    """The table of one SAC result file: one row per evaluation set, means over ICs.
+    """The table of one SAC result file: one column per evaluation set, means over ICs.
 
     A settling time that is undefined for some ICs shows as ``mean (k/n)``.
 
@@ -263,21 +265,25 @@ def sac_table_markdown(source: str | Path | Mapping[str, Any] = RESULTS_DIR / "s
     data = source if isinstance(source, Mapping) else json.loads(Path(source).read_text())
     refs = data.get("reference_iae_deg_s", {})
     ref_labels = list(next(iter(refs.values()), {}))
-    head = ["set", *[label for _, label, _ in TABLE_METRICS]]
-    head += [f"IAE {label}" for label in ref_labels] + ["terminated"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    sets = list(data["evaluation"])
+    rows: list[list[str]] = [[label] for _, label, _ in TABLE_METRICS]
+    rows += [[f"IAE {label}"] for label in ref_labels] + [["terminated"]]
     for name, res in data["evaluation"].items():
-        cells = [name]
-        for key, _, fmt_ in TABLE_METRICS:
+        for row, (key, _, fmt_) in zip(rows, TABLE_METRICS, strict=False):
             agg = res["aggregate"].get(key, {})
             mean, k = agg.get("mean"), agg.get("n_finite", 0)
             cell = "n/a" if mean is None else fmt_.format(mean)
             if mean is not None and k < res["n_envs"]:
                 cell += f" ({k}/{res['n_envs']})"
-            cells.append(cell)
-        cells += [f"{refs.get(name, {}).get(label, float('nan')):.3f}" for label in ref_labels]
-        cells.append(f"{res['n_terminated']}/{res['n_envs']}")
-        lines.append("| " + " | ".join(cells) + " |")
+            row.append(cell)
+        for row, label in zip(rows[len(TABLE_METRICS):], ref_labels, strict=False):
+            row.append(f"{refs.get(name, {}).get(label, float('nan')):.3f}")
+        rows[-1].append(f"{res['n_terminated']}/{res['n_envs']}")
+    # one column per set: the sets are fewer than the metrics, and a page has more room
+    # down than across
+    lines = ["| metric | " + " | ".join(f"`{n}`" for n in sets) + " |",
+             "|---|" + "---:|" * len(sets)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
     t = data["training"]
     lines.append("")
     lines.append(
