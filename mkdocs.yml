@@ -1,7 +1,8 @@
 site_name: sb3_tabq
 site_description: Tabular Q-learning with fuzzy action assignment for Stable-Baselines3, and the Chaka-50 pitch-attitude environment
-# the published address; 404.html and the sitemap link from it (a local build still works
-# opened from any folder: the pages link each other relatively)
+# the address the site is published at (change it where you publish elsewhere): 404.html,
+# which can be served for any missing path, and the sitemap link from it absolutely; the
+# other pages link each other relatively and work from any folder
 site_url: https://sb3-tabq.readthedocs.io/
 docs_dir: docs
 site_dir: site

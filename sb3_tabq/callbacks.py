@@ -145,13 +145,14 @@ def _set_axis(ax, which: str, edges: np.ndarray, axis: TableAxis) -> np.ndarray:
     return drawn
 
 
-def _colours(values: np.ndarray, visited: np.ndarray, discrete: bool, percentiles: bool):
+def _colours(values: np.ndarray, visited: np.ndarray, discrete: tuple[int, int] | None,
+             percentiles: bool):
     """Colour map and norm: integer actions get one colour each; anything else a diverging
     map centred on zero."""
     import matplotlib
 
-    if discrete:
-        lo, hi = int(np.nanmin(values)), int(np.nanmax(values))
+    if discrete:  # one colour per action of the space, the same whatever the table holds
+        lo, hi = discrete
         cmap = matplotlib.colormaps["tab10" if hi - lo < 10 else "tab20"].resampled(hi - lo + 1)
         return cmap, BoundaryNorm(np.arange(lo - 0.5, hi + 1.5), cmap.N), "neither"
     shown = values[visited] if visited.any() else values.reshape(-1)
@@ -178,7 +179,7 @@ def table_figure(
     colour_axis: TableAxis,
     title: str,
     visited: np.ndarray | None = None,
-    discrete: bool = False,
+    discrete: tuple[int, int] | None = None,
     percentiles: bool = False,
 ) -> Figure:
     """A table on its physical cell edges: a line (steps over the cells) for 1-D, a mesh
@@ -190,7 +191,7 @@ def table_figure(
     :param colour_axis: the plotted quantity's label, unit and scale (values are scaled)
     :param title: figure title
     :param visited: cells to draw (the rest grey, or gaps in a line); None: all
-    :param discrete: integer values (Discrete actions): one colour per value
+    :param discrete: ``(first, last)`` action of a Discrete action space: one colour each
     :param percentiles: colour limits from :data:`VALUE_PERCENTILES` of the visited cells
     :raises ValueError: if the grid is not 1-D or 2-D, or the axes do not match it
     """
@@ -204,7 +205,7 @@ def table_figure(
         if len(e) != n + 1:
             raise ValueError(f"dimension {d}: {n} cells need {n + 1} edges, got {len(e)}")
     visited = np.ones(grid.shape, bool) if visited is None else np.asarray(visited, bool)
-    values = grid * (1.0 if discrete else colour_axis.scale)
+    values = grid * (1.0 if discrete is not None else colour_axis.scale)
     # a bare Figure on an Agg canvas: no pyplot, so the user's backend is left alone
     fig = Figure(figsize=(6.4, 4.8), dpi=80, layout="constrained")
     FigureCanvasAgg(fig)
@@ -223,8 +224,8 @@ def table_figure(
                              norm=norm, shading="flat")
         bar = fig.colorbar(mesh, ax=ax, extend=extend)
         bar.set_label(colour_axis.title)
-        if discrete:
-            bar.set_ticks(np.arange(int(norm.boundaries[0] + 0.5), int(norm.boundaries[-1])))
+        if discrete is not None:
+            bar.set_ticks(np.arange(discrete[0], discrete[1] + 1))
     ax.set_title(title)
     return fig
 
@@ -294,7 +295,10 @@ class TableHeatmapCallback(BaseCallback):
         policy, value = policy_and_value_grids(self.model)
         visited = visited_grid(self.model)
         edges, axes = cell_edges(pol.indexer), self._axes()
-        discrete = pol.action_grid is None
+        discrete = None
+        if pol.action_grid is None:
+            start = int(getattr(self.model.action_space, "start", 0))
+            discrete = (start, start + int(self.model.action_space.n) - 1)
         action = TableAxis("greedy action") if discrete else (
             self.action_axis or TableAxis("greedy action"))
         return {

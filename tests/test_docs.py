@@ -23,6 +23,13 @@ def test_mkdocs_build_strict(tmp_path):
     assert (tmp_path / "index.html").is_file()
     # the benchmark figures are published beside the pages that show them
     assert (tmp_path / "results" / "formulation.png").is_file()
+    # site_url set: 404.html, served for a missing page at any depth, links its assets from
+    # the site's root, not relatively (which would break one folder down)
+    assert re.search(r"^site_url: https://", (REPO / "mkdocs.yml").read_text(), re.M)
+    assert 'href="/assets/stylesheets/' in (tmp_path / "404.html").read_text()
+    # the API reference is generated from the docstrings
+    api = (tmp_path / "api" / "sb3_tabq" / "index.html").read_text()
+    assert "sb3_tabq.tabular_q.TabularQ" in api and "duplicate_update" in api
 
 
 def test_generated_tables_are_current(capsys):

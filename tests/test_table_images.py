@@ -177,3 +177,29 @@ def test_the_run_configuration_reaches_tensorboard_as_text_and_hparams(tmp_path)
     assert metrics == ["rollout/ep_rew_mean"]
     with pytest.raises(ValueError, match="metrics must be a non-empty sequence"):
         RunConfigCallback(config, metrics=())
+
+
+def test_discrete_actions_get_one_colour_each_whatever_the_table_holds():
+    import gymnasium as gym
+    from gymnasium import spaces
+
+    class Grid(gym.Env):
+        observation_space = spaces.MultiDiscrete([4, 3])
+        action_space = spaces.Discrete(3)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            return np.array([0, 0]), {}
+
+        def step(self, action):
+            return np.array([1, 1]), 0.0, False, False, {}
+
+    model = TabularQ(env=Grid(), seed=0)
+    model.policy.q_np[:] = [0.0, 1.0, 0.0]  # action 1 everywhere: 0 and 2 are never greedy
+    cb = TableHeatmapCallback()
+    cb.init_callback(model)
+    ax, bar = cb.figures()["policy"].axes
+    assert list(bar.get_yticks()) == [0, 1, 2]
+    mesh = next(c for c in ax.collections if isinstance(c, QuadMesh))
+    assert mesh.norm.boundaries.tolist() == [-0.5, 0.5, 1.5, 2.5]
+    assert ax.get_xlim() == (-0.5, 3.5) and ax.get_ylim() == (-0.5, 2.5)

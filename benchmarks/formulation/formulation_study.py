@@ -174,52 +174,60 @@ def _fmt(value: Any, digits: int = 3) -> str:
     return "–" if value is None else f"{value:.{digits}g}"
 
 
+#: the nominal-set tables of the ladder, two metrics each: ((key, column label), ...)
+NOMINAL_TABLES = (
+    (("itae_deg_s2", "ITAE"), ("control_effort_rad", "effort")),
+    (("steady_state_error_deg", "SSE"), ("steady_state_error_max_deg", "SSE max")),
+    (("overshoot_pct", "overshoot"), ("overshoot_max_pct", "overshoot max")),
+)
+
+
 def formulation_markdown(data: dict[str, Any]) -> str:
     """The README's ladder table and target checks, rendered from ``formulation.json``."""
     seeds = [str(s) for s in data["seeds"]]
     pid = data["pid"]["nominal"]
-    lines = ["| rung | what it adds | ITAE (deg s²) | effort Σ\\|ΔδE\\| (rad) "
-             "| SSE mean ; max (deg) | overshoot mean ; max (%) |", "|---|---|---|---|---|---|"]
-    lines.append(f"| tuned PID | | {_fmt(pid['itae_deg_s2'])} | {_fmt(pid['control_effort_rad'])} "
-                 f"| {_fmt(pid['steady_state_error_deg'])} ; max "
-                 f"{_fmt(pid['steady_state_error_max_deg'])} | {_fmt(pid['overshoot_pct'])} ; max "
-                 f"{_fmt(pid['overshoot_max_pct'])} |")
-    for rung in data["ladder"]:
-        form = get_formulation(rung)
-        per = [data["rungs"][rung][s]["faa"]["nominal"] for s in seeds]
-
-        def span(key: str, per: list = per) -> str:
-            vals = [p[key] for p in per if p[key] is not None]
-            return "–" if not vals else " / ".join(_fmt(v) for v in vals)
-
-        lines.append(f"| {form.label or rung} | {form.description} | {span('itae_deg_s2')} "
-                     f"| {span('control_effort_rad')} | {span('steady_state_error_deg')} ; max "
-                     f"{span('steady_state_error_max_deg')} | {span('overshoot_pct')} ; max "
-                     f"{span('overshoot_max_pct')} |")
-    lines.append("")
-    lines.append(f"FAA policy, nominal set (20 initial conditions), one figure per training seed "
-                 f"({', '.join(seeds)}); every table flown at 100 Hz.")
-    lines.append("")
+    labels = {rung: get_formulation(rung).label or rung for rung in data["ladder"]}
+    lines = ["| rung | what it adds |", "|---|---|"]
+    lines += [f"| {labels[rung]} | {get_formulation(rung).description} |"
+              for rung in data["ladder"]]
+    lines += ["", "FAA policy on the nominal set (20 initial conditions), one column per "
+              "training seed (s0, s1, ...); every table flown at 100 Hz; the tuned PID has no "
+              "training seed: its value is in the first column.", ""]
+    # seeds as columns, two metrics per table: a page holds seven narrow columns
+    for pair in NOMINAL_TABLES:
+        head = [f"{label} s{s}" for _, label in pair for s in seeds]
+        lines += ["| rung | " + " | ".join(head) + " |", "|---|" + "---:|" * len(head)]
+        lines.append("| tuned PID | " + " | ".join(
+            _fmt(pid[key]) if i == 0 else "" for key, _ in pair for i in range(len(seeds)))
+            + " |")
+        for rung in data["ladder"]:
+            per = [data["rungs"][rung][s]["faa"]["nominal"] for s in seeds]
+            lines.append(f"| {labels[rung]} | " + " | ".join(
+                "–" if p[key] is None else _fmt(p[key]) for key, _ in pair for p in per) + " |")
+        lines.append("")
     full = [r for r in data["ladder"] if len(data["rungs"][r][seeds[0]]["faa"]) > 1]
     sets = list(data["pid"])
     lines.append("Rungs flown on every set (FAA): RMS pitch error (deg) and control effort "
-                 "(rad) per seed, beside the tuned PID:")
+                 "(rad), one column per seed, beside the tuned PID; envelope exits per seed:")
     lines.append("")
-    lines.append("| set | rung | RMS error, seeds | RMS error, PID | effort, seeds | effort, PID "
-                 "| left the envelope |")
-    lines.append("|---|---|---|---|---|---|---|")
+    head = [*(f"RMS s{s}" for s in seeds), "RMS PID", *(f"effort s{s}" for s in seeds),
+            "effort PID", "exits"]
+    lines.append("| set | rung | " + " | ".join(head) + " |")
+    lines.append("|---|---|" + "---:|" * len(head))
     for name in sets:
+        first = True
         for rung in full:
             if name not in data["rungs"][rung][seeds[0]]["faa"]:
                 continue
             per = [data["rungs"][rung][s]["faa"][name] for s in seeds]
-            lines.append(
-                f"| {name} | {get_formulation(rung).label or rung} "
-                f"| {' / '.join(_fmt(p['rms_error_deg']) for p in per)} "
-                f"| {_fmt(data['pid'][name]['rms_error_deg'])} "
-                f"| {' / '.join(_fmt(p['control_effort_rad']) for p in per)} "
-                f"| {_fmt(data['pid'][name]['control_effort_rad'])} "
-                f"| {' / '.join(str(p['n_terminated']) for p in per)} |")
+            cells = [*(_fmt(p["rms_error_deg"]) for p in per),
+                     _fmt(data["pid"][name]["rms_error_deg"]),
+                     *(_fmt(p["control_effort_rad"]) for p in per),
+                     _fmt(data["pid"][name]["control_effort_rad"]),
+                     " / ".join(str(p["n_terminated"]) for p in per)]
+            lines.append(f"| {f'`{name}`' if first else ''} | {labels[rung]} | "
+                         + " | ".join(cells) + " |")
+            first = False
     lines.append("")
     names = list(next(iter(data["targets"].values())))
     best = get_formulation(data["best"]).label or data["best"]

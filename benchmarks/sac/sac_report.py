@@ -136,6 +136,7 @@ def plot_learning_curves(data: Mapping[str, Any], path: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import EngFormatter
 
     seeds = list(data["per_seed"])
     first_curve = data["per_seed"][seeds[0]]["learning_curve"]
@@ -161,6 +162,8 @@ def plot_learning_curves(data: Mapping[str, Any], path: Path) -> Path:
             ax.set_yscale("log")
             ax.grid(alpha=0.3, which="both")
             ax.set_ylabel(f"{set_name}\n{labels[metric]}", fontsize=8)
+            if xkey == "env_steps":  # 50k, 100k: six-digit labels would run into each other
+                ax.xaxis.set_major_formatter(EngFormatter(sep=""))
             if r == len(rows) - 1:
                 ax.set_xlabel(xlabel)
     axes[0][0].legend(fontsize=7)
