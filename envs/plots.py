@@ -127,11 +127,11 @@ def plot_set_summary(
                                                                  ls="--")],
                      ["surface (median)", "command (median)"], loc="upper right", fontsize=8)
     handles, labels = ax_theta.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.955), ncol=2,
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.953), ncol=2,
                fontsize=8, frameon=False)
     fig.suptitle(f"{title}\nlines: median over the initial conditions; bands: their range",
                  fontsize=10)
-    fig.tight_layout(rect=(0, 0, 1, 0.915))
+    fig.tight_layout(rect=(0, 0, 1, 0.935))
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
