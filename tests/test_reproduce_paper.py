@@ -125,6 +125,9 @@ def test_smoke_saves_every_model_and_logs_evaluation_beside_the_pid(smoke):
         assert {f"eval/nominal/{metric}_{p}" for p in ("faa", "greedy", "pid")} <= tags
     assert {"tables/policy", "tables/value"} <= set(acc.Tags()["images"])
     assert "custom_scalars__config__" in acc.Tags()["tensors"]  # the vs-PID charts
+    # the run's configuration as text (and hparams, tested in test_table_images)
+    config = json.loads(acc.Tensors("config/text_summary")[0].tensor_proto.string_val[0])
+    assert config["formulation"] == DEFAULT and config["task"] == record["task_kwargs"]
     # 2 evaluations during training, the last at the end: it is the saved table's FAA
     faa = acc.Scalars("eval/nominal/itae_deg_s2_faa")
     assert len(faa) == 2 and faa[-1].step == data["training"][DEFAULT]["env_steps"]
