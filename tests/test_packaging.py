@@ -21,6 +21,8 @@ NOT_SOURCE = (".git", ".venv", "runs", "site", "build", "*.egg-info", "__pycache
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
     """The wheel, built offline (the installed setuptools) from a copy of the checkout."""
+    # pyproject.toml's build-system needs setuptools >= 77 (an SPDX licence expression)
+    pytest.importorskip("setuptools", minversion="77")
     root = tmp_path_factory.mktemp("wheel")
     source = root / "source"
     shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(*NOT_SOURCE))
