@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 from benchmarks.sac import sac_baseline
+from benchmarks.sac.sac_backends import resolve_device
 from benchmarks.sac.sac_baseline import (
     SACConfig,
     load_sac,
     load_sac_controller,
     make_training_env,
     parse_args,
-    resolve_device,
     run,
 )
 from benchmarks.sac.sac_report import sac_seeds_markdown, summarize, targets
@@ -199,7 +199,7 @@ def test_device_auto_picks_the_gpu_only_when_there_is_one(monkeypatch, capsys):
     with pytest.raises(ValueError, match="no CUDA device"):
         resolve_device("cuda")
     with pytest.raises(SystemExit):
-        parse_args(["--device", "cuda"])
+        parse_args(["--backend", "sb3", "--device", "cuda"])
     assert "no CUDA device" in capsys.readouterr().err
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
     assert resolve_device("auto") == "cuda" and resolve_device("cuda:1") == "cuda:1"
@@ -221,7 +221,7 @@ def tiny_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sac")
     nominal, servo = _small_sets()
     cfg = SACConfig(timesteps=240, n_envs=2, learning_starts=100, batch_size=32,
-                    eval_every_steps=120, curve_sets=(nominal,), device="auto")
+                    eval_every_steps=120, curve_sets=(nominal,), backend="sb3", device="auto")
     out, model_file = tmp / "sac_flyable_seed0.json", tmp / "models" / "sac_flyable_seed0.zip"
     result = run(cfg, out, model_file, sets=(nominal, servo), tensorboard=False,
                  command="test")

@@ -11,7 +11,15 @@ paper's reward). One seed per process; every set of the shared evaluation
 (:func:`envs.evaluation.evaluate`) is flown at the end::
 
     python benchmarks/sac/sac_baseline.py --seed 0 [--timesteps 300000] [--device auto]
+        [--backend auto|sb3|sbx] [--checkpoint-every 50000] [--resume]
     python benchmarks/sac/sac_report.py              # the seeds together, curves, tables
+
+``--backend`` picks the SAC implementation (:mod:`benchmarks.sac.sac_backends`):
+Stable-Baselines3's (``sb3``, the reference) or SBX's JAX one (``sbx``, ``pip install -e
+".[sbx]"``); ``auto`` is ``sbx`` where installed. Both train through this module's code
+(same env, scaling, hyper-parameters, callbacks, evaluation). A long run writes a
+checkpoint every ``--checkpoint-every`` env steps (:mod:`benchmarks.sac.sac_checkpoint`);
+the same command with ``--resume`` goes on from the latest one after a crash.
 
 writes ``benchmarks/results/sac_<formulation>_seed<k>.json`` (training record, learning
 curve, evaluation) and the model ``benchmarks/results/models/sac_<formulation>_seed<k>.zip``
@@ -34,7 +42,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -47,6 +54,22 @@ from benchmarks.common import (
     machine_load,
     repo_relative,
     write_json,
+)
+from benchmarks.sac.sac_backends import (
+    DEVICES,
+    check_backend_options,
+    device_record,
+    load_model,
+    make_model,
+    resolve_backend,
+    resolve_device,
+    use_device,
+)
+from benchmarks.sac.sac_checkpoint import (
+    CheckpointCallback,
+    config_mismatch,
+    latest_checkpoint,
+    save_checkpoint,
 )
 from benchmarks.sac.sac_scaling import (
     DEFAULT_REWARD_SCALES,
@@ -63,9 +86,10 @@ TB_DIR = RESULTS_DIR / "tb"
 #: the model the reproduction flies beside its controllers, when it exists
 DEFAULT_MODEL_PATH = MODELS_DIR / f"sac_{DEFAULT_FORMULATION}_seed0.zip"
 DEFAULT_TIMESTEPS = 300_000
+#: env steps between checkpoints of a command-line run
+DEFAULT_CHECKPOINT_EVERY = 50_000
 #: sets on the learning curve: the nominal step, and turbulence + sensor noise
 CURVE_SETS = ("nominal", "turbulence_noise")
-DEVICES = ("auto", "cpu", "cuda")
 #: SAC's action half-width for trim-offset actions (rad), unless told otherwise
 TRIM_OFFSET_LIMIT_RAD = 0.1
 LR_SCHEDULES = ("linear", "constant")
@@ -78,7 +102,6 @@ __all__ = [
     "flown_controller",
     "load_sac",
     "load_sac_controller",
-    "resolve_device",
     "result_path",
     "run",
     "train_sac",
@@ -116,8 +139,11 @@ class SACConfig:
     :param minutes: wall-clock budget; training stops at whichever comes first.
     :param n_envs: aircraft per vectorised step (``ChakaPitchVecEnv``).
     :param seed: seed of the training envs and of SAC.
-    :param device: ``auto`` (CUDA when present), ``cpu``, ``cuda`` or ``cuda:N``.
-    :param torch_threads: torch CPU threads.
+    :param backend: ``sb3`` (Stable-Baselines3's SAC, the reference), ``sbx`` (SBX's JAX
+        SAC) or ``auto`` (``sbx`` where installed, else ``sb3``); resolved at construction.
+    :param device: ``auto`` (the backend's GPU when it sees one), ``cpu``, ``cuda`` or
+        ``cuda:N``.
+    :param torch_threads: torch CPU threads (SBX uses torch only for its replay buffer).
     :param net_arch: hidden layers of the actor and of each critic.
     :param learning_rate: Adam step size at the start.
     :param lr_schedule: ``linear`` (to 0 at the end of the budget, rl-zoo3's ``lin_``) or
@@ -146,6 +172,7 @@ class SACConfig:
     minutes: float | None = None
     n_envs: int = 1
     seed: int = 0
+    backend: str = "auto"
     device: str = "auto"
     torch_threads: int = 1
     net_arch: tuple[int, ...] = (64, 64)
@@ -171,6 +198,8 @@ class SACConfig:
         from envs.task import make_task_config
 
         get_formulation(self.formulation)  # ValueError names the registered ones
+        self.backend = resolve_backend(self.backend)
+        check_backend_options(self.backend, bool(self.use_sde))
         if not isinstance(self.task_overrides, dict):
             raise ValueError(f"task_overrides must be a dict, got {self.task_overrides!r}")
         self.task_overrides = dict(self.task_overrides)
@@ -247,42 +276,6 @@ class SACConfig:
         return jsonable(asdict(self))
 
 
-def resolve_device(name: str) -> str:
-    """``auto`` -> ``cuda`` when torch sees a GPU, else ``cpu``; ``cuda`` without one fails.
-
-    :raises ValueError: for ``cuda``/``cuda:N`` when CUDA is not available, or another name.
-    """
-    import torch
-
-    if name == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    if name == "cpu":
-        return "cpu"
-    if name == "cuda" or str(name).startswith("cuda:"):
-        if not torch.cuda.is_available():
-            raise ValueError(f"device {name!r} asked for, but torch sees no CUDA device; "
-                             "use --device auto or cpu")
-        return name
-    raise ValueError(f"device must be one of {DEVICES} or cuda:N, got {name!r}")
-
-
-def device_record(model: Any) -> dict[str, Any]:
-    """Where the model trained: torch device, CPU threads, GPU name, versions."""
-    import stable_baselines3
-    import torch
-
-    dev = str(model.device)
-    return {
-        "device": dev,
-        "gpu": torch.cuda.get_device_name(model.device) if dev.startswith("cuda") else None,
-        "torch_threads": int(torch.get_num_threads()),
-        "torch": torch.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "machine": f"{platform.machine()} {platform.processor()}".strip(),
-        "cpu_count": os.cpu_count(),
-    }
-
-
 def result_path(formulation: str, seed: int, results_dir: Path = RESULTS_DIR) -> Path:
     """``<results>/sac_<formulation>_seed<k>.json``."""
     return Path(results_dir) / f"sac_{formulation}_seed{seed}.json"
@@ -312,28 +305,9 @@ def flown_controller(model: Any, scaling: PitchScaling, flight: dict[str, Any] |
     return flight_policy(SACController(model, scaling), flight)
 
 
-def _sac_kwargs(cfg: SACConfig, device: str) -> dict[str, Any]:
-    from stable_baselines3.common.utils import LinearSchedule
-
-    lr: Any = cfg.learning_rate
-    if cfg.lr_schedule == "linear":
-        lr = LinearSchedule(cfg.learning_rate, 0.0, 1.0)  # rl-zoo3 "lin_": to 0 at the end
-    ent_coef: Any = cfg.ent_coef if cfg.ent_coef == "auto" else float(cfg.ent_coef)
-    return {
-        "learning_rate": lr,
-        "buffer_size": int(cfg.buffer_size),
-        "learning_starts": int(cfg.learning_starts),
-        "batch_size": int(cfg.batch_size),
-        "tau": float(cfg.tau),
-        "gamma": float(cfg.gamma),
-        "train_freq": int(cfg.train_freq),
-        "gradient_steps": int(cfg.gradient_steps),
-        "ent_coef": ent_coef,
-        "use_sde": bool(cfg.use_sde),
-        "policy_kwargs": {"net_arch": [int(n) for n in cfg.net_arch]},
-        "seed": int(cfg.seed),
-        "device": device,
-    }
+def checkpoint_path(model_file: Path) -> Path:
+    """A run's checkpoint folder: ``<models>/checkpoints/<model stem>/``."""
+    return Path(model_file).parent / "checkpoints" / Path(model_file).stem
 
 
 def train_sac(
@@ -342,64 +316,115 @@ def train_sac(
     tensorboard: bool = True,
     verbose: int = 0,
     progress: bool = False,
+    checkpoint_dir: Path | None = None,
+    checkpoint_every: int | None = None,
+    resume: bool = False,
+    extra_callbacks: tuple[Any, ...] = (),
 ) -> tuple[Any, dict[str, Any]]:
-    """Train SAC; save the model and its side file; return the model and a training record.
+    """Train SAC (either backend); save the model and its side file; return the model and a
+    training record.
 
     :param cfg: the run configuration.
     :param model_file: where the final model goes (``.zip``; ``None``: not saved).
     :param tensorboard: log to ``benchmarks/results/tb``.
     :param verbose: SB3 verbosity.
     :param progress: print a line per learning-curve point.
+    :param checkpoint_dir: the run's checkpoint folder (``None``: no checkpoints).
+    :param checkpoint_every: env steps between checkpoints (``None``: only the last one,
+        at the end of training, when ``checkpoint_dir`` is given).
+    :param resume: go on from the latest checkpoint in ``checkpoint_dir`` when there is
+        one (made with the same configuration), else start afresh.
+    :param extra_callbacks: more SB3 callbacks, after the run's own.
     :return: ``(model, record)``: env and gradient steps, the training wall time (without
-        the learning-curve evaluations, whose time is recorded apart), the device and the
-        learning curve.
+        the learning-curve evaluations, whose time is recorded apart; earlier sessions of a
+        resumed run included), the device and the learning curve.
+    :raises ValueError: when the checkpoint to resume was made with another configuration.
     """
     import torch
-    from stable_baselines3 import SAC
     from stable_baselines3.common.callbacks import CallbackList
 
     from benchmarks.sac.sac_callbacks import LearningCurveCallback, WallClockBudget
     from envs.evaluation import controller_interface
 
     torch.set_num_threads(int(cfg.torch_threads))
-    device = resolve_device(cfg.device)
+    device = use_device(cfg.device, cfg.backend)
     scaling = cfg.scaling()
     flight = cfg.flight()
-    env = make_training_env(cfg, scaling, cfg.seed, cfg.n_envs)
-    model = SAC("MlpPolicy", env, tensorboard_log=str(TB_DIR) if tensorboard else None,
-                verbose=verbose, **_sac_kwargs(cfg, device))
     curve = LearningCurveCallback(
         lambda m: flown_controller(m, scaling, flight), cfg.curve_sets, cfg.eval_every_steps,
         controller_interface(cfg.task_kwargs()), verbose=int(progress))
-    callbacks: list[Any] = [curve]
-    budget = WallClockBudget(cfg.minutes * 60.0) if cfg.minutes is not None else None
-    if budget is not None:
-        callbacks.append(budget)
+    start = latest_checkpoint(checkpoint_dir) if resume and checkpoint_dir else None
+    tb = str(TB_DIR) if tensorboard else None
+    if start is None:
+        model = make_model(cfg, make_training_env(cfg, scaling, cfg.seed, cfg.n_envs), device,
+                           tensorboard_log=tb, verbose=verbose)
+        resumed_at: list[int] = []
+    else:
+        model, resumed_at = _resume(cfg, scaling, device, *start, curve)
+        model.tensorboard_log, model.verbose = tb, verbose
     load_before = machine_load()
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=int(cfg.timesteps), callback=CallbackList(callbacks),
-                tb_log_name=f"sac_{cfg.formulation}_seed{cfg.seed}", progress_bar=False)
-    total_s = time.perf_counter() - t0
-    wall_s = total_s - curve.eval_wall_time_s
+    budget = WallClockBudget(cfg.minutes * 60.0) if cfg.minutes is not None else None
+
+    def state() -> dict[str, Any]:
+        return {"config": cfg.to_dict(), "learning_curve": curve.history,
+                "training_wall_time_s": curve.training_wall_time_s(),
+                "learning_curve_eval_wall_time_s": curve.eval_wall_time_s,
+                "resumed_at_env_steps": resumed_at}
+
+    callbacks: list[Any] = [curve]  # the curve first: a checkpoint holds its latest point
+    if checkpoint_dir is not None and checkpoint_every:
+        callbacks.append(CheckpointCallback(checkpoint_dir, checkpoint_every, state))
+    callbacks += [*([budget] if budget is not None else []), *extra_callbacks]
+    remaining = int(cfg.timesteps) - int(model.num_timesteps)
+    if remaining > 0:
+        # reset_num_timesteps=False: the schedule's progress is num_timesteps / cfg.timesteps
+        model.learn(total_timesteps=remaining, callback=CallbackList(callbacks),
+                    tb_log_name=f"sac_{cfg.formulation}_seed{cfg.seed}",
+                    reset_num_timesteps=start is None, progress_bar=False)
+        if checkpoint_dir is not None:  # the last one: a crash in the evaluation costs none
+            save_checkpoint(checkpoint_dir, model, state())
+    wall_s = curve.training_wall_time_s() if remaining > 0 else curve.earlier_training_s
     if model_file is not None:
         save_sac(model, cfg, scaling, Path(model_file))
-    steps_per_episode = cfg.task_config().episode_steps
     record = {
         "env_steps": int(model.num_timesteps),
         "gradient_steps": int(model._n_updates),
         "wall_time_s": round(wall_s, 3),
         "learning_curve_eval_wall_time_s": round(curve.eval_wall_time_s, 3),
-        "total_wall_time_s": round(total_s, 3),
+        "total_wall_time_s": round(wall_s + curve.eval_wall_time_s, 3),
         "env_steps_per_s": round(model.num_timesteps / wall_s, 1),
         "gradient_steps_per_s": round(model._n_updates / wall_s, 1),
-        "episodes": int(model.num_timesteps // steps_per_episode),
+        "episodes": int(model.num_timesteps // cfg.task_config().episode_steps),
         "stopped_by_wall_clock": bool(budget is not None and budget.stopped),
-        **device_record(model),
+        "resumed_at_env_steps": resumed_at,
+        **device_record(model, cfg.backend),
         "load_before": load_before,
         "load_after": machine_load(),
         "learning_curve": curve.history,
     }
     return model, record
+
+
+def _resume(cfg: SACConfig, scaling: PitchScaling, device: str, folder: Path,
+            state: dict[str, Any], curve: Any) -> tuple[Any, list[int]]:
+    """The model of a checkpoint on fresh training envs, its replay buffer and curve."""
+    mismatch = config_mismatch(state["config"], cfg.to_dict())
+    if mismatch:
+        diffs = ", ".join(f"{k}: {state['config'].get(k)!r} there, {cfg.to_dict().get(k)!r} "
+                          f"here" for k in mismatch)
+        raise ValueError(f"checkpoint {folder} was made with another configuration ({diffs}); "
+                         "resume with the same options, or start afresh without --resume")
+    steps = int(state["env_steps"])
+    # fresh episodes, seeded from the seed and the step reached, not a replay of the first
+    env = make_training_env(cfg, scaling, cfg.seed + steps, cfg.n_envs)
+    model = load_model(folder / "model.zip", cfg.backend, env, device)
+    model.load_replay_buffer(str(folder / "replay_buffer.pkl"))
+    model.set_random_seed(cfg.seed + steps)
+    model._last_obs = None  # learn() resets the new envs
+    curve.resume(state["learning_curve"], state["training_wall_time_s"],
+                 state["learning_curve_eval_wall_time_s"])
+    print(f"resumed from {folder} at {steps:,} env steps", flush=True)
+    return model, [*state.get("resumed_at_env_steps", []), steps]
 
 
 def save_sac(model: Any, cfg: SACConfig, scaling: PitchScaling, model_file: Path) -> Path:
@@ -455,14 +480,13 @@ def load_sac_controller(path: str | Path | None = None) -> SACController | None:
     if not zip_path.exists():
         return None
     import torch
-    from stable_baselines3 import SAC
 
     torch.set_num_threads(1)
     side = _side_file(zip_path)
-    scaling = PitchScaling()
-    if side.exists():
-        scaling = PitchScaling.from_dict(json.loads(side.read_text())["scaling"])
-    return SACController(SAC.load(str(zip_path), device="cpu"), scaling)
+    record = json.loads(side.read_text()) if side.exists() else {}
+    scaling = PitchScaling.from_dict(record["scaling"]) if record else PitchScaling()
+    backend = record.get("config", {}).get("backend", "sb3")  # earlier runs: SB3's SAC
+    return SACController(load_model(zip_path, backend), scaling)
 
 
 def evaluate_sac(model: Any, cfg: SACConfig, sets: tuple[Any, ...] | None = None) -> dict:
@@ -483,6 +507,8 @@ def run(
     cfg: SACConfig,
     out_json: Path | None = None,
     model_file: Path | None = None,
+    checkpoint_every: int | None = None,
+    resume: bool = False,
     sets: tuple[Any, ...] | None = None,
     tensorboard: bool = True,
     verbose: int = 0,
@@ -494,6 +520,9 @@ def run(
     :param cfg: the run configuration.
     :param out_json: the result JSON (``None``: :func:`result_path`).
     :param model_file: the model ``.zip`` (``None``: :func:`model_path`).
+    :param checkpoint_every: env steps between checkpoints, in
+        :func:`checkpoint_path` of the model (``None``: no checkpoints).
+    :param resume: go on from the latest checkpoint when there is one.
     :param sets: evaluation sets (``None``: all).
     :param tensorboard: log to ``benchmarks/results/tb``.
     :param verbose: SB3 verbosity.
@@ -506,14 +535,19 @@ def run(
     out_json = Path(out_json) if out_json is not None else result_path(cfg.formulation, cfg.seed)
     model_file = (Path(model_file) if model_file is not None
                   else model_path(cfg.formulation, cfg.seed))
+    checkpoints = checkpoint_path(model_file) if checkpoint_every or resume else None
     model, record = train_sac(cfg, model_file, tensorboard=tensorboard, verbose=verbose,
-                              progress=progress)
+                              progress=progress, checkpoint_dir=checkpoints,
+                              checkpoint_every=checkpoint_every, resume=resume)
     t0 = time.perf_counter()
     evaluation = evaluate_sac(model, cfg, sets)
     form = get_formulation(cfg.formulation)
     result = {
         "name": "SAC",
-        "algorithm": f"SAC (stable-baselines3 {record['stable_baselines3']})",
+        "algorithm": (f"SAC (sbx {record['sbx']}, JAX {record['jax']})"
+                      if cfg.backend == "sbx"
+                      else f"SAC (stable-baselines3 {record['stable_baselines3']})"),
+        "backend": cfg.backend,
         "formulation": cfg.formulation,
         "formulation_label": form.label or cfg.formulation,
         "seed": cfg.seed,
@@ -548,7 +582,10 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, SACCo
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--timesteps", type=int, default=DEFAULT_TIMESTEPS)
     p.add_argument("--minutes", type=float, default=0.0, help="wall-clock cap (0 = none)")
-    p.add_argument("--device", default="auto", help="auto (GPU when present), cpu, cuda[:N]")
+    p.add_argument("--backend", default="auto", help="sb3 (Stable-Baselines3's SAC), sbx "
+                   "(SBX's JAX SAC, pip install -e '.[sbx]') or auto (sbx where installed)")
+    p.add_argument("--device", default="auto", help="auto (the backend's GPU when present), "
+                   "cpu, cuda[:N]")
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--n-envs", type=int, default=1)
     p.add_argument("--action-limit", type=float, default=None,
@@ -571,11 +608,19 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, SACCo
                    help="result JSON (default results/sac_<formulation>_seed<k>.json)")
     p.add_argument("--model", type=Path, default=None,
                    help="model zip (default results/models/sac_<formulation>_seed<k>.zip)")
+    p.add_argument("--checkpoint-every", type=int, default=DEFAULT_CHECKPOINT_EVERY,
+                   help="env steps between checkpoints (model, replay buffer, curve) in "
+                        "models/checkpoints/<model stem>/ (0 = none)")
+    p.add_argument("--resume", action="store_true",
+                   help="go on from the run's latest checkpoint when there is one (the same "
+                        "options; --minutes and --device may differ)")
     p.add_argument("--no-tensorboard", action="store_true")
     p.add_argument("--verbose", type=int, default=0)
     a = p.parse_args(argv)
     if a.minutes < 0:
         p.error(f"--minutes must be >= 0, got {a.minutes}")
+    if a.checkpoint_every < 0:
+        p.error(f"--checkpoint-every must be >= 0, got {a.checkpoint_every}")
     try:
         task = json.loads(a.task)
     except json.JSONDecodeError as exc:
@@ -586,13 +631,14 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, SACCo
         cfg = SACConfig(
             formulation=a.formulation, task_overrides=task, action_limit_rad=a.action_limit,
             timesteps=a.timesteps,
-            minutes=a.minutes or None, n_envs=a.n_envs, seed=a.seed, device=a.device,
+            minutes=a.minutes or None, n_envs=a.n_envs, seed=a.seed, backend=a.backend,
+            device=a.device,
             torch_threads=a.torch_threads, net_arch=tuple(a.net_arch),
             learning_rate=a.learning_rate, lr_schedule=a.lr_schedule,
             learning_starts=a.learning_starts, batch_size=a.batch_size, horizon_s=a.horizon_s,
             gamma=a.gamma, train_freq=a.train_freq, gradient_steps=a.gradient_steps,
             use_sde=a.use_sde, eval_every_steps=a.eval_every)
-        resolve_device(cfg.device)
+        resolve_device(cfg.device, cfg.backend)
     except ValueError as exc:
         p.error(str(exc))
     return a, cfg
@@ -602,7 +648,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     a, cfg = parse_args(argv)
     command = " ".join(["python", "benchmarks/sac/sac_baseline.py",
                         *(sys.argv[1:] if argv is None else argv)])
-    return run(cfg, a.out, a.model, tensorboard=not a.no_tensorboard, verbose=a.verbose,
+    print(f"SAC backend {cfg.backend} on {resolve_device(cfg.device, cfg.backend)}", flush=True)
+    return run(cfg, a.out, a.model, checkpoint_every=a.checkpoint_every or None,
+               resume=a.resume, tensorboard=not a.no_tensorboard, verbose=a.verbose,
                command=command, progress=True)
 
 

@@ -5,7 +5,8 @@
   final policy will be: at 100 Hz, with the formulation's flight-time settings) and records
   reward-independent numbers (ITAE, control effort, RMS error, envelope exits) against env
   steps, gradient steps and training wall time. The time its evaluations take is kept apart,
-  so that the wall time on the curve is the training's own.
+  so that the wall time on the curve is the training's own; a run resumed from a checkpoint
+  goes on with the checkpoint's curve and wall time (:meth:`LearningCurveCallback.resume`).
 - :class:`WallClockBudget` stops training after a wall-clock budget.
 """
 
@@ -50,17 +51,34 @@ class LearningCurveCallback(BaseCallback):
         self.every_steps = int(every_steps)
         self.task_overrides = dict(task_overrides or {})
         self.history: list[dict[str, Any]] = []
-        self.eval_wall_time_s = 0.0
+        self.earlier_training_s = 0.0
+        self.earlier_eval_s = 0.0
+        self._session_eval_s = 0.0
         self._t0 = 0.0
         self._next = self.every_steps
 
+    def resume(self, history: Sequence[Mapping[str, Any]], training_wall_time_s: float,
+               eval_wall_time_s: float) -> None:
+        """Go on from a checkpoint: its curve, and its training and evaluation wall time."""
+        self.history = [dict(p) for p in history]
+        self.earlier_training_s = float(training_wall_time_s)
+        self.earlier_eval_s = float(eval_wall_time_s)
+
     def _on_training_start(self) -> None:
         self._t0 = time.perf_counter()
-        self._next = self.num_timesteps + self.every_steps
+        self._session_eval_s = 0.0
+        self._next = (self.num_timesteps // self.every_steps + 1) * self.every_steps
+
+    @property
+    def eval_wall_time_s(self) -> float:
+        """Wall time of these evaluations (earlier sessions of a resumed run included)."""
+        return self.earlier_eval_s + self._session_eval_s
 
     def training_wall_time_s(self) -> float:
-        """Wall time since training started, without the time of these evaluations."""
-        return time.perf_counter() - self._t0 - self.eval_wall_time_s
+        """Training wall time without the time of these evaluations (earlier sessions of a
+        resumed run included)."""
+        return (self.earlier_training_s + time.perf_counter() - self._t0
+                - self._session_eval_s)
 
     def evaluate(self) -> dict[str, Any]:
         """One point of the curve (also logged as ``curve/<set>_<metric>``)."""
@@ -81,7 +99,7 @@ class LearningCurveCallback(BaseCallback):
                 if value is not None and np.isfinite(value):
                     self.logger.record(f"curve/{name}_{m}", float(value))
         self.history.append(point)
-        self.eval_wall_time_s += time.perf_counter() - t0
+        self._session_eval_s += time.perf_counter() - t0
         if self.verbose:
             parts = [f"{name} ITAE {res['itae_deg_s2']:.3g} effort "
                      f"{res['control_effort_rad']:.3g} exits {res['n_terminated']}"
