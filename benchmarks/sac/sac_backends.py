@@ -27,8 +27,8 @@ from pathlib import Path
 from typing import Any
 
 __all__ = ["BACKENDS", "DEVICES", "algorithm_kwargs", "check_backend_options", "device_record",
-           "load_model", "make_model", "resolve_backend", "resolve_device", "sac_class",
-           "sbx_available"]
+           "load_model", "make_model", "parameter_counts", "resolve_backend", "resolve_device",
+           "sac_class", "sbx_available", "use_device"]
 
 BACKENDS = ("auto", "sb3", "sbx")
 DEVICES = ("auto", "cpu", "cuda")
@@ -179,6 +179,21 @@ def load_model(path: str | Path, backend: str, env: Any = None, device: str = "c
                          f"({SBX_INSTALL})")
     return sac_class(backend).load(str(path), env=env,
                                    device="cpu" if backend == "sbx" else device)
+
+
+def parameter_counts(model: Any, backend: str) -> dict[str, int]:
+    """Trainable numbers of the actor and of the critics together (target nets aside), to
+    show that both backends train the same networks."""
+    if backend == "sbx":
+        import jax
+
+        def count(tree: Any) -> int:
+            return int(sum(leaf.size for leaf in jax.tree_util.tree_leaves(tree)))
+
+        return {"actor": count(model.policy.actor_state.params),
+                "critics": count(model.policy.qf_state.params)}
+    return {"actor": int(sum(p.numel() for p in model.actor.parameters())),
+            "critics": int(sum(p.numel() for p in model.critic.parameters()))}
 
 
 def device_record(model: Any, backend: str) -> dict[str, Any]:

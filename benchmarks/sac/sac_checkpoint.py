@@ -102,10 +102,14 @@ class CheckpointCallback(BaseCallback):
     def _on_training_start(self) -> None:
         self._next = (self.num_timesteps // self.every_steps + 1) * self.every_steps
 
-    def _on_step(self) -> bool:
+    def _on_rollout_start(self) -> None:
+        # here, not in _on_step: the gradient steps of the last rollout are done, so the
+        # checkpoint's model and its step count agree
         if self.num_timesteps >= self._next:
             save_checkpoint(self.directory, self.model, self.state())
             self.saved.append(int(self.num_timesteps))
             while self._next <= self.num_timesteps:
                 self._next += self.every_steps
+
+    def _on_step(self) -> bool:
         return True

@@ -1,0 +1,182 @@
+"""SAC's training speed: Stable-Baselines3's against SBX's, interleaved in one process.
+
+Both backends build their model through the training code (:func:`benchmarks.sac.
+sac_backends.make_model` on :func:`benchmarks.sac.sac_baseline.make_training_env`) from one
+:class:`~benchmarks.sac.sac_baseline.SACConfig` on the same formulation (default: the
+default formulation): one env, one gradient step per env step, the same networks and
+hyper-parameters; only ``learning_starts`` is shortened (``--learning-starts``), which does
+not change the cost of a step. After a warm-up (the random-action learning starts, then
+training steps that compile SBX's JIT functions), rounds alternate the backends (the order
+switched each round), each learning ``--steps`` env steps (``reset_num_timesteps=False``,
+no learning-curve evaluations). Recorded per chunk: env steps per second, and the process
+CPU time per wall second (how many cores it kept busy)::
+
+    python benchmarks/sac/sac_speed.py [--steps 3000] [--rounds 3] [--warmup 2000]
+        [--device auto] [--out benchmarks/results/sac_speed.json]
+
+The headline is the ratio of the medians (SBX over SB3); the per-round ratios show its
+spread under the machine's load, which is recorded before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from benchmarks.common import RESULTS_DIR, machine_load, write_json
+from benchmarks.sac.sac_backends import (
+    device_record,
+    make_model,
+    parameter_counts,
+    resolve_device,
+    sbx_available,
+    use_device,
+)
+from benchmarks.sac.sac_baseline import SACConfig, make_training_env
+from experiments.formulations import DEFAULT_FORMULATION
+
+__all__ = ["DEFAULT_OUT", "TARGET_RATIO", "measure", "speed_summary"]
+
+DEFAULT_OUT = RESULTS_DIR / "sac_speed.json"
+#: what the SBX path must reach, in SB3's steps/s, on the default formulation
+TARGET_RATIO = 2.5
+BACKEND_ORDER = ("sb3", "sbx")
+
+
+def _chunk(model: Any, steps: int) -> dict[str, float]:
+    """Learn ``steps`` more env steps; wall and process CPU time."""
+    wall0, cpu0, n0 = time.perf_counter(), time.process_time(), model.num_timesteps
+    model.learn(total_timesteps=steps, reset_num_timesteps=False, progress_bar=False)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    done = model.num_timesteps - n0
+    return {"env_steps": int(done), "wall_s": round(wall, 4), "cpu_s": round(cpu, 4),
+            "env_steps_per_s": round(done / wall, 2), "cpu_per_wall": round(cpu / wall, 3)}
+
+
+def measure(configs: dict[str, SACConfig], steps: int, rounds: int,
+            warmup: int) -> dict[str, Any]:
+    """Warm each backend up, then alternate chunks of ``steps`` env steps, ``rounds`` times.
+
+    :param configs: one configuration per backend (they should differ in ``backend`` only).
+    :param steps: env steps per chunk.
+    :param rounds: chunks per backend.
+    :param warmup: env steps per backend before the first chunk (learning starts included).
+    :return: ``{"warmup": {backend: chunk}, "chunks": [...], "devices": {backend: record}}``.
+    """
+    import torch
+
+    models, devices, warm = {}, {}, {}
+    for backend, cfg in configs.items():
+        torch.set_num_threads(int(cfg.torch_threads))
+        device = use_device(cfg.device, cfg.backend)
+        env = make_training_env(cfg, cfg.scaling(), cfg.seed, cfg.n_envs)
+        models[backend] = make_model(cfg, env, device)
+        warm[backend] = _chunk(models[backend], warmup)
+        devices[backend] = {**device_record(models[backend], cfg.backend),
+                            "parameters": parameter_counts(models[backend], cfg.backend)}
+    chunks = []
+    order = list(configs)
+    for r in range(rounds):
+        for backend in (order if r % 2 == 0 else order[::-1]):
+            chunks.append({"round": r, "backend": backend, **_chunk(models[backend], steps)})
+    return {"warmup": warm, "chunks": chunks, "devices": devices}
+
+
+def speed_summary(measured: dict[str, Any]) -> dict[str, Any]:
+    """Median steps/s per backend, the SBX/SB3 ratio of the medians and per round."""
+    per: dict[str, Any] = {}
+    for c in measured["chunks"]:
+        per.setdefault(c["backend"], []).append(c)
+    summary = {b: {"env_steps_per_s": [c["env_steps_per_s"] for c in cs],
+                   "median_env_steps_per_s": statistics.median(c["env_steps_per_s"]
+                                                               for c in cs),
+                   "median_cpu_per_wall": statistics.median(c["cpu_per_wall"] for c in cs)}
+               for b, cs in per.items()}
+    out: dict[str, Any] = {"per_backend": summary}
+    if {"sb3", "sbx"} <= set(summary):
+        ratios = [x / y for x, y in zip(summary["sbx"]["env_steps_per_s"],
+                                        summary["sb3"]["env_steps_per_s"], strict=True)]
+        ratio = (summary["sbx"]["median_env_steps_per_s"]
+                 / summary["sb3"]["median_env_steps_per_s"])
+        out |= {"ratio_sbx_over_sb3": round(ratio, 3),
+                "ratio_per_round": [round(x, 3) for x in ratios],
+                "target_ratio": TARGET_RATIO, "meets_target": bool(ratio >= TARGET_RATIO)}
+    return out
+
+
+def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, dict[str, SACConfig]]:
+    """The command line and one configuration per backend; bad values stop here (exit 2)."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--formulation", default=DEFAULT_FORMULATION)
+    p.add_argument("--backends", nargs="+", choices=BACKEND_ORDER, default=list(BACKEND_ORDER))
+    p.add_argument("--steps", type=int, default=3000, help="env steps per chunk")
+    p.add_argument("--rounds", type=int, default=3, help="chunks per backend")
+    p.add_argument("--warmup", type=int, default=2000,
+                   help="env steps per backend before the first chunk")
+    p.add_argument("--learning-starts", type=int, default=1000)
+    p.add_argument("--net-arch", type=int, nargs="+", default=[64, 64])
+    p.add_argument("--device", default="auto", help="auto, cpu, cuda[:N] (for each backend)")
+    p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    a = p.parse_args(argv)
+    for name in ("steps", "rounds"):
+        if getattr(a, name) < 1:
+            p.error(f"--{name} must be >= 1, got {getattr(a, name)}")
+    if a.warmup <= a.learning_starts:
+        p.error(f"--warmup ({a.warmup}) must exceed --learning-starts ({a.learning_starts}), "
+                "so that the chunks time gradient steps, compiled")
+    if len(set(a.backends)) != len(a.backends):
+        p.error(f"--backends must be distinct, got {a.backends}")
+    if "sbx" in a.backends and not sbx_available():
+        p.error('--backends sbx: the sbx package is not installed (pip install -e ".[sbx]")')
+    try:
+        configs = {b: SACConfig(formulation=a.formulation, backend=b, device=a.device,
+                                seed=a.seed, learning_starts=a.learning_starts,
+                                net_arch=tuple(a.net_arch), torch_threads=a.torch_threads)
+                   for b in a.backends}
+        for cfg in configs.values():
+            resolve_device(cfg.device, cfg.backend)
+    except ValueError as exc:
+        p.error(str(exc))
+    return a, configs
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    a, configs = parse_args(argv)
+    command = " ".join(["python", "benchmarks/sac/sac_speed.py",
+                        *(sys.argv[1:] if argv is None else argv)])
+    load_before = machine_load()
+    measured = measure(configs, a.steps, a.rounds, a.warmup)
+    summary = speed_summary(measured)
+    first = next(iter(configs.values()))
+    result = {
+        "formulation": a.formulation,
+        "what": "env steps per second of learn(), one env, one gradient step per env step, "
+                "no learning-curve evaluations; backends interleaved in one process",
+        "config": {k: v for k, v in first.to_dict().items() if k != "backend"},
+        "steps_per_chunk": a.steps, "rounds": a.rounds, "warmup_steps": a.warmup,
+        **summary,
+        "devices": measured["devices"],
+        "warmup": measured["warmup"],
+        "chunks": measured["chunks"],
+        "load_before": load_before,
+        "load_after": machine_load(),
+        "command": command,
+    }
+    write_json(a.out, result)
+    for b, s in summary["per_backend"].items():
+        print(f"{b}: median {s['median_env_steps_per_s']:.0f} env steps/s "
+              f"({measured['devices'][b]['device']})")
+    if "ratio_sbx_over_sb3" in summary:
+        print(f"SBX / SB3: {summary['ratio_sbx_over_sb3']:.2f}x (per round "
+              f"{summary['ratio_per_round']})")
+    return result
+
+
+if __name__ == "__main__":
+    main()
