@@ -36,6 +36,7 @@ from benchmarks.pid.tune_pid import pid_markdown
 from benchmarks.quality_vs_cost.quality_vs_cost import headline_markdown, quality_markdown
 from benchmarks.reproduction import reproduction_report as report
 from benchmarks.sac.sac_report import sac_seeds_markdown, sac_table_markdown
+from benchmarks.sac.sac_speed import speed_markdown as sac_speed_markdown
 from benchmarks.throughput.throughput_report import throughput_markdown
 from benchmarks.trim.trim_report import trim_markdown
 from benchmarks.tuning_study.tuning_benchmark import study_markdown as tuning_study_markdown
@@ -75,6 +76,7 @@ TABLES.update({
     "sac-tracking": ("sac_tracking.json", sac_table_markdown),
     "sac-tracking-gamma0995": ("sac_tracking_gamma0995.json", sac_table_markdown),
     "sac-default": (f"sac_{DEFAULT_FORMULATION}.json", sac_seeds_markdown),
+    "sac-speed": ("sac_speed.json", sac_speed_markdown),
     "quality-vs-cost": ("quality_vs_cost.json", quality_markdown),
     "quality-headline": ("quality_vs_cost.json", headline_markdown),
     "tuning": ("tuning.json", render_tuning_markdown),

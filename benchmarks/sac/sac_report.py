@@ -102,7 +102,8 @@ def summarize(formulation: str, seeds: Sequence[int], results_dir: Path = RESULT
             "file": path.name,
             "training": {k: t[k] for k in ("env_steps", "gradient_steps", "wall_time_s",
                                             "env_steps_per_s", "gradient_steps_per_s",
-                                            "device", "gpu", "torch_threads",
+                                            "backend", "device", "gpu", "torch_threads",
+                                            "jax", "sbx", "resumed_at_env_steps",
                                             "stopped_by_wall_clock", "load_before",
                                             "load_after") if k in t},
             "learning_curve": t["learning_curve"],
@@ -236,8 +237,11 @@ def sac_seeds_markdown(data: Mapping[str, Any]) -> str:
         t = data["per_seed"][s]["training"]
         cost.append(f"seed {s}: {t['env_steps']:,} env steps, {t['gradient_steps']:,} gradient "
                     f"steps in {t['wall_time_s'] / 60:.1f} min ({t['env_steps_per_s']:.0f} env "
-                    f"steps/s, {t['device']}, {t['torch_threads']} torch thread(s), 1-min load "
-                    f"{t['load_before']['loadavg'][0]:.1f} at the start)")
+                    f"steps/s, {t.get('backend', 'sb3')} on {t['device']}, "
+                    f"{t['torch_threads']} torch thread(s), 1-min load "
+                    f"{t['load_before']['loadavg'][0]:.1f} at the start"
+                    + "".join(f", resumed at {n:,}" for n in t.get("resumed_at_env_steps", []))
+                    + ")")
     lines.append("Training cost: " + "; ".join(cost) + ".")
     c = data["config"]
     task = ", ".join(f"{k}={v}" for k, v in data["task_kwargs"].items())

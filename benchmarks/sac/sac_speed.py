@@ -39,7 +39,7 @@ from benchmarks.sac.sac_backends import (
 from benchmarks.sac.sac_baseline import SACConfig, make_training_env
 from experiments.formulations import DEFAULT_FORMULATION
 
-__all__ = ["DEFAULT_OUT", "TARGET_RATIO", "measure", "speed_summary"]
+__all__ = ["DEFAULT_OUT", "TARGET_RATIO", "measure", "speed_markdown", "speed_summary"]
 
 DEFAULT_OUT = RESULTS_DIR / "sac_speed.json"
 #: what the SBX path must reach, in SB3's steps/s, on the default formulation
@@ -106,6 +106,36 @@ def speed_summary(measured: dict[str, Any]) -> dict[str, Any]:
                 "ratio_per_round": [round(x, 3) for x in ratios],
                 "target_ratio": TARGET_RATIO, "meets_target": bool(ratio >= TARGET_RATIO)}
     return out
+
+
+def speed_markdown(data: dict[str, Any]) -> str:
+    """The docs' table of ``sac_speed.json``: steps/s per backend, the ratio, the setting."""
+    lines = ["| backend | device | env steps/s, each round | median | CPU time / wall time |",
+             "|---|---|---|---:|---:|"]
+    for backend, s in data["per_backend"].items():
+        dev = data["devices"][backend]
+        where = dev["device"] + (f" ({dev['gpu']})" if dev.get("gpu") else "")
+        lines.append(f"| {backend} | {where} | "
+                     + " / ".join(f"{v:.0f}" for v in s["env_steps_per_s"])
+                     + f" | {s['median_env_steps_per_s']:.0f} | {s['median_cpu_per_wall']:.2f} |")
+    lines.append("")
+    if "ratio_sbx_over_sb3" in data:
+        verdict = "meets" if data["meets_target"] else "**misses**"
+        lines.append(f"SBX / SB3: **{data['ratio_sbx_over_sb3']:.2f}×** (per round "
+                     + ", ".join(f"{r:.2f}" for r in data["ratio_per_round"])
+                     + f"; {verdict} the target of {data['target_ratio']}×).")
+    c, dev = data["config"], next(iter(data["devices"].values()))
+    before, after = data["load_before"]["loadavg"][0], data["load_after"]["loadavg"][0]
+    params = next(iter(data["devices"].values()))["parameters"]
+    lines += ["", f"Formulation `{data['formulation']}`, {c['n_envs']} env, train_freq "
+              f"{c['train_freq']}, gradient_steps {c['gradient_steps']}, net "
+              f"{list(c['net_arch'])} (actor {params['actor']:,} and critics "
+              f"{params['critics']:,} weights on both), batch {c['batch_size']}; "
+              f"{data['rounds']} rounds of {data['steps_per_chunk']:,} env steps per backend "
+              f"after {data['warmup_steps']:,} warm-up steps, interleaved in one process, "
+              f"{c['torch_threads']} torch thread(s); {dev['cpu_count']} CPUs, 1-min load "
+              f"{before:.1f} before and {after:.1f} after. Command: `{data['command']}`."]
+    return "\n".join(lines)
 
 
 def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, dict[str, SACConfig]]:
