@@ -136,7 +136,8 @@ class SACConfig:
         formulation's when it sets one, else :data:`TRIM_OFFSET_LIMIT_RAD` for trim-offset
         actions and the task's default (0.25 rad absolute) otherwise.
     :param timesteps: env-step budget (summed over the envs).
-    :param minutes: wall-clock budget; training stops at whichever comes first.
+    :param minutes: wall-clock budget of this process (a resumed run counts afresh);
+        training stops at whichever comes first.
     :param n_envs: aircraft per vectorised step (``ChakaPitchVecEnv``).
     :param seed: seed of the training envs and of SAC.
     :param backend: ``sb3`` (Stable-Baselines3's SAC, the reference), ``sbx`` (SBX's JAX
