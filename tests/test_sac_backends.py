@@ -100,6 +100,31 @@ def test_same_hyper_parameters_and_same_networks_on_both():
     assert type(models["sbx"]).__module__.startswith("sbx.")
 
 
+@needs_sbx
+def test_one_xla_cpu_thread_is_set_before_jax_starts_and_only_then():
+    """In a fresh process the settings take effect (set before JAX's CPU backend starts);
+    once the backend runs they are left alone, and the record says which happened."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import json, os; from benchmarks.sac.sac_backends import configure_jax_cpu; "
+            "r = configure_jax_cpu(1); import jax; jax.numpy.ones(2).block_until_ready(); "
+            "print(json.dumps(r))")
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=1"}
+    fresh = json.loads(subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                                      capture_output=True, text=True).stdout.splitlines()[-1])
+    assert fresh["set_before_backend_start"] and not fresh["cpu_async_dispatch"]
+    assert fresh["xla_flags"].split() == ["--xla_force_host_platform_device_count=1",
+                                          "--xla_cpu_multi_thread_eigen=false"]
+    import jax
+
+    jax.numpy.ones(1).block_until_ready()  # this process's backend has started
+    before = os.environ.get("XLA_FLAGS")
+    late = sac_backends.configure_jax_cpu(1)
+    assert not late["set_before_backend_start"] and os.environ.get("XLA_FLAGS") == before
+
+
 # --------------------------------------------------------------- one code path, one evaluator
 @pytest.fixture(scope="module")
 def both_runs(tmp_path_factory):
@@ -256,12 +281,14 @@ def test_cli_checkpoint_options_are_checked(capsys):
 
 # --------------------------------------------------------------- the speed benchmark
 def test_speed_summary_by_hand():
-    chunks = [{"backend": b, "env_steps_per_s": v, "cpu_per_wall": 1.0}
+    chunks = [{"backend": b, "env_steps_per_s": v, "cpu_ms_per_env_step": 1e3 / v / 0.8,
+               "cpu_per_wall": 0.8}
               for b, values in (("sb3", (100, 90, 110)), ("sbx", (300, 200, 250)))
               for v in values]
     s = sac_speed.speed_summary({"chunks": chunks})
     assert s["per_backend"]["sb3"]["median_env_steps_per_s"] == 100
     assert s["ratio_sbx_over_sb3"] == pytest.approx(2.5) and s["meets_target"]
+    assert s["cpu_time_ratio_sb3_over_sbx"] == pytest.approx(2.5)
     assert s["ratio_per_round"] == pytest.approx([3.0, 200 / 90, 250 / 110], abs=1e-3)
 
 

@@ -16,6 +16,12 @@ Devices: SB3 runs on a torch device (``auto``: CUDA when torch sees it). SBX run
 puts it: ``auto`` leaves JAX's own choice (a GPU when jaxlib has one, else the CPU),
 ``cpu`` and ``cuda[:N]`` set JAX's default device; its replay buffer is SB3's, on the CPU.
 :func:`device_record` writes down what each ran on.
+
+CPU threads: ``torch_threads`` sets torch's for SB3, and for SBX the XLA CPU backend's
+(:func:`configure_jax_cpu`: matrix products on one thread when it is 1, as torch's;
+computations run inline, without JAX's asynchronous CPU dispatch, since SBX waits for
+every step's losses anyway). Both must be set before JAX starts its CPU backend; the
+record says whether they were.
 """
 
 from __future__ import annotations
@@ -23,12 +29,13 @@ from __future__ import annotations
 import importlib.util
 import os
 import platform
+import re
 from pathlib import Path
 from typing import Any
 
-__all__ = ["BACKENDS", "DEVICES", "algorithm_kwargs", "check_backend_options", "device_record",
-           "load_model", "make_model", "parameter_counts", "resolve_backend", "resolve_device",
-           "sac_class", "sbx_available", "use_device"]
+__all__ = ["BACKENDS", "DEVICES", "algorithm_kwargs", "check_backend_options",
+           "configure_jax_cpu", "device_record", "load_model", "make_model", "parameter_counts",
+           "resolve_backend", "resolve_device", "sac_class", "sbx_available", "use_device"]
 
 BACKENDS = ("auto", "sb3", "sbx")
 DEVICES = ("auto", "cpu", "cuda")
@@ -62,6 +69,39 @@ def check_backend_options(backend: str, use_sde: bool) -> None:
     """
     if backend == "sbx" and use_sde:
         raise ValueError("use_sde: SBX's SAC does not implement gSDE; use --backend sb3")
+
+
+def configure_jax_cpu(threads: int) -> dict[str, Any]:
+    """XLA's CPU threads (``XLA_FLAGS``) and inline CPU dispatch, for SBX on the CPU.
+
+    Takes effect only if JAX has not started its backends yet (a fresh process: the command
+    lines call this before anything else touches JAX); the returned record says so.
+
+    :param threads: 1: XLA's matrix products on one thread
+        (``--xla_cpu_multi_thread_eigen=false``), as ``torch_threads`` 1 for torch; more:
+        XLA's own thread pool, as it comes.
+    :return: ``{"xla_flags", "cpu_async_dispatch", "set_before_backend_start"}``.
+    """
+    import jax
+    from jax._src import xla_bridge  # no public way to ask whether the backends started
+
+    started = bool(getattr(xla_bridge, "backends_are_initialized", lambda: True)())
+    if not started:
+        flags = re.sub(r"--xla_cpu_multi_thread_eigen=\S+", "",
+                       os.environ.get("XLA_FLAGS", "")).split()
+        if int(threads) == 1:
+            flags.append("--xla_cpu_multi_thread_eigen=false")
+        os.environ["XLA_FLAGS"] = " ".join(flags)
+        jax.config.update("jax_cpu_enable_async_dispatch", False)
+    return {"xla_flags": os.environ.get("XLA_FLAGS") or None,
+            "cpu_async_dispatch": _cpu_async_dispatch(),
+            "set_before_backend_start": not started}
+
+
+def _cpu_async_dispatch() -> bool:
+    import jax
+
+    return bool(jax.config.values["jax_cpu_enable_async_dispatch"])
 
 
 def sac_class(backend: str) -> type:
@@ -115,13 +155,18 @@ def _jax_device(name: str) -> Any:
     return gpus[index]
 
 
-def use_device(name: str, backend: str) -> str:
+def use_device(name: str, backend: str, threads: int = 1) -> str:
     """Make ``name`` the device the backend's next model is built and trained on.
 
-    For SBX, an explicit ``cpu`` / ``cuda[:N]`` becomes JAX's default device (process-wide;
-    one training per process); ``auto`` leaves JAX's choice. For SB3 the device is passed
-    to the model. :return: the resolved device (:func:`resolve_device`).
+    For SBX: first the CPU settings (:func:`configure_jax_cpu`, ``threads``), then an
+    explicit ``cpu`` / ``cuda[:N]`` becomes JAX's default device (process-wide; one training
+    per process); ``auto`` leaves JAX's choice. For SB3 the device is passed to the model.
+
+    :return: the resolved device (:func:`resolve_device`).
+    :raises ValueError: as :func:`resolve_device`.
     """
+    if backend == "sbx":
+        configure_jax_cpu(threads)
     resolved = resolve_device(name, backend)
     if backend == "sbx" and name != "auto":
         import jax
@@ -213,7 +258,8 @@ def device_record(model: Any, backend: str) -> dict[str, Any]:
                    "gpu": dev.device_kind if dev.platform == "gpu" else None,
                    "jax": jax.__version__, "jaxlib": jaxlib.__version__,
                    "sbx": sbx.__version__,
-                   "xla_flags": os.environ.get("XLA_FLAGS")}
+                   "xla_flags": os.environ.get("XLA_FLAGS"),
+                   "cpu_async_dispatch": _cpu_async_dispatch()}
     else:
         dev = str(model.device)
         record |= {"device": dev,

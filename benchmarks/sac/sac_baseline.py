@@ -144,7 +144,9 @@ class SACConfig:
         SAC) or ``auto`` (``sbx`` where installed, else ``sb3``); resolved at construction.
     :param device: ``auto`` (the backend's GPU when it sees one), ``cpu``, ``cuda`` or
         ``cuda:N``.
-    :param torch_threads: torch CPU threads (SBX uses torch only for its replay buffer).
+    :param torch_threads: torch CPU threads for SB3 and XLA's CPU threads for SBX
+        (:func:`~benchmarks.sac.sac_backends.configure_jax_cpu`; SBX uses torch only for
+        its replay buffer).
     :param net_arch: hidden layers of the actor and of each critic.
     :param learning_rate: Adam step size at the start.
     :param lr_schedule: ``linear`` (to 0 at the end of the budget, rl-zoo3's ``lin_``) or
@@ -348,7 +350,7 @@ def train_sac(
     from envs.evaluation import controller_interface
 
     torch.set_num_threads(int(cfg.torch_threads))
-    device = use_device(cfg.device, cfg.backend)
+    device = use_device(cfg.device, cfg.backend, cfg.torch_threads)
     scaling = cfg.scaling()
     flight = cfg.flight()
     curve = LearningCurveCallback(
@@ -639,7 +641,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, SACCo
             learning_starts=a.learning_starts, batch_size=a.batch_size, horizon_s=a.horizon_s,
             gamma=a.gamma, train_freq=a.train_freq, gradient_steps=a.gradient_steps,
             use_sde=a.use_sde, eval_every_steps=a.eval_every)
-        resolve_device(cfg.device, cfg.backend)
+        use_device(cfg.device, cfg.backend, cfg.torch_threads)  # before JAX's first step
     except ValueError as exc:
         p.error(str(exc))
     return a, cfg

@@ -8,8 +8,10 @@ hyper-parameters; only ``learning_starts`` is shortened (``--learning-starts``),
 not change the cost of a step. After a warm-up (the random-action learning starts, then
 training steps that compile SBX's JIT functions), rounds alternate the backends (the order
 switched each round), each learning ``--steps`` env steps (``reset_num_timesteps=False``,
-no learning-curve evaluations). Recorded per chunk: env steps per second, and the process
-CPU time per wall second (how many cores it kept busy)::
+no learning-curve evaluations), each with ``--torch-threads`` CPU threads (torch's for SB3,
+XLA's for SBX). Recorded per chunk: env steps per second, and the process CPU time per
+env step and per wall second (how many cores it kept busy; under load, the CPU time per
+step is the steadier number)::
 
     python benchmarks/sac/sac_speed.py [--steps 3000] [--rounds 3] [--warmup 2000]
         [--device auto] [--out benchmarks/results/sac_speed.json]
@@ -32,7 +34,6 @@ from benchmarks.sac.sac_backends import (
     device_record,
     make_model,
     parameter_counts,
-    resolve_device,
     sbx_available,
     use_device,
 )
@@ -54,7 +55,9 @@ def _chunk(model: Any, steps: int) -> dict[str, float]:
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     done = model.num_timesteps - n0
     return {"env_steps": int(done), "wall_s": round(wall, 4), "cpu_s": round(cpu, 4),
-            "env_steps_per_s": round(done / wall, 2), "cpu_per_wall": round(cpu / wall, 3)}
+            "env_steps_per_s": round(done / wall, 2),
+            "cpu_ms_per_env_step": round(1e3 * cpu / done, 4),
+            "cpu_per_wall": round(cpu / wall, 3)}
 
 
 def measure(configs: dict[str, SACConfig], steps: int, rounds: int,
@@ -72,7 +75,7 @@ def measure(configs: dict[str, SACConfig], steps: int, rounds: int,
     models, devices, warm = {}, {}, {}
     for backend, cfg in configs.items():
         torch.set_num_threads(int(cfg.torch_threads))
-        device = use_device(cfg.device, cfg.backend)
+        device = use_device(cfg.device, cfg.backend, cfg.torch_threads)
         env = make_training_env(cfg, cfg.scaling(), cfg.seed, cfg.n_envs)
         models[backend] = make_model(cfg, env, device)
         warm[backend] = _chunk(models[backend], warmup)
@@ -87,13 +90,16 @@ def measure(configs: dict[str, SACConfig], steps: int, rounds: int,
 
 
 def speed_summary(measured: dict[str, Any]) -> dict[str, Any]:
-    """Median steps/s per backend, the SBX/SB3 ratio of the medians and per round."""
+    """Median steps/s and CPU time per step per backend; the SBX/SB3 speed ratio of the
+    medians and per round, in wall time and in CPU time."""
     per: dict[str, Any] = {}
     for c in measured["chunks"]:
         per.setdefault(c["backend"], []).append(c)
     summary = {b: {"env_steps_per_s": [c["env_steps_per_s"] for c in cs],
                    "median_env_steps_per_s": statistics.median(c["env_steps_per_s"]
                                                                for c in cs),
+                   "median_cpu_ms_per_env_step": statistics.median(c["cpu_ms_per_env_step"]
+                                                                   for c in cs),
                    "median_cpu_per_wall": statistics.median(c["cpu_per_wall"] for c in cs)}
                for b, cs in per.items()}
     out: dict[str, Any] = {"per_backend": summary}
@@ -102,28 +108,33 @@ def speed_summary(measured: dict[str, Any]) -> dict[str, Any]:
                                         summary["sb3"]["env_steps_per_s"], strict=True)]
         ratio = (summary["sbx"]["median_env_steps_per_s"]
                  / summary["sb3"]["median_env_steps_per_s"])
+        cpu_ratio = (summary["sb3"]["median_cpu_ms_per_env_step"]
+                     / summary["sbx"]["median_cpu_ms_per_env_step"])
         out |= {"ratio_sbx_over_sb3": round(ratio, 3),
                 "ratio_per_round": [round(x, 3) for x in ratios],
+                "cpu_time_ratio_sb3_over_sbx": round(cpu_ratio, 3),
                 "target_ratio": TARGET_RATIO, "meets_target": bool(ratio >= TARGET_RATIO)}
     return out
 
 
 def speed_markdown(data: dict[str, Any]) -> str:
     """The docs' table of ``sac_speed.json``: steps/s per backend, the ratio, the setting."""
-    lines = ["| backend | device | env steps/s, each round | median | CPU time / wall time |",
-             "|---|---|---|---:|---:|"]
+    lines = ["| backend | device | env steps/s, each round | median | CPU ms per env step "
+             "(median) | CPU time / wall time |", "|---|---|---|---:|---:|---:|"]
     for backend, s in data["per_backend"].items():
         dev = data["devices"][backend]
         where = dev["device"] + (f" ({dev['gpu']})" if dev.get("gpu") else "")
         lines.append(f"| {backend} | {where} | "
                      + " / ".join(f"{v:.0f}" for v in s["env_steps_per_s"])
-                     + f" | {s['median_env_steps_per_s']:.0f} | {s['median_cpu_per_wall']:.2f} |")
+                     + f" | {s['median_env_steps_per_s']:.0f} "
+                     f"| {s['median_cpu_ms_per_env_step']:.2f} | {s['median_cpu_per_wall']:.2f} |")
     lines.append("")
     if "ratio_sbx_over_sb3" in data:
         verdict = "meets" if data["meets_target"] else "**misses**"
-        lines.append(f"SBX / SB3: **{data['ratio_sbx_over_sb3']:.2f}×** (per round "
-                     + ", ".join(f"{r:.2f}" for r in data["ratio_per_round"])
-                     + f"; {verdict} the target of {data['target_ratio']}×).")
+        lines.append(f"SBX / SB3 in env steps/s: **{data['ratio_sbx_over_sb3']:.2f}×** (per "
+                     "round " + ", ".join(f"{r:.2f}" for r in data["ratio_per_round"])
+                     + f"; {verdict} the target of {data['target_ratio']}×); in CPU time per "
+                     f"env step: {data['cpu_time_ratio_sb3_over_sbx']:.2f}×.")
     c, dev = data["config"], next(iter(data["devices"].values()))
     before, after = data["load_before"]["loadavg"][0], data["load_after"]["loadavg"][0]
     params = next(iter(data["devices"].values()))["parameters"]
@@ -170,7 +181,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, dict[
                                 net_arch=tuple(a.net_arch), torch_threads=a.torch_threads)
                    for b in a.backends}
         for cfg in configs.values():
-            resolve_device(cfg.device, cfg.backend)
+            use_device(cfg.device, cfg.backend, cfg.torch_threads)  # before JAX's first step
     except ValueError as exc:
         p.error(str(exc))
     return a, configs
