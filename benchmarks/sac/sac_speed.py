@@ -143,8 +143,10 @@ def speed_markdown(data: dict[str, Any]) -> str:
               f"{list(c['net_arch'])} (actor {params['actor']:,} and critics "
               f"{params['critics']:,} weights on both), batch {c['batch_size']}; "
               f"{data['rounds']} rounds of {data['steps_per_chunk']:,} env steps per backend "
-              f"after {data['warmup_steps']:,} warm-up steps, interleaved in one process, "
-              f"{c['torch_threads']} torch thread(s); {dev['cpu_count']} CPUs, 1-min load "
+              f"after {data['warmup_steps']:,} warm-up steps, interleaved in one process; "
+              f"torch threads {c['torch_threads']}, XLA flags "
+              f"`{data['devices'].get('sbx', {}).get('xla_flags')}`; {dev['cpu_count']} "
+              f"CPUs, 1-min load "
               f"{before:.1f} before and {after:.1f} after. Command: `{data['command']}`."]
     return "\n".join(lines)
 
