@@ -23,6 +23,13 @@ def test_mkdocs_build_strict(tmp_path):
     assert (tmp_path / "index.html").is_file()
     # the benchmark figures are published beside the pages that show them
     assert (tmp_path / "results" / "formulation.png").is_file()
+    # site_url set: 404.html, served for a missing page at any depth, links its assets from
+    # the site's root, not relatively (which would break one folder down)
+    assert re.search(r"^site_url: https://", (REPO / "mkdocs.yml").read_text(), re.M)
+    assert 'href="/assets/stylesheets/' in (tmp_path / "404.html").read_text()
+    # the API reference is generated from the docstrings
+    api = (tmp_path / "api" / "sb3_tabq" / "index.html").read_text()
+    assert "sb3_tabq.tabular_q.TabularQ" in api and "duplicate_update" in api
 
 
 def test_generated_tables_are_current(capsys):
@@ -64,3 +71,50 @@ def test_no_file_refers_to_private_notes():
             if pattern.search(line):
                 bad.append(f"{name}:{i}: {line.strip()[:80]}")
     assert not bad, "\n".join(bad)
+
+
+def _outside_generated_text(text: str) -> str:
+    """A page without its generated blocks, code blocks and inline code."""
+    text = re.sub(r"<!-- BEGIN (\S+) -->.*?<!-- END \1 -->", "", text, flags=re.S)
+    text = re.sub(r"```.*?```", "", text, flags=re.S)
+    return re.sub(r"`[^`]*`", "", text)
+
+
+def test_readme_headline_is_the_tracked_run():
+    """The README's headline is the tracked reproduction run's, says which formulations that
+    run trained, and says so when it did not train the default one; its prose types no
+    result by hand (every measured number is in a generated block)."""
+    from benchmarks.common import load_json
+    from benchmarks.reproduction.reproduction_report import render_headline
+    from experiments.formulations import DEFAULT_FORMULATION
+
+    text = (REPO / "README.md").read_text()
+    data = load_json(REPO / "benchmarks" / "results" / "reproduction.json")
+    block = re.search(r"<!-- BEGIN reproduction-headline -->\n(.*?)<!-- END", text, re.S)[1]
+    assert block.strip() == render_headline(data).strip()
+    assert all(f"`{name}`" in block for name in data["training"])
+    stale = "did not train the default formulation" in block
+    assert stale == (DEFAULT_FORMULATION not in data["training"])
+    numbers = set(re.findall(r"\d+(?:[.,]\d+)+|\d+ ?[%×]", _outside_generated_text(text)))
+    # versions, the paper's arXiv number, the quick start's budget, an evaluation set's noise
+    assert numbers <= {"2210.12317", "3.10", "3.11", "200,000", "16,000,000", "10 %"}, numbers
+
+
+def test_every_readme_figure_sentence_names_its_set():
+    """A figure of an evaluation set is introduced by a sentence that names that set."""
+    from envs.evaluation import EVALUATION_SETS
+
+    text = (REPO / "README.md").read_text()
+    for alt, target in re.findall(r"!\[([^\]]*)\]\(([^)]+)\)", text):
+        named = re.findall(r"\bset (\w+)", alt)
+        assert named and set(named) <= set(EVALUATION_SETS), f"{target}: names no set: {alt}"
+        after = text[text.index(target):][:600]
+        assert all(f"`{s}`" in after for s in named), (target, named)
+
+
+def test_every_result_figure_is_on_a_page():
+    """A figure the benchmarks track is shown on the page that owns its study."""
+    shown = " ".join(p.read_text() for p in (REPO / "docs").rglob("*.md"))
+    missing = sorted(p.name for p in (REPO / "benchmarks" / "results").glob("*.png")
+                     if f"results/{p.name})" not in shown)
+    assert not missing, f"figures on no docs page: {missing}"
