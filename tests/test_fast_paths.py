@@ -156,3 +156,26 @@ def test_one_env_scalar_loop_handles_discrete_observations(monkeypatch):
     fast = train()
     monkeypatch.setattr(TabularQ, "_learn_one_env", TabularQ._learn_batched)
     np.testing.assert_array_equal(fast, train())
+
+
+@pytest.mark.parametrize("size", [60, 4 * 400 + 1])  # dense and sparse branch
+def test_compound_update_is_bit_for_bit_the_numpy_arithmetic(size):
+    # the compiled update must round exactly as the numpy code it replaced, so that seeds
+    # reproduce tables bit for bit: rate = 1 - (1 - lr)**n with libm's pow on a float n
+    # (an integer power by repeated multiplication differs in the last bit)
+    rng = np.random.default_rng(7)
+    n_envs, lr = 400, 0.123
+    flat = rng.integers(0, 30, n_envs)
+    td = rng.normal(size=n_envs)
+    q = np.linspace(-1.0, 1.0, size)
+    expected = q.copy()
+    if size <= td_update.DENSE_RATIO * n_envs:  # numpy's dense branch: bincount sums
+        n_all = np.bincount(flat, minlength=size)
+        hit = np.flatnonzero(n_all)
+        sums = np.bincount(flat, weights=td, minlength=size)[hit]
+        expected[hit] += (1.0 - (1.0 - lr) ** n_all[hit]) * sums / n_all[hit]
+    else:  # numpy's sparse branch: np.add.at of rate * td / n
+        n = np.bincount(flat, minlength=size)[flat]
+        np.add.at(expected, flat, (1.0 - (1.0 - lr) ** n) * td / n)
+    batched_update(q, np.zeros(size, bool), flat, td, lr, True, np.zeros(size, np.int64))
+    np.testing.assert_array_equal(q, expected)
