@@ -548,22 +548,13 @@ def greedy_controller(label: str, run: TrainingRun) -> Controller:
     return Controller(label, run.model, controller_overrides(run.task_kwargs))
 
 
-def flight_policy(faa: Any, flight: Mapping[str, Any] | None) -> Any:
-    """An FAA policy as its formulation flies it: wrapped in
-    :class:`envs.flight_policy.HeldFilteredPolicy` with the formulation's ``flight`` keywords
-    (hold, output low-pass), or as it is when there are none."""
-    if not flight:
-        return faa
-    from envs.flight_policy import HeldFilteredPolicy
-
-    return HeldFilteredPolicy(faa, **flight)
-
-
 def faa_controller(label: str, run: TrainingRun) -> Controller:
     """The fuzzy-action-assignment policy on a trained model's table (Eqs. 15-16), with the
     model's own membership width (the formulation's ``faa_sigma_scale``), flown with the
-    formulation's flight-time settings (:func:`flight_policy`)."""
-    return Controller(label, flight_policy(run.model.faa_policy(), run.flight),
+    formulation's flight-time settings (:func:`envs.flight_policy.flown_with`)."""
+    from envs.flight_policy import flown_with
+
+    return Controller(label, flown_with(run.model.faa_policy(), run.flight),
                       controller_overrides(run.task_kwargs))
 
 

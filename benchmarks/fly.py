@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks import common
+from envs.flight_policy import flown_with
 
 #: the metrics printed for each controller (means over the set's initial conditions)
 COLUMNS = ("itae_deg_s2", "rms_error_deg", "steady_state_error_deg", "control_effort_rad",
@@ -68,7 +69,7 @@ def controllers(model: Any, record: dict[str, Any], greedy: bool, pid: bool
     """The model's FAA policy (and greedy policy), and the tuned PID."""
     name = record.get("formulation", "model")
     overrides = common.controller_overrides(record["task_kwargs"])
-    faa = common.flight_policy(model.faa_policy(), record.get("flight"))
+    faa = flown_with(model.faa_policy(), record.get("flight"))
     out = [common.Controller(f"{name} FAA", faa, overrides)]
     if greedy:
         out.append(common.Controller(f"{name} greedy", model, overrides))

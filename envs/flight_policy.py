@@ -20,13 +20,14 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from .evaluation import action_rows
 
-__all__ = ["HeldFilteredPolicy"]
+__all__ = ["HeldFilteredPolicy", "flown_with"]
 
 
 class HeldFilteredPolicy:
@@ -99,3 +100,19 @@ class HeldFilteredPolicy:
         else:
             self._out += (self._held - self._out) * self._gain
         return self._out.copy(), state
+
+
+def flown_with(predictor: Any, flight: Mapping[str, Any] | None) -> Any:
+    """``predictor`` as a formulation flies it: wrapped in :class:`HeldFilteredPolicy` with
+    the ``flight`` keywords (hold, output low-pass), or as it is when there are none.
+
+    The one place a controller gets its flight-time shaping: the benchmarks, the SAC
+    baseline, the tuning objective and the parameter-file check all come here.
+
+    :param predictor: object with SB3's ``predict`` (None: only check ``flight``).
+    :param flight: :class:`HeldFilteredPolicy` keywords, or None / empty for none.
+    :raises ValueError: for a bad keyword value (the message names it).
+    """
+    if not flight:
+        return predictor
+    return HeldFilteredPolicy(predictor, **flight)

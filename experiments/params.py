@@ -117,13 +117,13 @@ def check_flight(flight: Mapping[str, Any] | None) -> dict[str, Any]:
     :param flight: ``HeldFilteredPolicy`` keywords (:data:`FLIGHT_KEYS`) or None
     :raises ValueError: for another key or a bad value (the message names it)
     """
-    from envs.flight_policy import HeldFilteredPolicy
+    from envs.flight_policy import flown_with
 
     flight = dict(flight or {})
     unknown = sorted(set(flight) - set(FLIGHT_KEYS))
     if unknown:
         raise ValueError(f"unknown flight keywords {unknown}; valid: {list(FLIGHT_KEYS)}")
-    HeldFilteredPolicy(None, **flight)  # ValueError names a bad value
+    flown_with(None, flight)  # builds the policy: a ValueError names a bad value
     return flight
 
 

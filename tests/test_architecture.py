@@ -154,3 +154,20 @@ def test_envs_imports_itself_relatively():
                     node.module.split(".")[0] == "envs":
                 bad.append(f"{name}: from {node.module}")
     assert not bad, bad
+
+
+def test_one_function_shapes_a_controller_for_flight():
+    """Wrapping a controller in ``HeldFilteredPolicy(..., **flight)`` is done once, by
+    ``envs.flight_policy.flown_with``; everything else asks it."""
+    wrappers = []
+    for name, path in MODULES.items():
+        tree = ast.parse(path.read_text(), str(path))
+        for func in ast.walk(tree):
+            if not isinstance(func, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            for call in ast.walk(func):
+                if isinstance(call, ast.Call) and \
+                        getattr(call.func, "id", getattr(call.func, "attr", None)) == \
+                        "HeldFilteredPolicy" and any(k.arg is None for k in call.keywords):
+                    wrappers.append(f"{name}.{func.name}")
+    assert wrappers == ["envs.flight_policy.flown_with"], wrappers

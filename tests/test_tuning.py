@@ -380,14 +380,14 @@ def test_flight_settings_round_trip_and_bad_ones_are_refused(tmp_path):
 
 
 def test_a_trial_is_scored_as_its_flight_settings_fly_it():
-    from envs.flight_policy import HeldFilteredPolicy
-    from tuning.objective import ObjectiveConfig, flown_policy, score_controller, train_and_score
+    from envs.flight_policy import HeldFilteredPolicy, flown_with
+    from tuning.objective import ObjectiveConfig, score_controller, train_and_score
 
     plain = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"))
     filtered = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"), {"lowpass_tau_s": 0.1})
     config = ObjectiveConfig(total_timesteps=2048, n_envs=64, n_evals=1, eval_sets=("nominal",))
     _, info, model = train_and_score(filtered, config)
-    assert not isinstance(flown_policy(model, plain), HeldFilteredPolicy)
+    assert not isinstance(flown_with(model.faa_policy(), plain.flight), HeldFilteredPolicy)
     # the trial's score is the table flown through its low-pass, not the bare FAA policy
     _, through_filter = score_controller(
         HeldFilteredPolicy(model.faa_policy(), lowpass_tau_s=0.1), ("nominal",),

@@ -370,17 +370,6 @@ def eval_points(total_timesteps: int, n_envs: int, n_evals: int) -> list[int]:
     return sorted(set(steps))
 
 
-def flown_policy(model: Any, spec: TrialSpec) -> Any:
-    """The FAA policy of ``model`` as ``spec`` flies it: wrapped in
-    :class:`envs.flight_policy.HeldFilteredPolicy` with ``spec.flight`` (hold, output
-    low-pass), or as it is when the spec has no flight settings."""
-    if not spec.flight:
-        return model.faa_policy()
-    from envs.flight_policy import HeldFilteredPolicy
-
-    return HeldFilteredPolicy(model.faa_policy(), **spec.flight)
-
-
 def _make_model(spec: TrialSpec, n_envs: int, seed: int,
                 tensorboard_log: str | None = None) -> Any:
     import envs
@@ -393,11 +382,13 @@ def _make_model(spec: TrialSpec, n_envs: int, seed: int,
 
 def _train(spec: TrialSpec, config: ObjectiveConfig, report: Any, tensorboard_log: str | None,
            seed: int) -> tuple[float, dict[str, Any], Any]:
+    from envs.flight_policy import flown_with
+
     model = _make_model(spec, config.n_envs, seed, tensorboard_log)
 
     def score_fn(m: Any) -> tuple[float, dict]:
-        return score_controller(flown_policy(m, spec), config.eval_sets, spec.task_kwargs,
-                                config.effort_weight)
+        return score_controller(flown_with(m.faa_policy(), spec.flight), config.eval_sets,
+                                spec.task_kwargs, config.effort_weight)
 
     cb = ScoreCallback(eval_points(config.total_timesteps, config.n_envs, config.n_evals),
                        score_fn, report)
@@ -416,12 +407,14 @@ def _fly_cached(spec: TrialSpec, config: ObjectiveConfig, report: Any, seed: int
                 table: tuple[np.ndarray, np.ndarray]) -> tuple[float, dict[str, Any], Any]:
     """Score a cached final table as ``spec`` flies it (no training): one evaluation, at
     the end of the budget, reported like the training's last one."""
+    from envs.flight_policy import flown_with
+
     model = _make_model(spec, 1, seed)
     model.env.close()
     q, visited = table
     model.policy.q_np[...] = q
     model.policy.visited_np[...] = visited
-    score, parts = score_controller(flown_policy(model, spec), config.eval_sets,
+    score, parts = score_controller(flown_with(model.faa_policy(), spec.flight), config.eval_sets,
                                     spec.task_kwargs, config.effort_weight)
     step = eval_points(config.total_timesteps, config.n_envs, 1)[-1]
     stopped = bool(report is not None and report(score, parts, step))

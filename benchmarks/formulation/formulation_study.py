@@ -36,7 +36,6 @@ from benchmarks.common import (  # noqa: E402
     Controller,
     controller_overrides,
     evaluate_controller,
-    flight_policy,
     load_json,
     pid_controller,
     reduced_sets,
@@ -45,6 +44,7 @@ from benchmarks.common import (  # noqa: E402
 )
 from benchmarks.pid.pid_front import front_itae_at  # noqa: E402
 from envs.evaluation import OFF_DESIGN_SETS, SERVO_SETS
+from envs.flight_policy import flown_with
 from experiments.formulations import DEFAULT_FORMULATION, get_formulation
 
 LADDER = ("paper_mdp", "ladder_trim_centred", "ladder_fine_levels", "ladder_fine_bins",
@@ -129,7 +129,7 @@ def run_rung(name: str, seed: int, episodes: int | None, n_envs: int, sets: list
     over = flight_overrides(run.task_kwargs)
     out: dict[str, Any] = {"training": run.record(), "flight": dict(form.flight)}
     faa = run.model.faa_policy()
-    policies = [("faa", flight_policy(faa, form.flight)), ("greedy", run.model)]
+    policies = [("faa", flown_with(faa, form.flight)), ("greedy", run.model)]
     if form.flight:  # the table's own FAA law, without the flight-time shaping, for reference
         policies.append(("faa_unshaped", faa))
     for label, predictor in policies:

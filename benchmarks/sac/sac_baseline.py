@@ -79,6 +79,7 @@ from benchmarks.sac.sac_scaling import (
     ScaledVecEnv,
     scaling_for_task,
 )
+from envs.flight_policy import flown_with
 from experiments.formulations import DEFAULT_FORMULATION, get_formulation
 
 MODELS_DIR = RESULTS_DIR / "models"
@@ -99,7 +100,6 @@ __all__ = [
     "PitchScaling",
     "SACConfig",
     "SACController",
-    "flown_controller",
     "load_sac",
     "load_sac_controller",
     "result_path",
@@ -300,14 +300,6 @@ def make_training_env(cfg: SACConfig, scaling: PitchScaling, seed: int, n_envs: 
     return ScaledVecEnv(VecMonitor(raw), scaling, reward_scale=float(cfg.reward_scale))
 
 
-def flown_controller(model: Any, scaling: PitchScaling, flight: dict[str, Any] | None) -> Any:
-    """The trained policy as it is flown: raw observation in, raw action out, through the
-    formulation's flight-time settings (hold, output low-pass) when it has any."""
-    from benchmarks.common import flight_policy
-
-    return flight_policy(SACController(model, scaling), flight)
-
-
 def checkpoint_path(model_file: Path) -> Path:
     """A run's checkpoint folder: ``<models>/checkpoints/<model stem>/``."""
     return Path(model_file).parent / "checkpoints" / Path(model_file).stem
@@ -354,7 +346,8 @@ def train_sac(
     scaling = cfg.scaling()
     flight = cfg.flight()
     curve = LearningCurveCallback(
-        lambda m: flown_controller(m, scaling, flight), cfg.curve_sets, cfg.eval_every_steps,
+        lambda m: flown_with(SACController(m, scaling), flight), cfg.curve_sets,
+        cfg.eval_every_steps,
         controller_interface(cfg.task_kwargs()), verbose=int(progress))
     start = latest_checkpoint(checkpoint_dir) if resume and checkpoint_dir else None
     tb = str(TB_DIR) if tensorboard else None
@@ -467,9 +460,7 @@ def load_sac(path: str | Path | None = None) -> tuple[Any, dict[str, Any], dict[
     if "task_kwargs" not in record:
         return controller, dict(EVAL_TASK_OVERRIDES), record
     flight = record.get("flight") or {}
-    from benchmarks.common import flight_policy
-
-    return (flight_policy(controller, flight), controller_interface(record["task_kwargs"]),
+    return (flown_with(controller, flight), controller_interface(record["task_kwargs"]),
             record)
 
 
@@ -501,7 +492,7 @@ def evaluate_sac(model: Any, cfg: SACConfig, sets: tuple[Any, ...] | None = None
     """
     from envs.evaluation import EVALUATION_SETS, controller_interface, evaluate
 
-    controller = flown_controller(model, cfg.scaling(), cfg.flight())
+    controller = flown_with(SACController(model, cfg.scaling()), cfg.flight())
     return evaluate(controller, tuple(sets or EVALUATION_SETS),
                     controller_interface(cfg.task_kwargs()))
 

@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.common import RESULTS_DIR, repo_relative
+from envs.flight_policy import flown_with
 from experiments.formulations import HAND_MADE_DEFAULT, TUNED_PARAMS_FILE
 from experiments.params import TrialSpec, decode_tabularq_kwargs, save_params
 from tuning import objective as objective_module
@@ -108,7 +109,7 @@ def fly_targets(spec: TrialSpec, config: objective_module.ObjectiveConfig,
             per_set[s]["exit_fraction"].append(part["terminated_fraction"])
             if s.startswith("offdesign_"):
                 per_set[s]["steady_state_error_deg"].append(steady_state_error_deg(
-                    objective_module.flown_policy(model, spec), s, spec.task_kwargs))
+                    flown_with(model.faa_policy(), spec.flight), s, spec.task_kwargs))
     return per_set
 
 
