@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -36,6 +35,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from experiments.formulations import FORMULATIONS, Formulation, resolve_tabularq_kwargs
+from sb3_tabq.persistence import atomic_write_text
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
@@ -66,24 +66,16 @@ def jsonable(obj: Any) -> Any:
 
 
 def write_json(path: str | Path, data: Mapping[str, Any]) -> Path:
-    """Write ``data`` as JSON atomically (temp file + ``os.replace``) and print the path.
+    """Write ``data`` as JSON atomically (:func:`sb3_tabq.persistence.atomic_write_text`)
+    and print the path.
 
     :param path: target file; parent folders are created.
     :param data: JSON-able mapping (passed through :func:`jsonable`).
     :return: the path.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(jsonable(data), fh, indent=1, allow_nan=False)
-            fh.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; results are for everyone to read
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    text = json.dumps(jsonable(data), indent=1, allow_nan=False) + "\n"
+    atomic_write_text(path, text, file_mode=0o644)  # results are for everyone to read
     print(path)
     return path
 

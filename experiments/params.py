@@ -43,13 +43,13 @@ import json
 import math
 import os
 import pathlib
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from sb3_tabq.persistence import atomic_write_text
 from sb3_tabq.schedules import constant_schedule, linear_schedule
 
 SCHEMA = "sb3_tabq-tuning-params/2"
@@ -76,7 +76,6 @@ __all__ = [
     "encode_tabularq_kwargs",
     "load_param_file",
     "load_params",
-    "replace_with_default_mode",
     "save_params",
 ]
 
@@ -218,15 +217,6 @@ def _clean_score(score: float | None) -> float | None:
     return score if math.isfinite(score) else None
 
 
-def replace_with_default_mode(tmp: str | os.PathLike[str], path: str | os.PathLike[str]) -> None:
-    """Rename a ``tempfile.mkstemp`` file (mode 0600) over ``path`` with the mode a plain
-    ``open()`` gives (0666 less the umask), the mode of every other output."""
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(tmp, 0o666 & ~mask)
-    os.replace(tmp, path)
-
-
 def save_params(
     path: str | os.PathLike[str],
     task_kwargs: Mapping[str, Any],
@@ -237,7 +227,7 @@ def save_params(
     study: Mapping[str, Any] | None = None,
     flight: Mapping[str, Any] | None = None,
 ) -> pathlib.Path:
-    """Write a parameter file atomically (temp file + ``os.replace``).
+    """Write a parameter file atomically (:func:`sb3_tabq.persistence.atomic_write_text`).
 
     :param path: target JSON file (parent folders are created)
     :param task_kwargs: JSON-able task keywords
@@ -259,12 +249,7 @@ def save_params(
         "study": dict(study or {}),
     }
     text = json.dumps(doc, indent=2, sort_keys=False) + "\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    replace_with_default_mode(tmp, path)
-    return path
+    return atomic_write_text(path, text)
 
 
 def load_param_file(path: str | os.PathLike[str]) -> dict[str, Any]:

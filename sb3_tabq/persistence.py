@@ -6,6 +6,10 @@ The temp file is created like any file ``open(path, "wb")`` creates (mode ``0o66
 umask, the mode SB3's own ``save`` gives), and a process killed mid-save (``kill -9``) leaves
 it behind: the next save to the same target removes the temp files of processes that no
 longer run.
+
+:func:`atomic_open`, :func:`atomic_write_text` and :func:`atomic_write_bytes` are the one
+atomic write of the project: parameter files, result JSON, table caches and SAC models use
+them too.
 """
 
 from __future__ import annotations
@@ -17,8 +21,8 @@ import pathlib
 import re
 import secrets
 import zipfile
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Iterator
+from typing import IO, Any
 
 #: keys of a TabularQ zip's ``data`` that no SB3 algorithm's holds (any one suffices)
 TABULAR_Q_KEYS = ("q_init", "duplicate_update", "n_bins")
@@ -57,6 +61,66 @@ def remove_stale_temps(target: pathlib.Path) -> list[pathlib.Path]:
     return removed
 
 
+def _temp_path(target: pathlib.Path) -> pathlib.Path:
+    """A hidden temp file beside ``target``, named so :func:`remove_stale_temps` knows it."""
+    return target.parent / f".{target.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | os.PathLike[str], mode: str = "wb",
+                file_mode: int | None = None) -> Iterator[IO[Any]]:
+    """Open a temp file beside ``path`` for writing; when the block ends without an error
+    it is flushed, synced and renamed over ``path`` (else it is removed and ``path`` is
+    left as it was). Parent folders are created.
+
+    :param path: the file to write
+    :param mode: ``"wb"`` or ``"w"`` (text, UTF-8)
+    :param file_mode: permission bits of the new file; None: ``0o666`` less the umask, as
+        ``open()`` gives
+    """
+    if mode not in ("wb", "w"):
+        raise ValueError(f"mode must be 'wb' or 'w', got {mode!r}")
+    target = pathlib.Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _temp_path(target)
+    try:
+        # O_EXCL: never write into someone else's file; 0o666 & ~umask, as open() does
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        if file_mode is not None:
+            os.fchmod(fd, file_mode)
+        with os.fdopen(fd, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(tmp)
+        raise
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes,
+                       file_mode: int | None = None) -> pathlib.Path:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_open`).
+
+    :return: the path written
+    """
+    with atomic_open(path, "wb", file_mode) as fh:
+        fh.write(data)
+    return pathlib.Path(path)
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str,
+                      file_mode: int | None = None) -> pathlib.Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`atomic_open`).
+
+    :return: the path written
+    """
+    with atomic_open(path, "w", file_mode) as fh:
+        fh.write(text)
+    return pathlib.Path(path)
+
+
 def atomic_save(save_fn: Callable[..., None], path: Any, *args: Any) -> None:
     """Call ``save_fn(file, *args)`` on a temp file beside ``path``, then ``os.replace`` it.
 
@@ -75,19 +139,8 @@ def atomic_save(save_fn: Callable[..., None], path: Any, *args: Any) -> None:
         target = target.with_suffix(".zip")
     target.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temps(target)
-    tmp = target.parent / f".{target.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
-    try:
-        # O_EXCL: never write into someone else's file; 0o666 & ~umask, as open() does
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        with os.fdopen(fd, "wb") as fh:
-            save_fn(fh, *args)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.remove(tmp)
-        raise
+    with atomic_open(target) as fh:
+        save_fn(fh, *args)
 
 
 def _saved_data(path: Any) -> dict[str, Any] | None:

@@ -171,3 +171,16 @@ def test_one_function_shapes_a_controller_for_flight():
                         "HeldFilteredPolicy" and any(k.arg is None for k in call.keywords):
                     wrappers.append(f"{name}.{func.name}")
     assert wrappers == ["envs.flight_policy.flown_with"], wrappers
+
+
+def test_one_module_writes_files_atomically():
+    """Temp file and rename live in ``sb3_tabq.persistence`` (``atomic_open``,
+    ``atomic_write_text``, ``atomic_write_bytes``), used by every package: no module renames
+    a file over another itself."""
+    renames = sorted({name for name, path in MODULES.items()
+                      for node in ast.walk(ast.parse(path.read_text(), str(path)))
+                      if isinstance(node, ast.Attribute) and node.attr in ("replace", "rename")
+                      and isinstance(node.value, ast.Name) and node.value.id == "os"
+                      or isinstance(node, ast.ImportFrom) and node.module == "os"
+                      and any(a.name in ("replace", "rename") for a in node.names)})
+    assert renames == ["sb3_tabq.persistence"], renames

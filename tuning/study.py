@@ -65,6 +65,7 @@ import numpy as np
 import optuna
 
 from experiments.params import save_params
+from sb3_tabq.persistence import atomic_write_text
 from tuning import objective as objective_module
 from tuning.search_space import base_params, is_flight_param, suggest
 
@@ -820,12 +821,7 @@ def export_pareto(study: optuna.Study, path: str | pathlib.Path,
                "trial": base.number,
                "values": dict(zip(config.objectives, base.values, strict=True))},
            **study_counts(study)}
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=2, default=_json_number) + "\n")
-    os.replace(tmp, path)
-    return path
+    return atomic_write_text(path, json.dumps(doc, indent=2, default=_json_number) + "\n")
 
 
 def _json_number(value: Any) -> Any:

@@ -7,10 +7,10 @@ flight-only ones, the seed, the budget and the envs); :class:`TableCache` keeps,
 the table and its visited flags at every evaluation point of that training, so a later
 trial with the same key re-flies the snapshots instead of training.
 
-Entries are written atomically (temp file + ``os.replace``) once a seed's training has run
-to its end (a pruned training leaves nothing), with the same file mode as every other
-output. A per-key lock file (``fcntl.flock``) makes the processes of one machine that need
-the same table wait for the one training it, so no table is trained twice.
+Entries are written atomically (:func:`sb3_tabq.persistence.atomic_open`) once a seed's
+training has run to its end (a pruned training leaves nothing), with the same file mode as
+every other output. A per-key lock file (``fcntl.flock``) makes the processes of one machine
+that need the same table wait for the one training it, so no table is trained twice.
 """
 
 from __future__ import annotations
@@ -20,13 +20,13 @@ import hashlib
 import json
 import os
 import pathlib
-import tempfile
 from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
-from experiments.params import TrialSpec, encode_tabularq_kwargs, replace_with_default_mode
+from experiments.params import TrialSpec, encode_tabularq_kwargs
+from sb3_tabq.persistence import atomic_open
 
 #: ``TabularQ`` keywords that only change how the learned table is flown (FAA), unless the
 #: FAA also chooses the exploiting action in training (``train_with_faa``)
@@ -90,10 +90,8 @@ class TableCache:
         of a large table are never visited)."""
         self.root.mkdir(parents=True, exist_ok=True)
         q, visited = table
-        fd, tmp = tempfile.mkstemp(dir=self.root, prefix=f".{key}.", suffix=".npz")
-        with os.fdopen(fd, "wb") as fh:
+        with atomic_open(self.path(key)) as fh:
             np.savez_compressed(fh, q_table=np.asarray(q), visited=np.asarray(visited))
-        replace_with_default_mode(tmp, self.path(key))
 
     @contextlib.contextmanager
     def lock(self, key: str) -> Iterator[None]:

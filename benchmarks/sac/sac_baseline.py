@@ -41,7 +41,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -81,6 +80,7 @@ from benchmarks.sac.sac_scaling import (
 )
 from envs.flight_policy import flown_with
 from experiments.formulations import DEFAULT_FORMULATION, get_formulation
+from sb3_tabq.persistence import atomic_open
 
 MODELS_DIR = RESULTS_DIR / "models"
 TB_DIR = RESULTS_DIR / "tb"
@@ -427,10 +427,8 @@ def save_sac(model: Any, cfg: SACConfig, scaling: PitchScaling, model_file: Path
     """Save the model and, beside it (``<stem>.scaling.json``), its scaling, formulation,
     task keywords and flight-time settings; both writes are atomic."""
     model_file = Path(model_file)
-    model_file.parent.mkdir(parents=True, exist_ok=True)
-    tmp = model_file.with_name(f".{model_file.stem}.tmp.zip")
-    model.save(str(tmp))
-    os.replace(tmp, model_file)
+    with atomic_open(model_file) as fh:
+        model.save(fh)
     write_json(_side_file(model_file), {
         "scaling": scaling.to_dict(), "formulation": cfg.formulation,
         "task_kwargs": cfg.task_kwargs(), "flight": cfg.flight(), "config": cfg.to_dict()})
