@@ -101,6 +101,27 @@ def test_saved_zip_has_the_umask_mode_of_sb3(tmp_path):
     assert stat.S_IMODE(os.stat(tmp_path / "m077.zip").st_mode) == 0o600
 
 
+def test_a_failed_atomic_write_leaves_the_old_file_and_no_temp_file(tmp_path):
+    from sb3_tabq.persistence import atomic_open, atomic_write_bytes, atomic_write_text
+
+    target = tmp_path / "out" / "result.json"
+    assert atomic_write_text(target, "old\n") == target  # the folder is created
+    with pytest.raises(RuntimeError, match="mid-write"), atomic_open(target, "w") as fh:
+        fh.write("half")
+        raise RuntimeError("mid-write")
+    assert target.read_text() == "old\n"
+    assert sorted(p.name for p in target.parent.iterdir()) == ["result.json"]
+    old = os.umask(0o077)
+    try:
+        atomic_write_bytes(target, b"new", file_mode=0o644)  # results are for everyone
+        atomic_write_text(tmp_path / "default.txt", "x")
+    finally:
+        os.umask(old)
+    assert target.read_bytes() == b"new"
+    assert stat.S_IMODE(target.stat().st_mode) == 0o644
+    assert stat.S_IMODE((tmp_path / "default.txt").stat().st_mode) == 0o600
+
+
 def _hidden_leftovers(folder, name):
     return sorted(p.name for p in folder.iterdir() if p.name.startswith(f".{name}"))
 
