@@ -24,6 +24,8 @@ import zipfile
 from collections.abc import Callable, Iterator
 from typing import IO, Any
 
+from sb3_tabq.processes import process_alive
+
 #: keys of a TabularQ zip's ``data`` that no SB3 algorithm's holds (any one suffices)
 TABULAR_Q_KEYS = ("q_init", "duplicate_update", "n_bins")
 #: an SB3 algorithm recognised by a key only its saved ``data`` holds (policy class in common)
@@ -32,16 +34,6 @@ _ALGORITHM_KEYS = (("clip_range", "PPO"), ("gae_lambda", "A2C"))
 
 def _temp_pattern(target: pathlib.Path) -> re.Pattern[str]:
     return re.compile(rf"^\.{re.escape(target.name)}\.tmp-(\d+)-[0-9a-f]+$")
-
-
-def _process_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # it exists, owned by someone else
-        return True
-    return True
 
 
 def remove_stale_temps(target: pathlib.Path) -> list[pathlib.Path]:
@@ -54,7 +46,7 @@ def remove_stale_temps(target: pathlib.Path) -> list[pathlib.Path]:
     removed = []
     for path in target.parent.iterdir():
         match = pattern.match(path.name)
-        if match and not _process_alive(int(match.group(1))):
+        if match and not process_alive(int(match.group(1))):
             with contextlib.suppress(FileNotFoundError):
                 path.unlink()
                 removed.append(path)

@@ -184,3 +184,13 @@ def test_one_module_writes_files_atomically():
                       or isinstance(node, ast.ImportFrom) and node.module == "os"
                       and any(a.name in ("replace", "rename") for a in node.names)})
     assert renames == ["sb3_tabq.persistence"], renames
+
+
+def test_one_module_asks_whether_a_process_runs():
+    """``sb3_tabq.processes.process_alive`` answers for the stale temp files of a save and
+    the trials of a dead tuning worker alike: no other module signals a pid."""
+    askers = sorted({name for name, path in MODULES.items()
+                     for node in ast.walk(ast.parse(path.read_text(), str(path)))
+                     if isinstance(node, ast.Attribute) and node.attr == "kill"
+                     and isinstance(node.value, ast.Name) and node.value.id == "os"})
+    assert askers == ["sb3_tabq.processes"], askers

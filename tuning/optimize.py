@@ -343,15 +343,12 @@ def _check_study_exists(args: argparse.Namespace, storage: Any) -> None:
                          f"studies there: {names}")
 
 
-def _grace(args: argparse.Namespace) -> float:
-    return float(args.grace_period or 2 * args.heartbeat_interval)
-
-
 def run_trials(args: argparse.Namespace, config: ObjectiveConfig, n_trials: int) -> None:
     """Run this process's share of trials on the shared study (stale trials of dead
     workers are failed and re-queued first)."""
     study, seed = _open(args, config)
-    study_lib.fail_stale_trials(study, _grace(args), study_lib.retry_callback(args.max_retry))
+    grace = study_lib.grace_period_s(args.heartbeat_interval, args.grace_period)
+    study_lib.fail_stale_trials(study, grace, study_lib.retry_callback(args.max_retry))
     log_dir = None if args.no_tensorboard else pathlib.Path(args.run_dir) / args.study_name
     if n_trials > 0:
         objective = study_lib.make_objective(config, log_dir, args.heartbeat_interval,

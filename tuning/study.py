@@ -66,6 +66,7 @@ import optuna
 
 from experiments.params import save_params
 from sb3_tabq.persistence import atomic_write_text
+from sb3_tabq.processes import process_alive, process_start
 from tuning import objective as objective_module
 from tuning.search_space import base_params, is_flight_param, suggest
 
@@ -249,40 +250,23 @@ def make_storage(storage: str | None, run_dir: str | pathlib.Path,
 
 
 # ------------------------------------------------------------------ crash safety
-def _proc_stat(pid: int) -> list[str] | None:
-    """Fields 3... of ``/proc/<pid>/stat`` (Linux), None where unknown."""
-    try:
-        stat = pathlib.Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    return stat.rsplit(")", 1)[1].split()
-
-
-def _process_start(pid: int) -> str | None:
-    """The start time of process ``pid`` (Linux: /proc field 22), None where unknown."""
-    fields = _proc_stat(pid)
-    return None if fields is None else fields[19]
-
-
-def _process_alive(pid: int, start: str | None) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    fields = _proc_stat(pid)
-    if fields is None:
-        return True  # not Linux: the signal test is all there is
-    if fields[0] in ("Z", "X"):  # killed, not yet reaped
-        return False
-    return start is None or fields[19] == start  # a reused pid is another process
-
-
 def worker_identity() -> dict[str, Any]:
     """What identifies this process across hosts and pid reuse."""
     pid = os.getpid()
-    return {"host": socket.gethostname(), "pid": pid, "start": _process_start(pid)}
+    return {"host": socket.gethostname(), "pid": pid, "start": process_start(pid)}
+
+
+def grace_period_s(heartbeat_interval: float | None, grace_period: float | None) -> float:
+    """Seconds without a heartbeat after which a running trial is stale: ``grace_period``,
+    by default twice the interval (Optuna's default too); without a heartbeat, never (only
+    a dead worker on this host makes a trial stale then).
+
+    :param heartbeat_interval: seconds between heartbeats (None: no heartbeat)
+    :param grace_period: ``--grace-period`` (None: the default)
+    """
+    if heartbeat_interval is None:
+        return math.inf
+    return float(grace_period or 2 * heartbeat_interval)
 
 
 def fail_stale_trials(study: optuna.Study, grace_period_s: float,
@@ -304,7 +288,7 @@ def fail_stale_trials(study: optuna.Study, grace_period_s: float,
         last = t.user_attrs.get(_HEARTBEAT_ATTR) if worker else None
         if last is None:
             last = t.datetime_start.timestamp() if t.datetime_start else now
-        gone = worker is not None and worker.get("host") == host and not _process_alive(
+        gone = worker is not None and worker.get("host") == host and not process_alive(
             int(worker["pid"]), worker.get("start"))
         if not (gone or now - float(last) > grace_period_s):
             continue
@@ -553,8 +537,7 @@ def make_objective(config: objective_module.ObjectiveConfig,
     :param sampler_seed: recorded on each trial
     :param cache: a :class:`tuning.table_cache.TableCache` (None: every seed is trained)
     """
-    # without a heartbeat only a dead worker on this host makes a trial stale
-    grace = math.inf if heartbeat_interval is None else (grace_period or 2 * heartbeat_interval)
+    grace = grace_period_s(heartbeat_interval, grace_period)
     retry = retry_callback(max_retry)
     total = config.total_timesteps
 
