@@ -103,6 +103,16 @@ def load_json(path: str | Path) -> dict[str, Any]:
         return json.load(fh)
 
 
+def code_path() -> dict[str, Any]:
+    """Which implementation produced a result: the compiled step (numba, its version) or the
+    same source run as Python (``NUMBA_DISABLE_JIT=1``)."""
+    import numba
+
+    disabled = bool(numba.config.DISABLE_JIT)
+    return {"step": "python (NUMBA_DISABLE_JIT=1)" if disabled else "compiled (numba)",
+            "numba": numba.__version__}
+
+
 def machine_load() -> dict[str, Any]:
     """Load averages (1, 5, 15 min) and CPU count, to read timings against."""
     try:
@@ -152,8 +162,13 @@ class EpisodeReturnCallback(BaseCallback):
         self.lengths: list[int] = []
 
     def _on_step(self) -> bool:
-        for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
-            if done and "episode" in info:
+        dones = self.locals["dones"]
+        if not dones.any():
+            return True
+        infos = self.locals["infos"]
+        for i in np.flatnonzero(dones).tolist():  # only the done envs: N dicts cost N reads
+            info = infos[i]
+            if "episode" in info:
                 self.returns.append(float(info["episode"]["r"]))
                 self.lengths.append(int(info["episode"]["l"]))
         return True

@@ -12,6 +12,7 @@ import socket
 import subprocess
 import sys
 import time
+import types
 
 import gymnasium as gym
 import numpy as np
@@ -257,7 +258,7 @@ def test_a_retried_trial_is_judged_by_its_own_heartbeat_not_its_originals():
 
 
 def _fake_train(calls):
-    def train(spec, config, report=None, tb=None, seed=None):
+    def train(spec, config, report=None, tb=None, seed=None, cache=None):
         calls.append(seed)
         part = {"itae_deg_s2": 2.0 + len(calls), "control_effort_rad": 0.5,
                 "terminated_fraction": 0.0, "score": 3.0}
@@ -324,4 +325,5 @@ def test_the_pareto_choice_is_the_smallest_itae_plus_weighted_effort(order):
         study.add_trial(optuna.trial.create_trial(params={"x": k / 10}, distributions=dist,
                                                   values=values))
     assert len(study.best_trials) == 4
-    assert study_lib.pareto_choice(study, effort_weight=2.0).number == 2  # C
+    config = types.SimpleNamespace(objectives=order, effort_weight=2.0)
+    assert study_lib.pareto_choice(study, config).number == 2  # C
