@@ -30,6 +30,9 @@ def test_mkdocs_build_strict(tmp_path):
     # the API reference is generated from the docstrings
     api = (tmp_path / "api" / "sb3_tabq" / "index.html").read_text()
     assert "sb3_tabq.tabular_q.TabularQ" in api and "duplicate_update" in api
+    # the docstrings' Sphinx roles are not shown as literal text (docs/hooks.py)
+    for page in (tmp_path / "api").glob("*/index.html"):
+        assert not re.search(r":(func|mod|class|meth|data|attr):<code>", page.read_text()), page
 
 
 def test_generated_tables_are_current(capsys):
