@@ -225,22 +225,29 @@ COLOURS = {"learn": "C0", "env": "C2", "rk4": "C7", "baseline": "C3"}
 
 
 def plot_rates(result: Mapping[str, Any], path: Path) -> None:
-    """Bar chart (log scale) of env-steps/s per measurement, coloured by kind."""
+    """Horizontal bars (log scale) of env-steps/s per measurement, coloured by kind, each
+    labelled on one line and with its rate (long labels stay readable)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = result["runs"]
-    labels = [f"{r['algorithm']}\n{r.get('workload', '')} {r['n_envs']}" for r in runs.values()]
-    fig, ax = plt.subplots(figsize=(10, 3.8), dpi=100)
-    ax.bar(labels, [r["steps_per_s"] for r in runs.values()],
-           color=[COLOURS[r["kind"]] for r in runs.values()])
-    ax.set_yscale("log")
-    ax.set_ylabel("env-steps/s")
+    runs = list(result["runs"].values())
+    labels = [" ".join(filter(None, (r["algorithm"], r.get("workload"))))
+              + f", {r['n_envs']} env{'s' if r['n_envs'] != 1 else ''}" for r in runs]
+    rates = [r["steps_per_s"] for r in runs]
+    fig, ax = plt.subplots(figsize=(9, 0.32 * len(runs) + 1.4), dpi=100)
+    y = range(len(runs))
+    ax.barh(y, rates, color=[COLOURS[r["kind"]] for r in runs])
+    ax.set_yticks(list(y), labels, fontsize=8)
+    ax.invert_yaxis()  # the first measurement on top, as in the tables
+    ax.set_xscale("log")
+    ax.set_xlabel("env-steps/s (log scale)")
+    for k, rate in enumerate(rates):
+        ax.text(rate * 1.08, k, f"{rate:,.0f}", va="center", fontsize=7)
+    ax.set_xlim(right=max(rates) * 6)
     ax.set_title(f"ChakaPitch: learn (blue), env step (green), RK4-only ceiling (grey), "
-                 f"SB3 (red); {result['machine']['cpu_count']} CPUs")
-    ax.tick_params(axis="x", labelsize=6)
+                 f"SB3 (red); {result['machine']['cpu_count']} CPUs", fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
