@@ -71,6 +71,8 @@ from numba import njit
 __all__ = [
     "RATE_MODES",
     "TERM_NAMES",
+    "COMPUTED_TERM_NAMES",
+    "N_REWARD_OUTPUTS",
     "REWARD_PRESETS",
     "RewardConfig",
     "compute_reward",
@@ -80,7 +82,14 @@ __all__ = [
 ]
 
 RATE_MODES = ("magnitude", "absolute")
-TERM_NAMES = ("rate_penalty", "bonus", "quadratic", "alive")
+#: the terms :func:`reward_one` computes, in the order it returns them after the reward;
+#: the one list the batch kernels, the compiled step and the step's info are built from
+#: (``reward_one`` itself returns a fixed tuple: numba; a test checks it agrees)
+COMPUTED_TERM_NAMES = ("rate_penalty", "bonus", "quadratic")
+#: every paid term: the computed ones and ``alive`` (a constant of the config)
+TERM_NAMES = COMPUTED_TERM_NAMES + ("alive",)
+#: the length of :func:`reward_one`'s result: the reward, then the computed terms
+N_REWARD_OUTPUTS = 1 + len(COMPUTED_TERM_NAMES)
 _TUPLE_FIELDS = ("err_thresholds_deg", "err_bonuses", "q_thresholds_degps", "q_bonuses")
 _NONNEGATIVE = ("rate_limit_rad", "err_weight", "q_weight", "delta_e_change_weight",
                 "elevator_offset_weight",
@@ -271,8 +280,10 @@ def reward_one(err: float, q: float, de: float, prev: float, integ: float, trim:
 @njit(cache=True)
 def _reward_batch(err, q, de, prev, integ, trim, params, err_bonuses, q_bonuses, out):
     for i in range(err.shape[0]):
-        out[0, i], out[1, i], out[2, i], out[3, i] = reward_one(
-            err[i], q[i], de[i], prev[i], integ[i], trim, params, err_bonuses, q_bonuses)
+        outputs = reward_one(err[i], q[i], de[i], prev[i], integ[i], trim, params,
+                             err_bonuses, q_bonuses)
+        for j in range(N_REWARD_OUTPUTS):
+            out[j, i] = outputs[j]
 
 
 def reward_single(cfg: RewardConfig, err_rad: float, q_radps: float, delta_e_rad: float,
@@ -307,7 +318,7 @@ def compute_reward(cfg: RewardConfig, err_rad, q_radps, delta_e_rad, prev_delta_
                                              integ)))
     shape = arrays[0].shape
     flat = [np.ascontiguousarray(a).reshape(-1) for a in arrays]
-    out = np.empty((4, flat[0].size))
+    out = np.empty((N_REWARD_OUTPUTS, flat[0].size))
     _reward_batch(*flat, float(trim_delta_e_rad), *cfg.kernel_arrays, out)
     r, *parts = (row.reshape(shape) for row in out)
     parts.append(np.full(shape, cfg.alive_bonus))

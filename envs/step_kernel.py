@@ -32,7 +32,7 @@ from numba import njit
 
 from .aircraft import ELEVATOR_LIMIT_RAD
 from .dynamics import rk4_one
-from .reward import reward_one
+from .reward import COMPUTED_TERM_NAMES, N_REWARD_OUTPUTS, reward_one
 from .servo import servo_one
 from .task_config import (
     ACTION_MODES,
@@ -51,10 +51,12 @@ _V_HIGH2 = AIRSPEED_RANGE_MPS[1] ** 2
 
 #: the observation's columns, as codes in ``obs_fields``
 OBS_CODES = {"error": 0, "q": 1, "error_integral": 2, "previous_action": 3}
-#: rows of the float output block of :func:`task_step`
-(ROW_THETA_DES, ROW_ERROR, ROW_SURFACE, ROW_COMMAND, ROW_GUST, ROW_INTEGRAL, ROW_REWARD,
- ROW_RATE_PENALTY, ROW_BONUS, ROW_QUADRATIC) = range(10)
-N_FLOAT_ROWS = 10
+#: rows of the float output block of :func:`task_step`; after ``ROW_REWARD`` come the
+#: computed reward terms, one row each in the order of ``COMPUTED_TERM_NAMES``
+(ROW_THETA_DES, ROW_ERROR, ROW_SURFACE, ROW_COMMAND, ROW_GUST, ROW_INTEGRAL,
+ ROW_REWARD) = range(7)
+ROW_OF_TERM = {name: ROW_REWARD + 1 + j for j, name in enumerate(COMPUTED_TERM_NAMES)}
+N_FLOAT_ROWS = ROW_REWARD + N_REWARD_OUTPUTS
 #: rows of the bool output block
 ROW_CLIPPED, ROW_DIVERGED, ROW_TRUNCATED = range(3)
 #: entries of the parameter vector (:func:`pack_params`)
@@ -195,9 +197,8 @@ def task_step(actions, state, new_state, surface, command, integral, given_trim,
         m_err = m_theta - theta_des
         integ = min(max(integral[i] + m_err * dt, -integral_limit), integral_limit)
         error = th - theta_des
-        reward, rate_term, bonus, quad = reward_one(error, q, delta_e, prev, integ,
-                                                    params[P_TRIM], reward_params,
-                                                    err_bonuses, q_bonuses)
+        rewards = reward_one(error, q, delta_e, prev, integ, params[P_TRIM], reward_params,
+                             err_bonuses, q_bonuses)
         for j in range(obs_fields.shape[0]):
             f = obs_fields[j]
             if f == 0:
@@ -215,10 +216,8 @@ def task_step(actions, state, new_state, surface, command, integral, given_trim,
         floats[ROW_COMMAND, i] = delta_e
         floats[ROW_GUST, i] = gust
         floats[ROW_INTEGRAL, i] = integ
-        floats[ROW_REWARD, i] = reward
-        floats[ROW_RATE_PENALTY, i] = rate_term
-        floats[ROW_BONUS, i] = bonus
-        floats[ROW_QUADRATIC, i] = quad
+        for j in range(N_REWARD_OUTPUTS):  # the reward, then its computed terms
+            floats[ROW_REWARD + j, i] = rewards[j]
         flags[ROW_CLIPPED, i] = clipped
         flags[ROW_DIVERGED, i] = diverged
         flags[ROW_TRUNCATED, i] = k >= episode_steps and not diverged

@@ -73,7 +73,7 @@ from .aircraft import ELEVATOR_LIMIT_RAD, REFERENCE_AIRSPEED_MPS
 from .dynamics import THETA, Q, make_flight_model
 from .random_streams import NoiseBlocks, make_generators
 from .references import Reference, make_reference
-from .reward import TERM_NAMES, RewardConfig, get_reward_config
+from .reward import COMPUTED_TERM_NAMES, TERM_NAMES, RewardConfig, get_reward_config
 from .task_config import (
     ACTION_MODES,
     DEFAULT_SENSOR_NOISE,
@@ -413,8 +413,7 @@ class PitchTrackingTask:
                 "error_rad": floats[kernel.ROW_ERROR], "delta_e_rad": surface,
                 "delta_e_command_rad": command, "gust_w_mps": floats[kernel.ROW_GUST],
                 "action_clipped": flags[kernel.ROW_CLIPPED], "diverged": diverged,
-                "rate_penalty": floats[kernel.ROW_RATE_PENALTY],
-                "bonus": floats[kernel.ROW_BONUS], "quadratic": floats[kernel.ROW_QUADRATIC],
+                **{name: floats[kernel.ROW_OF_TERM[name]] for name in COMPUTED_TERM_NAMES},
                 "alive": self._alive}
         return (obs, floats[kernel.ROW_REWARD], diverged, flags[kernel.ROW_TRUNCATED], info)
 

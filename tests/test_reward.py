@@ -175,3 +175,27 @@ def test_elevator_offset_cost_measured_from_trim():
     a, _ = compute_reward(plain, 0.0, 0.0, 0.1, 0.1, trim_delta_e_rad=trim)
     b, _ = compute_reward(plain, 0.0, 0.0, 0.1, 0.1)
     assert a[0] == b[0]
+
+
+def test_every_place_reports_the_terms_of_the_one_list():
+    """reward_one returns the reward then COMPUTED_TERM_NAMES; the batch, the compiled step's
+    rows and the step's info are built from that list and pay the same numbers."""
+    from envs import step_kernel
+    from envs.reward import COMPUTED_TERM_NAMES, N_REWARD_OUTPUTS, TERM_NAMES
+    from envs.task import PitchTrackingTask, make_task_config
+
+    cfg = dataclasses.replace(PAPER, quadratic_always=True, alive_bonus=0.5)
+    outputs = reward_single(cfg, 0.3 * D, 0.2 * D, 0.05, 0.0)
+    assert len(outputs) == N_REWARD_OUTPUTS == 1 + len(COMPUTED_TERM_NAMES)
+    r, terms = compute_reward(cfg, 0.3 * D, 0.2 * D, 0.05, 0.0)
+    assert tuple(terms) == TERM_NAMES
+    assert [terms[k][0] for k in COMPUTED_TERM_NAMES] == list(outputs[1:])
+    rows = [step_kernel.ROW_OF_TERM[k] for k in COMPUTED_TERM_NAMES]
+    assert rows == list(range(step_kernel.ROW_REWARD + 1, step_kernel.N_FLOAT_ROWS))
+
+    task = PitchTrackingTask(3, make_task_config(reward="tracking"), seed=0)
+    task.reset()
+    _, reward, _, _, info = task.step(np.array([0.02, -0.05, 0.1]))
+    assert set(TERM_NAMES) <= set(info)
+    np.testing.assert_allclose(sum(info[k] for k in TERM_NAMES), reward, rtol=1e-12)
+    assert any(np.any(info[k] != 0.0) for k in COMPUTED_TERM_NAMES)
