@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from benchmarks.pid.gain_tuning import pid_objective
 from envs.evaluation import (
     TERMINATED_PENALTY,
     NoControl,
@@ -12,7 +13,7 @@ from envs.evaluation import (
     evaluation_score,
     rollout,
 )
-from envs.pid import PIDController, pid_objective
+from envs.pid import PIDController
 from tuning.objective import score_controller
 
 

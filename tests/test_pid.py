@@ -126,8 +126,9 @@ def test_default_effort_weight_matches_results_file():
 
 def test_tuned_gains_are_a_local_optimum_of_the_objective():
     """Moving kp or kd by 20 % either way raises the tuning cost (ki sits at its bound)."""
+    from benchmarks.pid.gain_tuning import pid_objective
     from envs.evaluation import evaluate
-    from envs.pid import DEFAULT_EFFORT_WEIGHT, pid_objective
+    from envs.pid import DEFAULT_EFFORT_WEIGHT
 
     base = np.array([TUNED_GAINS["kp"], TUNED_GAINS["ki"], TUNED_GAINS["kd"]])
     candidates = [base]

@@ -1,6 +1,6 @@
 """The PID's ITAE-effort front: the PID re-tuned for a range of control-effort weights.
 
-For each weight w of :data:`EFFORT_WEIGHTS`, :func:`envs.pid.tune_pid` minimises
+For each weight w of :data:`EFFORT_WEIGHTS`, :func:`benchmarks.pid.gain_tuning.tune_pid` minimises
 ``mean ITAE + w * mean sum|d dE|`` over the nominal set (differential evolution, the same
 machinery and settings as ``tune_pid.py``); each optimum is then flown on the nominal and the
 turbulence + noise sets. The nominal points are the front: at each effort level, the best
@@ -24,12 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.pid.gain_tuning import tune_pid
 from envs.evaluation import evaluate
-from envs.pid import PIDController, tune_pid
+from envs.pid import PIDController
 
 EFFORT_WEIGHTS = (0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0)
-#: Wider than the baseline tuning's bounds (envs.pid.DEFAULT_GAIN_BOUNDS, kp <= 20), so that
-#: the small weights find the fast, high-effort end of the front instead of a bound.
+#: Wider than the baseline tuning's bounds (``gain_tuning.DEFAULT_GAIN_BOUNDS``, kp <= 20), so
+#: that the small weights find the fast, high-effort end of the front instead of a bound.
 FRONT_GAIN_BOUNDS: dict[str, tuple[float, float]] = {
     "kp": (0.05, 200.0),
     "ki": (0.001, 200.0),

@@ -1,9 +1,9 @@
 """Tune the PID baseline and record it in ``benchmarks/results/pid.json``.
 
-For each control-effort weight of a small grid, :func:`envs.pid.tune_pid` minimises
-``mean ITAE + weight * mean sum|d dE|`` over the nominal evaluation set by differential
-evolution. The weight is then chosen by a rule, not by eye: the smallest weight whose
-optimum
+For each control-effort weight of a small grid,
+:func:`benchmarks.pid.gain_tuning.tune_pid` minimises ``mean ITAE + weight * mean sum|d dE|``
+over the nominal evaluation set by differential evolution. The weight is then chosen by a
+rule, not by eye: the smallest weight whose optimum
 
 * never saturates the elevator on the nominal set, and
 * keeps every single-step elevator change below the paper's rate limit (Eq. 11,
@@ -28,8 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.common import RESULTS_DIR
+from benchmarks.pid.gain_tuning import tune_pid
 from envs.evaluation import NoControl, evaluate, rollout
-from envs.pid import PIDController, tune_pid
+from envs.pid import PIDController
 from envs.plots import plot_rollouts
 
 WEIGHT_GRID = (0.5, 1.0, 2.0, 3.0, 5.0)
