@@ -1,1 +1,6 @@
-"""Benchmarks: one folder per study, shared helpers in :mod:`benchmarks.common`."""
+"""Benchmarks: one folder per study; the shared helpers, one concern a module, beside them:
+:mod:`benchmarks.results_io` (result JSON and provenance), :mod:`benchmarks.training`
+(training a formulation, its callbacks and learning curve), :mod:`benchmarks.model_files`
+(save and load a trained model), :mod:`benchmarks.controllers` (the baselines),
+:mod:`benchmarks.controller_evaluation` (flying them on the evaluation sets) and
+:mod:`benchmarks.markdown_tables` (numbers for the docs)."""

@@ -7,7 +7,7 @@ Usage::
     python benchmarks/fly.py runs/main/paper_mdp.zip --set takeoff --greedy --out fig.png
     python benchmarks/fly.py my_model.zip --formulation flyable   # a plain model.save zip
 
-A model saved by ``make main`` (``benchmarks.common.save_model``) records its formulation,
+A model saved by ``make main`` (``benchmarks.model_files.save_model``) records its formulation,
 hence the observation layout, action mode and flight settings to fly it with; a plain
 ``model.save`` zip needs ``--formulation``, the registered formulation it was trained on.
 The FAA policy of the table flies (``--greedy`` adds the greedy table policy), beside the
@@ -25,7 +25,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from benchmarks import common
+from benchmarks.controller_evaluation import evaluate_controller, mean_metric, reduced_sets
+from benchmarks.controllers import Controller, controller_overrides, pid_controller
+from benchmarks.markdown_tables import fmt, markdown_table
+from benchmarks.model_files import load_model
 from envs.flight_policy import flown_with
 
 #: the metrics printed for each controller (means over the set's initial conditions)
@@ -65,16 +68,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def controllers(model: Any, record: dict[str, Any], greedy: bool, pid: bool
-                ) -> list[common.Controller]:
+                ) -> list[Controller]:
     """The model's FAA policy (and greedy policy), and the tuned PID."""
     name = record.get("formulation", "model")
-    overrides = common.controller_overrides(record["task_kwargs"])
+    overrides = controller_overrides(record["task_kwargs"])
     faa = flown_with(model.faa_policy(), record.get("flight"))
-    out = [common.Controller(f"{name} FAA", faa, overrides)]
+    out = [Controller(f"{name} FAA", faa, overrides)]
     if greedy:
-        out.append(common.Controller(f"{name} greedy", model, overrides))
+        out.append(Controller(f"{name} greedy", model, overrides))
     if pid:
-        out.append(common.pid_controller())
+        out.append(pid_controller())
     return out
 
 
@@ -85,7 +88,6 @@ def colour(label: str) -> str:
 
 def legend_note(means: dict[str, float | None]) -> str:
     """The metrics a controller's legend entry carries."""
-    fmt = common.fmt
     return (f"ITAE {fmt(means['itae_deg_s2'])} deg s², RMS {fmt(means['rms_error_deg'])}°, "
             f"effort {fmt(means['control_effort_rad'])} rad")
 
@@ -95,17 +97,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from envs.plots import plot_set_summary
 
     args = parse_args(argv)
-    model, record = common.load_model(args.model, args.formulation)
+    model, record = load_model(args.model, args.formulation)
     n_ics = 2 if args.quick else args.max_ics
-    sets = common.reduced_sets([args.set], n_ics, 2.0 if args.quick else None)
+    sets = reduced_sets([args.set], n_ics, 2.0 if args.quick else None)
     metrics, trajs = {}, {}
     for c in controllers(model, record, args.greedy, args.pid):
-        got, tr = common.evaluate_controller(c, sets)
+        got, tr = evaluate_controller(c, sets)
         metrics[c.label], trajs[c.label] = got[args.set], tr[args.set]
-    means = {label: {k: common.mean_metric({args.set: m}, args.set, k) for k in COLUMNS}
+    means = {label: {k: mean_metric({args.set: m}, args.set, k) for k in COLUMNS}
              for label, m in metrics.items()}
     print(f"{args.set}: {sets[0].description}")
-    print(common.markdown_table(["controller", *COLUMNS],
+    print(markdown_table(["controller", *COLUMNS],
                                 [[label, *row.values()] for label, row in means.items()]))
     out = args.out or args.model.with_name(f"{args.model.stem}_{args.set}.png")
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -29,12 +29,12 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from benchmarks import common
 from benchmarks.formulation.formulation_study import formulation_markdown
 from benchmarks.pid.pid_front import front_markdown
 from benchmarks.pid.tune_pid import pid_markdown
 from benchmarks.quality_vs_cost.quality_vs_cost import headline_markdown, quality_markdown
 from benchmarks.reproduction import reproduction_report as report
+from benchmarks.results_io import REPO_ROOT, RESULTS_DIR, load_json
 from benchmarks.sac.sac_report import sac_seeds_markdown, sac_table_markdown
 from benchmarks.sac.sac_speed import speed_markdown as sac_speed_markdown
 from benchmarks.throughput.throughput_report import throughput_markdown
@@ -115,7 +115,7 @@ def render_blocks(
     def load(json_name: str) -> Mapping[str, Any] | None:
         if json_name not in cache:
             path = results_dir / json_name
-            cache[json_name] = common.load_json(path) if path.exists() else None
+            cache[json_name] = load_json(path) if path.exists() else None
         return cache[json_name]
 
     def substitute(m: re.Match[str]) -> str:
@@ -137,7 +137,7 @@ def render_blocks(
 
 def pages() -> list[Path]:
     """The markdown files whose blocks are generated: README.md and every docs page."""
-    return [common.REPO_ROOT / "README.md", *sorted((common.REPO_ROOT / "docs").rglob("*.md"))]
+    return [REPO_ROOT / "README.md", *sorted((REPO_ROOT / "docs").rglob("*.md"))]
 
 
 def refresh_pages() -> None:
@@ -145,7 +145,7 @@ def refresh_pages() -> None:
     tracked results JSON)."""
     for path in pages():
         old = path.read_text()
-        text, _ = render_blocks(old, common.RESULTS_DIR, warn=lambda _: None)
+        text, _ = render_blocks(old, RESULTS_DIR, warn=lambda _: None)
         if text != old:
             path.write_text(text)
 
@@ -154,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="Regenerate the pages' tables from results JSON.")
     p.add_argument("files", nargs="*", type=Path, default=None,
                    help="markdown files (default: README.md and docs/**/*.md)")
-    p.add_argument("--results-dir", type=Path, default=common.RESULTS_DIR)
+    p.add_argument("--results-dir", type=Path, default=RESULTS_DIR)
     p.add_argument("--check", action="store_true", help="do not write; exit 1 if stale")
     p.add_argument("--list", action="store_true", help="print the known block names")
     args = p.parse_args(argv)

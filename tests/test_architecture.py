@@ -84,7 +84,7 @@ def _cycle() -> list[str] | None:
 
 def test_the_scan_sees_the_packages():
     assert {"sb3_tabq.tabular_q", "envs.pid", "experiments.formulations",
-            "benchmarks.common", "tuning.objective"} <= set(MODULES)
+            "benchmarks.training", "tuning.objective"} <= set(MODULES)
     assert "envs.pid" in GRAPH["tuning.optimize"]  # function-level imports count too
     assert {"envs.task", "envs.trim"} <= GRAPH["envs.evaluation"]  # relative, in a function
     assert "envs.vec_env" in GRAPH["envs"]  # relative, in a package's __init__

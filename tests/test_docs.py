@@ -87,8 +87,8 @@ def test_readme_headline_is_the_tracked_run():
     """The README's headline is the tracked reproduction run's, says which formulations that
     run trained, and says so when it did not train the default one; its prose types no
     result by hand (every measured number is in a generated block)."""
-    from benchmarks.common import load_json
     from benchmarks.reproduction.reproduction_report import render_headline
+    from benchmarks.results_io import load_json
     from experiments.formulations import DEFAULT_FORMULATION
 
     text = (REPO / "README.md").read_text()

@@ -248,7 +248,7 @@ def test_off_design_sets_give_every_controller_the_design_trim_only():
 def test_benchmark_pid_gets_the_trim_the_tables_get_on_every_set():
     """The benchmarks' PID (and no control) hold the trim a trim-offset table is given:
     the design point's on the off-design sets, never the flown condition's."""
-    from benchmarks.common import no_control, pid_controller
+    from benchmarks.controllers import no_control, pid_controller
     from envs.evaluation import given_trim_delta_e_rad
 
     pid, idle = pid_controller(), no_control()

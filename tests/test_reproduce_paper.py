@@ -13,10 +13,18 @@ import math
 import numpy as np
 import pytest
 
-from benchmarks import common
 from benchmarks import tables as readme_tables
+from benchmarks.controllers import controller_overrides
+from benchmarks.model_files import load_model
 from benchmarks.reproduction import faa_diagnostics, paper_claims
 from benchmarks.reproduction import reproduce_paper as rp
+from benchmarks.results_io import write_json
+from benchmarks.training import (
+    EpisodeReturnCallback,
+    episode_plan,
+    first_positive_episode,
+    moving_mean,
+)
 from experiments.formulations import (
     DEFAULT_FORMULATION,
     FORMULATIONS,
@@ -117,7 +125,7 @@ def test_smoke_saves_every_model_and_logs_evaluation_beside_the_pid(smoke):
         assert (out / f"{name}.zip").is_file() and (out / f"{name}_takeoff.zip").is_file()
         assert data["models"][name] == f"{name}.zip"
     # the loaded model knows its formulation, and flies as the one that was trained
-    model, record = common.load_model(out / f"{DEFAULT}.zip")
+    model, record = load_model(out / f"{DEFAULT}.zip")
     assert record["formulation"] == DEFAULT and record["task_kwargs"]["dt_s"] == 0.1
     assert record["flight"] == dict(get_formulation(DEFAULT).flight)
     acc = _tb_scalars(next((out / "tb").glob(f"{DEFAULT}_[0-9]*")))  # not _takeoff_
@@ -210,26 +218,26 @@ def test_readme_blocks_render_from_json(smoke, tmp_path):
 
 
 def test_episode_plan_is_exact():
-    p = common.episode_plan(20_000, 200, 500)
+    p = episode_plan(20_000, 200, 500)
     assert (p["n_envs"], p["rounds"], p["total_timesteps"]) == (200, 100, 10_000_000)
-    p = common.episode_plan(20_000, 4096, 500)  # largest divisor of 20,000 below 4096
+    p = episode_plan(20_000, 4096, 500)  # largest divisor of 20,000 below 4096
     assert (p["n_envs"], p["rounds"], p["n_envs_requested"]) == (4000, 5, 4096)
-    assert common.episode_plan(7, 4, 500)["n_envs"] == 1  # 7 is prime
+    assert episode_plan(7, 4, 500)["n_envs"] == 1  # 7 is prime
     with pytest.raises(ValueError, match="episodes"):
-        common.episode_plan(0, 4, 500)
+        episode_plan(0, 4, 500)
 
 
 def test_first_positive_episode_trailing_mean():
     r = np.array([-1.0, -1.0, -1.0, -1.0, 5.0, -1.0])
     # window 4: means at episodes 4, 5, 6 are -1, 0.5, 0.5 -> first positive at 5
-    assert common.first_positive_episode(r, 4) == 5
-    assert common.first_positive_episode(-np.ones(10), 4) is None
-    assert common.first_positive_episode(np.ones(3), 4) is None  # fewer than a window
-    np.testing.assert_allclose(common.moving_mean(np.arange(5.0), 2), [0.5, 1.5, 2.5, 3.5])
+    assert first_positive_episode(r, 4) == 5
+    assert first_positive_episode(-np.ones(10), 4) is None
+    assert first_positive_episode(np.ones(3), 4) is None  # fewer than a window
+    np.testing.assert_allclose(moving_mean(np.arange(5.0), 2), [0.5, 1.5, 2.5, 3.5])
 
 
 def test_episode_callback_keeps_episode_order():
-    cb = common.EpisodeReturnCallback()
+    cb = EpisodeReturnCallback()
     for dones, rets in (([False, True], [None, 2.0]), ([True, True], [3.0, 4.0])):
         infos = [{} if r is None else {"episode": {"r": r, "l": 500}} for r in rets]
         cb.locals = {"infos": infos, "dones": np.array(dones)}
@@ -238,7 +246,7 @@ def test_episode_callback_keeps_episode_order():
 
 
 def test_write_json_converts_and_is_readable(tmp_path, capsys):
-    path = common.write_json(
+    path = write_json(
         tmp_path / "x.json", {"a": np.arange(3), "b": float("nan"), "c": (np.float32(1.5),)}
     )
     assert str(path) in capsys.readouterr().out
@@ -312,4 +320,4 @@ def test_controller_overrides_keep_only_the_interface():
         "phase": "takeoff",
     }
     # Flight conditions (and the training step) come from the evaluation set.
-    assert common.controller_overrides(kw) == {"observation": "pomdp", "action_mode": "trim_offset"}
+    assert controller_overrides(kw) == {"observation": "pomdp", "action_mode": "trim_offset"}

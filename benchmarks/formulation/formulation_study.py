@@ -31,18 +31,11 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import (  # noqa: E402
-    RESULTS_DIR,
-    Controller,
-    controller_overrides,
-    evaluate_controller,
-    load_json,
-    pid_controller,
-    reduced_sets,
-    train_formulation,
-    write_json,
-)
+from benchmarks.controller_evaluation import evaluate_controller, reduced_sets
+from benchmarks.controllers import Controller, controller_overrides, pid_controller
 from benchmarks.pid.pid_front import front_itae_at  # noqa: E402
+from benchmarks.results_io import RESULTS_DIR, load_json, write_json
+from benchmarks.training import train_formulation
 from envs.evaluation import OFF_DESIGN_SETS, SERVO_SETS
 from envs.flight_policy import flown_with
 from experiments.formulations import DEFAULT_FORMULATION, get_formulation

@@ -34,7 +34,7 @@ def tabular_points(formulation: dict[str, Any], set_name: str) -> list[dict[str,
 
 
 def sac_points(results_dir: Path, set_name: str) -> list[dict[str, Any]]:
-    from benchmarks.common import load_json
+    from benchmarks.results_io import load_json
     from experiments.formulations import DEFAULT_FORMULATION
 
     out = []
@@ -57,7 +57,7 @@ def plot(results_dir: Path, out: Path, highlight: tuple[str, ...] = ()) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from benchmarks.common import load_json
+    from benchmarks.results_io import load_json
 
     front = load_json(results_dir / "pid_front.json")["points"]
     form_path = results_dir / "formulation.json"
@@ -103,7 +103,7 @@ def plot(results_dir: Path, out: Path, highlight: tuple[str, ...] = ()) -> Path:
 
 
 def main(argv: list[str] | None = None) -> Path:
-    from benchmarks.common import RESULTS_DIR
+    from benchmarks.results_io import RESULTS_DIR
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--results", type=Path, default=RESULTS_DIR)

@@ -107,7 +107,7 @@ def run_front(weights: Sequence[float], maxiter: int, popsize: int, seed: int) -
 
 
 def main(argv: list[str] | None = None) -> Path:
-    from benchmarks.common import RESULTS_DIR, machine_load, write_json
+    from benchmarks.results_io import RESULTS_DIR, machine_load, write_json
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--weights", type=float, nargs="+", default=list(EFFORT_WEIGHTS))

@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import RESULTS_DIR
 from benchmarks.pid.gain_tuning import tune_pid
+from benchmarks.results_io import RESULTS_DIR
 from envs.evaluation import NoControl, evaluate, rollout
 from envs.pid import PIDController
 from envs.plots import plot_rollouts

@@ -28,7 +28,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS_DIR, fmt, load_json, machine_load, write_json
+from benchmarks.markdown_tables import fmt
+from benchmarks.results_io import RESULTS_DIR, load_json, machine_load, write_json
 
 NOMINAL = "nominal"
 DISTURBED = "turbulence_noise"

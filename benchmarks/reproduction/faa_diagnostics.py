@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks import common
-from benchmarks.common import fmt
+from benchmarks.controllers import trim_delta_e_rad
+from benchmarks.markdown_tables import fmt
 from benchmarks.reproduction.paper_claims import SETTLE_TOL_DEG, metric_mean
 
 
@@ -39,7 +39,7 @@ def faa_equilibrium_errors_rad(faa: Any, trim_rad: float, span_rad: float = 0.02
 
 def _table_facts(run: Any) -> dict[str, Any]:
     pol = run.model.policy
-    trim_rad = common.trim_delta_e_rad(run.task_kwargs.get("phase", "cruise"))
+    trim_rad = trim_delta_e_rad(run.task_kwargs.get("phase", "cruise"))
     levels = np.asarray(pol.action_grid.levels).reshape(-1)
     visited = np.asarray(pol.visited_np).reshape(pol.q_np.shape)
     theta_edges, q_edges = (np.asarray(e) for e in pol.indexer.edges)

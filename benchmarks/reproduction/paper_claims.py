@@ -13,8 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks import common
-from benchmarks.common import fmt
+from benchmarks.controller_evaluation import mean_metric
+from benchmarks.markdown_tables import fmt
+from benchmarks.training import first_positive_episode, moving_mean
 
 PAPER_FIRST_POSITIVE_EPISODE = 4000
 #: Fraction of the run averaged for "early" and "final" reward levels.
@@ -29,12 +30,12 @@ def curve_summary(returns: np.ndarray, window: int) -> dict[str, Any]:
     r = np.asarray(returns, dtype=np.float64)
     n = r.size
     k = max(1, int(round(EDGE_FRACTION * n)))
-    m = common.moving_mean(r, min(window, max(n, 1)))
+    m = moving_mean(r, min(window, max(n, 1)))
     step = max(1, window)
     return {
         "episodes": n,
         "window": window,
-        "first_positive_episode": common.first_positive_episode(r, window),
+        "first_positive_episode": first_positive_episode(r, window),
         "any_positive_episode": bool(np.any(r > 0)) if n else None,
         "first_positive_single_episode": int(np.argmax(r > 0)) + 1 if np.any(r > 0) else None,
         "mean_first_10pct": float(r[:k].mean()) if n else None,
@@ -54,7 +55,7 @@ def reward_curve_summary(runs: Mapping[str, Any], window: int) -> dict[str, Any]
 
 # --------------------------------------------------------------------------- claims
 def metric_mean(data: Mapping[str, Any], label: str, set_name: str, metric: str) -> float | None:
-    return common.mean_metric(data["metrics"].get(label, {}), set_name, metric)
+    return mean_metric(data["metrics"].get(label, {}), set_name, metric)
 
 
 def n_terminated(data: Mapping[str, Any], label: str, set_name: str) -> int | None:

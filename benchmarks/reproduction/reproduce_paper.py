@@ -50,10 +50,21 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from benchmarks import common
+from benchmarks.controller_evaluation import evaluate_controller, reduced_sets
+from benchmarks.controllers import Controller, no_control, pid_controller
+from benchmarks.model_files import save_model
 from benchmarks.reproduction import faa_diagnostics as diag
 from benchmarks.reproduction import paper_claims as claims
 from benchmarks.reproduction import reproduction_report as report
+from benchmarks.results_io import REPO_ROOT, code_path, jsonable, machine_load, write_json
+from benchmarks.training import (
+    TrainingRun,
+    faa_controller,
+    first_positive_episode,
+    greedy_controller,
+    moving_mean,
+    train_formulation,
+)
 from experiments.formulations import (
     MAIN_FORMULATIONS,
     Formulation,
@@ -72,7 +83,7 @@ FIGURES = {
 }
 PAPER_LABELS = {"paper_mdp": "MDP", "paper_pomdp": "POMDP"}
 #: where ``make main`` writes unless ``--out`` says otherwise (git ignores ``runs/``)
-DEFAULT_OUT = common.REPO_ROOT / "runs" / "main"
+DEFAULT_OUT = REPO_ROOT / "runs" / "main"
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -88,7 +99,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--n-envs",
         type=int,
         default=200,
-        help="parallel envs (a divisor of the episode count is used; see common.episode_plan)",
+        help="parallel envs (a divisor of the episode count is used; see episode_plan)",
     )
     p.add_argument("--seed", type=int, default=0, help="training seed")
     p.add_argument(
@@ -138,7 +149,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
-def sac_controller() -> common.Controller | None:
+def sac_controller() -> Controller | None:
     """SAC from ``benchmarks/sac/sac_baseline.py`` when a trained model exists, else ``None``."""
     from benchmarks.sac import sac_baseline
 
@@ -150,7 +161,7 @@ def sac_controller() -> common.Controller | None:
     if got is None:
         return None
     controller, overrides, _ = got  # flown as trained: its action mode and flight settings
-    return common.Controller("SAC", controller, overrides)
+    return Controller("SAC", controller, overrides)
 
 
 def shown(path: Path) -> Path:
@@ -175,7 +186,7 @@ def train_all(args: argparse.Namespace, forms: dict[str, Formulation], phase: st
         episodes = f.episodes if args.episodes is None else args.episodes
         where = "" if phase is None else f" on {phase}"
         print(f"[{i}/{len(forms)}] training {name}{where}: {episodes:,} episodes", flush=True)
-        runs[name] = common.train_formulation(
+        runs[name] = train_formulation(
             path.stem,
             f,
             episodes=args.episodes,
@@ -188,29 +199,29 @@ def train_all(args: argparse.Namespace, forms: dict[str, Formulation], phase: st
             heatmaps=args.tensorboard,
         )
         r = runs[name]
-        common.save_model(r, path)
+        save_model(r, path)
         print(f"    {r.env_steps:,} env steps in {r.wall_time_s:.1f} s -> {shown(path)}",
               flush=True)
     return runs
 
 
-def evaluate_all(controllers: list[common.Controller], sets: list[Any], progress: bool
+def evaluate_all(controllers: list[Controller], sets: list[Any], progress: bool
                  ) -> tuple[dict[str, Any], dict[str, Any]]:
     """Every controller on every set, with a progress bar over controllers."""
     metrics, trajs = {}, {}
     for c in tqdm(controllers, desc="evaluating", unit="controller", disable=not progress):
-        metrics[c.label], trajs[c.label] = common.evaluate_controller(c, sets)
+        metrics[c.label], trajs[c.label] = evaluate_controller(c, sets)
     return metrics, trajs
 
 
 def table_controllers(
-    runs: dict[str, common.TrainingRun], forms: dict[str, Formulation], suffix: str = ""
-) -> list[common.Controller]:
+    runs: dict[str, TrainingRun], forms: dict[str, Formulation], suffix: str = ""
+) -> list[Controller]:
     out = []
     for name, run in runs.items():
         label = PAPER_LABELS.get(name) or forms[name].label or name
-        out.append(common.greedy_controller(label + suffix, run))
-        out.append(common.faa_controller(f"{label}+FAA{suffix}", run))
+        out.append(greedy_controller(label + suffix, run))
+        out.append(faa_controller(f"{label}+FAA{suffix}", run))
     return out
 
 
@@ -220,7 +231,7 @@ def evaluation_sets(quick: bool) -> list[Any]:
     from envs.evaluation import EVALUATION_SETS
 
     names = list(EVALUATION_SETS)
-    sets = common.reduced_sets(names, 2, 2.0) if quick else common.reduced_sets(names, None, None)
+    sets = reduced_sets(names, 2, 2.0) if quick else reduced_sets(names, None, None)
     step = replace(
         EVALUATION_SETS["nominal"],
         name=STEP_SET_NAME,
@@ -240,7 +251,7 @@ def plot_rewards(returns: dict[str, np.ndarray], window: int, path: Path) -> Non
     for label, r in returns.items():
         ep = np.arange(1, r.size + 1)
         line = ax.plot(ep, r, lw=0.4, alpha=0.35)[0]
-        m = common.moving_mean(r, min(window, max(r.size, 1)))
+        m = moving_mean(r, min(window, max(r.size, 1)))
         if m.size:
             ax.plot(
                 ep[ep.size - m.size :],
@@ -282,7 +293,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(f"training {', '.join(forms)}; output -> {shown(args.out)}", flush=True)
     runs = train_all(args, forms, None)
     sets = evaluation_sets(args.quick)
-    controllers = [*table_controllers(runs, forms), common.pid_controller(), common.no_control()]
+    controllers = [*table_controllers(runs, forms), pid_controller(), no_control()]
     sac = sac_controller()
     if sac is not None:
         controllers.append(sac)
@@ -299,7 +310,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             "training": {n: r.record() for n, r in t_runs.items()},
             "metrics": t_metrics,
             "first_positive_episode": {
-                n: common.first_positive_episode(r.episode_returns, args.window)
+                n: first_positive_episode(r.episode_returns, args.window)
                 for n, r in t_runs.items()
             },
         }
@@ -335,10 +346,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     data["faa_diagnostics"] = diag.faa_diagnostics(runs, trajs)
     data["notes"] = diag.notes(data)
     data["total_wall_time_s"] = round(time.perf_counter() - t_start, 2)
-    data["machine_load_end"] = common.machine_load()
-    data["code_path"] = common.code_path()
-    data = common.jsonable(data)
-    common.write_json(args.out / "reproduction.json", data)
+    data["machine_load_end"] = machine_load()
+    data["code_path"] = code_path()
+    data = jsonable(data)
+    write_json(args.out / "reproduction.json", data)
     md = args.out / "reproduction.md"
     md.write_text(report.render_markdown(data) + "\n")
     print(md)

@@ -10,8 +10,8 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from benchmarks import common
-from benchmarks.common import fmt, markdown_table
+from benchmarks.controller_evaluation import mean_metric
+from benchmarks.markdown_tables import fmt, markdown_table
 from benchmarks.reproduction.paper_claims import metric_mean, n_terminated
 from envs.evaluation import EVALUATION_SETS
 from experiments.formulations import DEFAULT_FORMULATION
@@ -94,7 +94,7 @@ def render_takeoff(data: Mapping[str, Any]) -> str:
     ]
     tt = (data.get("takeoff") or {}).get("takeoff_trained") or {}
     for lab, res in tt.get("metrics", {}).items():
-        rows.append([lab, "takeoff", *(common.mean_metric(res, "takeoff", m) for m in cols)])
+        rows.append([lab, "takeoff", *(mean_metric(res, "takeoff", m) for m in cols)])
     return markdown_table(["controller", "trained on", *cols], rows)
 
 

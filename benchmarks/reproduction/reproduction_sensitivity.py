@@ -17,7 +17,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from benchmarks import common
+from benchmarks.controller_evaluation import evaluate_controller, mean_metric, reduced_sets
+from benchmarks.controllers import pid_controller
+from benchmarks.results_io import RESULTS_DIR, write_json
+from benchmarks.training import (
+    faa_controller,
+    first_positive_episode,
+    greedy_controller,
+    train_formulation,
+)
 from experiments.formulations import get_formulation
 
 METRICS = ("itae_deg_s2", "steady_state_error_deg", "reversals_per_s")
@@ -29,26 +37,26 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--episodes", type=int, default=None)
     p.add_argument("--window", type=int, default=100)
-    p.add_argument("--out", type=Path, default=common.RESULTS_DIR / "reproduction_sensitivity.json")
+    p.add_argument("--out", type=Path, default=RESULTS_DIR / "reproduction_sensitivity.json")
     args = p.parse_args(argv)
-    sets = common.reduced_sets(["nominal"], None, None)
-    pid, _ = common.evaluate_controller(common.pid_controller(), sets)
+    sets = reduced_sets(["nominal"], None, None)
+    pid, _ = evaluate_controller(pid_controller(), sets)
     runs = []
     # Batch sizes at seed 0, then the other seeds at the reproduction's default batch (200).
     grid = [(n, args.seeds[0]) for n in args.n_envs] + [(200, s) for s in args.seeds[1:]]
     for n_envs, seed in grid:
-        run = common.train_formulation(
+        run = train_formulation(
             "paper_mdp", get_formulation("paper_mdp"), args.episodes, n_envs, seed
         )
         row = {
             **run.record(),
-            "first_positive_episode": common.first_positive_episode(
+            "first_positive_episode": first_positive_episode(
                 run.episode_returns, args.window
             ),
         }
-        for c in (common.greedy_controller("MDP", run), common.faa_controller("MDP+FAA", run)):
-            m, _ = common.evaluate_controller(c, sets)
-            row[c.label] = {k: common.mean_metric(m, "nominal", k) for k in METRICS}
+        for c in (greedy_controller("MDP", run), faa_controller("MDP+FAA", run)):
+            m, _ = evaluate_controller(c, sets)
+            row[c.label] = {k: mean_metric(m, "nominal", k) for k in METRICS}
         runs.append(row)
         print(n_envs, seed, row["first_positive_episode"], row["MDP+FAA"], flush=True)
     data = {
@@ -58,10 +66,10 @@ def main(argv: list[str] | None = None) -> dict:
              *(argv or sys.argv[1:])]
         ),
         "window": args.window,
-        "pid_nominal": {k: common.mean_metric(pid, "nominal", k) for k in METRICS},
+        "pid_nominal": {k: mean_metric(pid, "nominal", k) for k in METRICS},
         "runs": runs,
     }
-    common.write_json(args.out, data)
+    write_json(args.out, data)
     return data
 
 

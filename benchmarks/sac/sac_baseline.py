@@ -47,13 +47,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import (
-    RESULTS_DIR,
-    jsonable,
-    machine_load,
-    repo_relative,
-    write_json,
-)
+from benchmarks.results_io import RESULTS_DIR, jsonable, machine_load, repo_relative, write_json
 from benchmarks.sac.sac_backends import (
     DEVICES,
     check_backend_options,

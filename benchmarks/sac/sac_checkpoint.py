@@ -25,7 +25,7 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
-from benchmarks.common import write_json
+from benchmarks.results_io import write_json
 
 __all__ = ["RESUMABLE_KEYS", "CheckpointCallback", "config_mismatch", "latest_checkpoint",
            "save_checkpoint"]

@@ -22,7 +22,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS_DIR, fmt, load_json, write_json
+from benchmarks.markdown_tables import fmt
+from benchmarks.results_io import RESULTS_DIR, load_json, write_json
 
 __all__ = ["SUMMARY_METRICS", "plot_learning_curves", "sac_seeds_markdown", "sac_table_markdown",
            "summarize", "summary_path", "targets"]
@@ -75,7 +76,8 @@ def targets(sac: Mapping[str, Any], pid: Mapping[str, Any]) -> dict[str, dict[st
 
 
 def _pid_summary(set_names: Sequence[str]) -> dict[str, Any]:
-    from benchmarks.common import evaluate_controller, pid_controller
+    from benchmarks.controller_evaluation import evaluate_controller
+    from benchmarks.controllers import pid_controller
 
     metrics, _ = evaluate_controller(pid_controller(), list(set_names))
     return {name: set_summary(res) for name, res in metrics.items()}
@@ -179,7 +181,7 @@ def plot_learning_curves(data: Mapping[str, Any], path: Path) -> Path:
 def plot_responses(data: Mapping[str, Any], results_dir: Path,
                    sets: Sequence[str] = ("nominal", "servo_tracking_disturbed")) -> list[str]:
     """Seed ``data['seeds'][0]``'s saved model beside the tuned PID and no control."""
-    from benchmarks.common import trim_delta_e_rad
+    from benchmarks.controllers import trim_delta_e_rad
     from benchmarks.sac.sac_baseline import load_sac, model_path
     from envs.evaluation import NoControl, get_evaluation_set, rollout
     from envs.pid import PIDController

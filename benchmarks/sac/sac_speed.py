@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.common import RESULTS_DIR, machine_load, write_json
+from benchmarks.results_io import RESULTS_DIR, machine_load, write_json
 from benchmarks.sac.sac_backends import (
     device_record,
     make_model,

@@ -26,7 +26,7 @@ import numpy as np
 import stable_baselines3
 
 import envs
-from benchmarks.common import RESULTS_DIR
+from benchmarks.results_io import RESULTS_DIR
 from envs.pitch_env import ChakaPitchEnv
 from envs.vec_env import ChakaPitchVecEnv
 

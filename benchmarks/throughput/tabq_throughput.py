@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
-from benchmarks.common import RESULTS_DIR
+from benchmarks.results_io import RESULTS_DIR
 from experiments.presets import get_preset
 from sb3_tabq import TabularQ
 

@@ -58,7 +58,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
 import envs  # registers ChakaPitch-v0
-from benchmarks.common import RESULTS_DIR, code_path
+from benchmarks.results_io import RESULTS_DIR, code_path
 from benchmarks.tables import refresh_pages
 from benchmarks.throughput.throughput_profile import profile_call
 from benchmarks.throughput.throughput_report import claims, plot_rates, throughput_markdown

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-from benchmarks.common import RESULTS_DIR
+from benchmarks.results_io import RESULTS_DIR
 from envs.aircraft import CRUISE, PAPER_MODES, PAPER_TRIM, REFERENCE_AIRSPEED_MPS
 from envs.dynamics import (
     THETA,

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import RESULTS_DIR, repo_relative
+from benchmarks.results_io import RESULTS_DIR, repo_relative
 from envs.flight_policy import flown_with
 from experiments.formulations import HAND_MADE_DEFAULT, TUNED_PARAMS_FILE
 from experiments.params import TrialSpec, decode_tabularq_kwargs, save_params

@@ -1,120 +1,32 @@
-"""Shared benchmark helpers: train a formulation, wrap controllers, evaluate, write results.
+"""Training a registered formulation for the studies, and reading its learning curve.
 
-* :func:`train_formulation` trains ``TabularQ`` on ``ChakaPitchVecEnv`` from a named
-  formulation (:mod:`experiments.formulations`) with an exact episode count, recording every
-  finished episode's return in episode order (:class:`EpisodeReturnCallback`), optionally
-  with a progress bar, Q-table heatmaps and the evaluation ITAE and effort beside the PID's
-  in TensorBoard (:class:`EvaluationLogCallback`); :func:`save_model` / :func:`load_model`
-  keep a trained model as an SB3 zip that knows its formulation.
-* :class:`Controller` pairs anything with SB3's ``predict`` with the task keywords it needs
-  at evaluation (observation layout, action mode); :func:`greedy_controller`,
-  :func:`faa_controller`, :func:`pid_controller` and :func:`no_control` build the usual ones.
-* :func:`evaluate_controller` rolls a controller out on the fixed evaluation sets of
-  :mod:`envs.evaluation` and returns the JSON-able metrics and the trajectories (for plots).
-* :func:`write_json` writes a result atomically and prints its path; :func:`markdown_table`
-  renders rows of numbers for the documentation.
-
-Each study lives in its own folder (``benchmarks/<study>/``) and runs as a file
-(``python benchmarks/<study>/<script>.py``); ``benchmarks``, ``experiments`` and ``tuning``
-import as packages of the editable install (``pip install -e .``, which ``make main`` and
-``make test`` do).
+:func:`train_formulation` trains ``TabularQ`` on ``ChakaPitchVecEnv`` from a named
+formulation (:mod:`experiments.formulations`) with an exact episode count
+(:func:`episode_plan`), recording every finished episode's return in episode order
+(:class:`EpisodeReturnCallback`), optionally with a progress bar, Q-table heatmaps
+(:func:`table_axes`) and the evaluation ITAE and effort beside the PID's in TensorBoard
+(:class:`EvaluationLogCallback`). The result is a :class:`TrainingRun`;
+:func:`greedy_controller` and :func:`faa_controller` fly it, :func:`moving_mean` and
+:func:`first_positive_episode` read its returns.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import time
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from experiments.formulations import FORMULATIONS, Formulation, resolve_tabularq_kwargs
-from sb3_tabq.persistence import atomic_write_text
-
-REPO_ROOT = Path(__file__).resolve().parents[1]
-RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
-
-# --------------------------------------------------------------------------- JSON output
-def jsonable(obj: Any) -> Any:
-    """Convert numpy scalars/arrays, tuples, paths and schedule objects to JSON types.
-
-    Non-finite floats become ``None`` (JSON has no NaN); unknown objects their ``repr``.
-    """
-    if isinstance(obj, Mapping):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(float(obj)) else None
-    if obj is None or isinstance(obj, str):
-        return obj
-    if isinstance(obj, Path):
-        return str(obj)
-    return repr(obj)
+from benchmarks.controllers import Controller, controller_overrides, pid_controller
+from benchmarks.results_io import jsonable, machine_load
+from experiments.formulations import Formulation, resolve_tabularq_kwargs
 
 
-def write_json(path: str | Path, data: Mapping[str, Any]) -> Path:
-    """Write ``data`` as JSON atomically (:func:`sb3_tabq.persistence.atomic_write_text`)
-    and print the path.
-
-    :param path: target file; parent folders are created.
-    :param data: JSON-able mapping (passed through :func:`jsonable`).
-    :return: the path.
-    """
-    path = Path(path)
-    text = json.dumps(jsonable(data), indent=1, allow_nan=False) + "\n"
-    atomic_write_text(path, text, file_mode=0o644)  # results are for everyone to read
-    print(path)
-    return path
-
-
-def repo_relative(path: str | Path) -> str:
-    """``path`` relative to the repository when it lies inside it, else as given (result
-    files then name their companions portably)."""
-    try:
-        return str(Path(path).resolve().relative_to(REPO_ROOT))
-    except ValueError:
-        return str(path)
-
-
-def load_json(path: str | Path) -> dict[str, Any]:
-    """Read a result file."""
-    with open(path) as fh:
-        return json.load(fh)
-
-
-def code_path() -> dict[str, Any]:
-    """Which implementation produced a result: the compiled step (numba, its version) or the
-    same source run as Python (``NUMBA_DISABLE_JIT=1``)."""
-    import numba
-
-    disabled = bool(numba.config.DISABLE_JIT)
-    return {"step": "python (NUMBA_DISABLE_JIT=1)" if disabled else "compiled (numba)",
-            "numba": numba.__version__}
-
-
-def machine_load() -> dict[str, Any]:
-    """Load averages (1, 5, 15 min) and CPU count, to read timings against."""
-    try:
-        load = list(os.getloadavg())
-    except OSError:
-        load = None
-    return {"loadavg": load, "cpu_count": os.cpu_count(), "time": time.strftime("%H:%M:%S")}
-
-
-# --------------------------------------------------------------------------- training
 def episode_plan(episodes: int, n_envs: int, episode_steps: int) -> dict[str, int]:
     """Envs and rounds that train for exactly ``episodes`` episodes.
 
@@ -416,75 +328,6 @@ def train_formulation(
     )
 
 
-#: the attribute of a saved model that says what it was trained on (SB3 keeps it in the zip)
-EXPERIMENT_ATTR = "experiment"
-
-
-def save_model(run: TrainingRun, path: str | Path) -> Path:
-    """Save a trained model as an SB3 zip that records its formulation.
-
-    The record (formulation name, task and TabularQ keywords, episodes, seed, flight-time
-    settings) rides in the zip as the model attribute :data:`EXPERIMENT_ATTR`, so
-    :func:`load_model` knows how to fly it (observation layout, action mode, output
-    low-pass) without a side file.
-
-    :param run: the trained run.
-    :param path: target ``.zip`` (parent folders are created; the write is atomic).
-    :return: the path written.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    setattr(run.model, EXPERIMENT_ATTR, jsonable({
-        "formulation": run.name, "task_kwargs": run.task_kwargs,
-        "tabularq_kwargs": run.tabularq_kwargs, "episodes": run.plan["episodes"],
-        "seed": run.seed, "flight": run.flight}))
-    run.model.save(path)
-    return path if path.suffix == ".zip" else path.with_name(path.name + ".zip")
-
-
-def load_model(path: str | Path, formulation: str | None = None
-               ) -> tuple[Any, dict[str, Any]]:
-    """A saved model and its record: the one :func:`save_model` put in the zip, or, for a
-    plain ``model.save`` zip, the registered ``formulation`` it was trained on.
-
-    :param path: the model zip.
-    :param formulation: a registered formulation (``experiments.formulations``): how to fly
-        a zip that records none; a zip that records another one is refused.
-    :raises FileNotFoundError: if there is no such file.
-    :raises ValueError: if the file is not an SB3 zip with a model in it, if it records no
-        formulation and none is given, or if the two disagree.
-    """
-    import zipfile
-
-    from sb3_tabq import TabularQ
-
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no saved model at {path}")
-    if not zipfile.is_zipfile(path):
-        raise ValueError(f"{path} is not a zip file: expected a model saved by SB3's save()")
-    with zipfile.ZipFile(path) as z:
-        names = z.namelist()
-    if "data" not in names:
-        raise ValueError(f"{path} holds no saved model: an SB3 zip has a 'data' entry, this "
-                         f"one has {sorted(names)[:8]}")
-    if formulation is not None and formulation not in FORMULATIONS:
-        raise ValueError(f"unknown formulation {formulation!r}; valid: {sorted(FORMULATIONS)}")
-    model = TabularQ.load(path)
-    record = getattr(model, EXPERIMENT_ATTR, None)
-    if isinstance(record, dict) and "task_kwargs" in record:
-        if formulation is not None and formulation != record.get("formulation"):
-            raise ValueError(f"{path} records formulation {record.get('formulation')!r}, "
-                             f"not {formulation!r}")
-        return model, record
-    if formulation is None:
-        raise ValueError(f"{path} records no formulation (a plain model.save zip): pass the "
-                         f"one it was trained on, --formulation {{{','.join(FORMULATIONS)}}}")
-    f = FORMULATIONS[formulation]
-    return model, jsonable({"formulation": formulation, "task_kwargs": dict(f.task_kwargs),
-                            "tabularq_kwargs": dict(f.tabularq_kwargs), "flight": dict(f.flight)})
-
-
 def moving_mean(values: np.ndarray, window: int) -> np.ndarray:
     """Trailing mean over ``window`` values; entry k covers values ``k - window + 1 .. k``
     (``len(values) - window + 1`` entries; empty when there are fewer values)."""
@@ -505,36 +348,6 @@ def first_positive_episode(returns: np.ndarray, window: int = 100) -> int | None
     return None if hits.size == 0 else int(hits[0]) + window
 
 
-# --------------------------------------------------------------------------- controllers
-@dataclass
-class Controller:
-    """Something with SB3's ``predict`` and the task keywords it must be evaluated with.
-
-    :param label: name in tables and plots.
-    :param predictor: the object with ``predict``; or ``None`` with ``factory``.
-    :param task_overrides: controller-interface task keywords
-        (``envs.evaluation.CONTROLLER_KEYS``).
-    :param factory: ``phase -> predictor`` for controllers that depend on the flight phase
-        (the trim elevator of PID and no-control); used instead of ``predictor``.
-    """
-
-    label: str
-    predictor: Any = None
-    task_overrides: dict[str, Any] = field(default_factory=dict)
-    factory: Any = None
-
-    def for_phase(self, phase: str) -> Any:
-        """The predictor to use on a set flown with the ``phase`` derivatives."""
-        return self.factory(phase) if self.factory is not None else self.predictor
-
-
-def controller_overrides(task_kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """The controller-interface part of a formulation's task keywords."""
-    from envs.evaluation import controller_interface
-
-    return controller_interface(task_kwargs)
-
-
 def greedy_controller(label: str, run: TrainingRun) -> Controller:
     """The greedy table policy of a trained model."""
     return Controller(label, run.model, controller_overrides(run.task_kwargs))
@@ -548,103 +361,3 @@ def faa_controller(label: str, run: TrainingRun) -> Controller:
 
     return Controller(label, flown_with(run.model.faa_policy(), run.flight),
                       controller_overrides(run.task_kwargs))
-
-
-def trim_delta_e_rad(phase: str) -> float:
-    """Trim elevator of a flight phase (rad)."""
-    from envs.trim import trim
-
-    return float(trim(phase=phase).delta_e_rad)
-
-
-def pid_controller(label: str = "PID") -> Controller:
-    """The tuned PID (``PIDController.tuned()``), offset by the set's own trim elevator."""
-    from envs.pid import PIDController
-
-    return Controller(
-        label, factory=lambda phase: PIDController.tuned(trim_delta_e_rad=trim_delta_e_rad(phase))
-    )
-
-
-def no_control(label: str = "no control") -> Controller:
-    """Trimmed flight: hold the set's trim elevator."""
-    from envs.evaluation import NoControl
-
-    return Controller(label, factory=lambda phase: NoControl(trim_delta_e_rad(phase)))
-
-
-# --------------------------------------------------------------------------- evaluation
-def reduced_sets(names: Iterable[str], n_ic: int | None, max_seconds: float | None) -> list[Any]:
-    """Evaluation sets, optionally cut to ``n_ic`` evenly spaced initial conditions and at
-    most ``max_seconds`` long (smoke tests); ``None`` keeps the set as fixed."""
-    from envs.evaluation import get_evaluation_set
-
-    out = []
-    for name in names:
-        s = get_evaluation_set(name)
-        theta0 = s.theta0_deg
-        if n_ic is not None and n_ic < len(theta0):
-            idx = np.unique(np.linspace(0, len(theta0) - 1, n_ic).round().astype(int))
-            theta0 = tuple(theta0[i] for i in idx)
-        kwargs = dict(s.task_kwargs)
-        if max_seconds is not None:
-            kwargs["episode_seconds"] = min(kwargs.get("episode_seconds", 5.0), max_seconds)
-        out.append(replace(s, theta0_deg=tuple(theta0), task_kwargs=kwargs))
-    return out
-
-
-def evaluate_controller(
-    controller: Controller, sets: Sequence[Any]
-) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Roll a controller out on each set.
-
-    :param controller: the controller.
-    :param sets: ``EvaluationSet`` objects (or names).
-    :return: ``(metrics, trajectories)``, both keyed by set name; metrics as
-        :func:`envs.evaluation.evaluate` returns them.
-    """
-    from envs.evaluation import get_evaluation_set, rollout, summarize
-
-    metrics, trajs = {}, {}
-    for spec in sets:
-        s = get_evaluation_set(spec)
-        predictor = controller.for_phase(s.task_kwargs.get("phase", "cruise"))
-        tr = rollout(predictor, s, controller.task_overrides)
-        metrics[s.name] = {"description": s.description, "seed": s.seed, **summarize(tr)}
-        trajs[s.name] = tr
-    return metrics, trajs
-
-
-def mean_metric(result: Mapping[str, Any], set_name: str, metric: str) -> float | None:
-    """Mean over initial conditions of one metric of one set (``None`` if absent)."""
-    try:
-        return result[set_name]["aggregate"][metric]["mean"]
-    except (KeyError, TypeError):
-        return None
-
-
-# --------------------------------------------------------------------------- markdown
-def fmt(value: Any, digits: int = 3) -> str:
-    """A number for a table: ``digits`` significant digits, ``-`` for missing."""
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, (int, np.integer)):
-        return f"{int(value):,}"
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        if not math.isfinite(v):
-            return "-"
-        if v != 0 and (abs(v) >= 10 ** (digits + 2) or abs(v) < 10 ** (-digits)):
-            return f"{v:.{digits - 1}e}"
-        return f"{v:.{digits}g}" if abs(v) < 10**digits else f"{v:,.0f}"
-    return str(value)
-
-
-def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
-    """A GitHub markdown table; cells are passed through :func:`fmt`."""
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for row in rows:
-        lines.append("| " + " | ".join(fmt(c) for c in row) + " |")
-    return "\n".join(lines)
