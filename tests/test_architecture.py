@@ -109,8 +109,11 @@ def test_imports_point_one_way(package, forbidden):
 
 
 #: The imports by name a module may make, and why: rl-zoo3's ``--gym-packages`` option is a
-#: list of modules the user names so that they register their envs.
-STRING_IMPORTS_ALLOWED = {"sb3_tabq.zoo: importlib.import_module": 1}
+#: list of modules the user names so that they register their envs;
+#: ``benchmarks.tables`` finds the study modules that declare generated tables by walking
+#: the study folders, so that it names none of them.
+STRING_IMPORTS_ALLOWED = {"sb3_tabq.zoo: importlib.import_module": 1,
+                          "benchmarks.tables: importlib.import_module": 1}
 
 
 def test_no_sys_path_edits_and_no_string_imports():
@@ -194,3 +197,31 @@ def test_one_module_asks_whether_a_process_runs():
                      if isinstance(node, ast.Attribute) and node.attr == "kill"
                      and isinstance(node.value, ast.Name) and node.value.id == "os"})
     assert askers == ["sb3_tabq.processes"], askers
+
+
+def _is_study_module(name: str) -> bool:
+    """``benchmarks.<study>.<module>``: a module of a study folder."""
+    return name.startswith("benchmarks.") and name.count(".") == 2
+
+
+def test_studies_register_their_own_tables():
+    """A study declares its generated tables (``TABLES = [TableSpec(...)]`` beside its
+    renderers); ``benchmarks/tables.py`` finds them without naming a study, and no study
+    points up at the command: it refreshes its pages through ``benchmarks.table_registry``."""
+    assert not {m for m in GRAPH["benchmarks.tables"] if _is_study_module(m)}, \
+        GRAPH["benchmarks.tables"]
+    importers = sorted(m for m, deps in GRAPH.items() if "benchmarks.tables" in deps)
+    assert not importers, f"modules import benchmarks.tables: {importers}"
+    declaring, building = set(), set()
+    for name, path in MODULES.items():
+        tree = ast.parse(path.read_text(), str(path))
+        if any(isinstance(node, ast.Assign) and
+               any(getattr(t, "id", None) == "TABLES" for t in node.targets)
+               for node in tree.body):
+            declaring.add(name)
+        if any(isinstance(node, ast.Call) and getattr(node.func, "id", None) == "TableSpec"
+               for node in ast.walk(tree)):
+            building.add(name)
+    assert len(declaring) >= 8, declaring  # the scan sees the studies
+    assert all(_is_study_module(m) for m in declaring), sorted(declaring)
+    assert building <= declaring, sorted(building - declaring)

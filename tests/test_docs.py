@@ -9,7 +9,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from benchmarks import tables
+from benchmarks.table_registry import TableSpec, tables_by_name
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -41,6 +44,29 @@ def test_generated_tables_are_current(capsys):
     assert code == 0, f"stale generated blocks (run python benchmarks/tables.py):\n{out}"
     # every block of every page is one the renderer knows
     assert "unknown block" not in out and "missing" not in out
+
+
+def test_every_study_table_is_found():
+    """The tables a study declares reach the command without being listed there: the pid
+    study's two modules, the reproduction's renderers and the tuning package's table (which
+    ``benchmarks/tuning_study`` declares, since ``tuning`` may not know the benchmarks)."""
+    found = tables.study_tables()
+    assert {"pid", "pid-front", "reproduction-claims", "reproduction", "tuning",
+            "env-throughput", "sac-default", "throughput"} <= set(found)
+    assert found["pid-front"].json_name == "pid_front.json"
+
+
+def test_a_table_spec_refuses_bad_names_and_duplicates():
+    with pytest.raises(ValueError, match="letters, digits"):
+        TableSpec("two words", "x.json", str)
+    with pytest.raises(ValueError, match="bare"):
+        TableSpec("x", "results/x.json", str)
+    with pytest.raises(TypeError, match="callable"):
+        TableSpec("x", "x.json", "not a function")
+    same = TableSpec("x", "x.json", str)
+    assert tables_by_name([same, TableSpec("x", "x.json", str)]) == {"x": same}
+    with pytest.raises(ValueError, match="two tables are named 'x'"):
+        tables_by_name([same, TableSpec("x", "y.json", str)])
 
 
 def test_every_docs_page_is_in_the_nav():

@@ -35,6 +35,7 @@ from benchmarks.controller_evaluation import evaluate_controller, reduced_sets
 from benchmarks.controllers import Controller, controller_overrides, pid_controller
 from benchmarks.pid.pid_front import front_itae_at  # noqa: E402
 from benchmarks.results_io import RESULTS_DIR, load_json, write_json
+from benchmarks.table_registry import TableSpec
 from benchmarks.training import train_formulation
 from envs.evaluation import OFF_DESIGN_SETS, SERVO_SETS
 from envs.flight_policy import flown_with
@@ -238,6 +239,10 @@ def formulation_markdown(data: dict[str, Any]) -> str:
             cells.append(f"{mark} ({_fmt(t['value'])} vs {_fmt(t['bound'])})")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+#: the generated tables this study renders (``benchmarks/tables.py`` finds them)
+TABLES = [TableSpec("formulation", "formulation.json", formulation_markdown)]
 
 
 def main(argv: list[str] | None = None) -> Path:

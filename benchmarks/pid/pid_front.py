@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.pid.gain_tuning import tune_pid
+from benchmarks.table_registry import TableSpec
 from envs.evaluation import evaluate
 from envs.pid import PIDController
 
@@ -88,6 +89,10 @@ def front_markdown(data: dict[str, Any]) -> str:
     lines += ["", f"{data['method']}; gain bounds {data['bounds']}; "
               f"{data['wall_time_s']:.0f} s (`python benchmarks/pid/pid_front.py`)."]
     return "\n".join(lines)
+
+
+#: the generated tables this study renders (``benchmarks/tables.py`` finds them)
+TABLES = [TableSpec("pid-front", "pid_front.json", front_markdown)]
 
 
 def run_front(weights: Sequence[float], maxiter: int, popsize: int, seed: int) -> list[dict]:

@@ -29,6 +29,7 @@ import numpy as np
 
 from benchmarks.pid.gain_tuning import tune_pid
 from benchmarks.results_io import RESULTS_DIR
+from benchmarks.table_registry import TableSpec
 from envs.evaluation import NoControl, evaluate, rollout
 from envs.pid import PIDController
 from envs.plots import plot_rollouts
@@ -70,6 +71,10 @@ def pid_markdown(data: dict) -> str:
         f"| {mean('control_effort_rad')} | {mean('reversals_per_s')} |",
     ]
     return "\n".join(lines)
+
+
+#: the generated tables this study renders (``benchmarks/tables.py`` finds them)
+TABLES = [TableSpec("pid", "pid.json", pid_markdown)]
 
 
 def main() -> None:

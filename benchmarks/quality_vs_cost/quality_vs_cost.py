@@ -30,6 +30,7 @@ from typing import Any
 
 from benchmarks.markdown_tables import fmt
 from benchmarks.results_io import RESULTS_DIR, load_json, machine_load, write_json
+from benchmarks.table_registry import TableSpec
 
 NOMINAL = "nominal"
 DISTURBED = "turbulence_noise"
@@ -239,6 +240,13 @@ def headline_markdown(data: Mapping[str, Any]) -> str:
               "set; training wall time on this machine; the tuned PID needs no training "
               "(`benchmarks/results/quality_vs_cost.json`)."]
     return "\n".join(lines)
+
+
+#: the generated tables this study renders (``benchmarks/tables.py`` finds them)
+TABLES = [
+    TableSpec("quality-vs-cost", "quality_vs_cost.json", quality_markdown),
+    TableSpec("quality-headline", "quality_vs_cost.json", headline_markdown),
+]
 
 
 def build(formulation: str, results_dir: Path) -> dict[str, Any]:

@@ -1,18 +1,19 @@
 """Markdown tables of a reproduction (``benchmarks/results/reproduction.json``).
 
 Used by ``benchmarks/reproduction/reproduce_paper.py`` (``reproduction.md``) and by
-``benchmarks/tables.py`` (the generated blocks of the docs and the README), so that every
-number there comes from the JSON.
+``benchmarks/tables.py`` (the generated blocks of the docs and the README, declared in
+:data:`TABLES`), so that every number there comes from the JSON.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 from benchmarks.controller_evaluation import mean_metric
 from benchmarks.markdown_tables import fmt, markdown_table
 from benchmarks.reproduction.paper_claims import metric_mean, n_terminated
+from benchmarks.table_registry import TableSpec
 from envs.evaluation import EVALUATION_SETS
 from experiments.formulations import DEFAULT_FORMULATION
 
@@ -156,17 +157,6 @@ def render_headline(data: Mapping[str, Any]) -> str:
             + "\n\n" + caption)
 
 
-RENDERERS: dict[str, Callable[[Mapping[str, Any]], str]] = {
-    "reproduction-headline": render_headline,
-    "reproduction-training": render_training,
-    "reproduction-nominal": render_nominal,
-    "reproduction-sets": render_sets,
-    "reproduction-takeoff": render_takeoff,
-    "reproduction-claims": render_claims,
-    "reproduction-notes": render_notes,
-}
-
-
 def render_markdown(data: Mapping[str, Any]) -> str:
     """All tables of a reproduction, in reading order."""
     parts = [
@@ -180,9 +170,6 @@ def render_markdown(data: Mapping[str, Any]) -> str:
         "### Why FAA does (not) settle\n\n" + render_notes(data),
     ]
     return "\n\n".join(parts)
-
-
-RENDERERS["reproduction"] = render_markdown
 
 
 def render_sensitivity(data: Mapping[str, Any]) -> str:
@@ -215,3 +202,17 @@ def render_sensitivity(data: Mapping[str, Any]) -> str:
         f"\n\nTuned PID on the same set: ITAE {fmt(pid['itae_deg_s2'])}, steady-state error "
         f"{fmt(pid['steady_state_error_deg'])} deg, {fmt(pid['reversals_per_s'])} reversals/s."
     )
+
+
+#: the generated tables this study renders (``benchmarks/tables.py`` finds them)
+TABLES = [
+    TableSpec("reproduction-headline", "reproduction.json", render_headline),
+    TableSpec("reproduction-training", "reproduction.json", render_training),
+    TableSpec("reproduction-nominal", "reproduction.json", render_nominal),
+    TableSpec("reproduction-sets", "reproduction.json", render_sets),
+    TableSpec("reproduction-takeoff", "reproduction.json", render_takeoff),
+    TableSpec("reproduction-claims", "reproduction.json", render_claims),
+    TableSpec("reproduction-notes", "reproduction.json", render_notes),
+    TableSpec("reproduction", "reproduction.json", render_markdown),
+    TableSpec("reproduction-sensitivity", "reproduction_sensitivity.json", render_sensitivity),
+]

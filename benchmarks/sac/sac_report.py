@@ -24,6 +24,8 @@ from typing import Any
 
 from benchmarks.markdown_tables import fmt
 from benchmarks.results_io import RESULTS_DIR, load_json, write_json
+from benchmarks.table_registry import TableSpec
+from experiments.formulations import DEFAULT_FORMULATION
 
 __all__ = ["SUMMARY_METRICS", "plot_learning_curves", "sac_seeds_markdown", "sac_table_markdown",
            "summarize", "summary_path", "targets"]
@@ -303,8 +305,18 @@ def sac_table_markdown(source: str | Path | Mapping[str, Any] = RESULTS_DIR / "s
     return "\n".join(lines)
 
 
+#: the generated tables this study renders (``benchmarks/tables.py`` finds them): the earlier
+#: single-seed runs and the default formulation's seeds together
+TABLES = [
+    TableSpec("sac", "sac.json", sac_table_markdown),
+    TableSpec("sac-tracking", "sac_tracking.json", sac_table_markdown),
+    TableSpec("sac-tracking-gamma0995", "sac_tracking_gamma0995.json", sac_table_markdown),
+    TableSpec("sac-default", f"sac_{DEFAULT_FORMULATION}.json", sac_seeds_markdown),
+]
+
+
 def main(argv: list[str] | None = None) -> Path:
-    from experiments.formulations import DEFAULT_FORMULATION, get_formulation
+    from experiments.formulations import get_formulation
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--formulation", default=DEFAULT_FORMULATION)

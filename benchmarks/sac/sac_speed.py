@@ -38,6 +38,7 @@ from benchmarks.sac.sac_backends import (
     use_device,
 )
 from benchmarks.sac.sac_baseline import SACConfig, make_training_env
+from benchmarks.table_registry import TableSpec
 from experiments.formulations import DEFAULT_FORMULATION
 
 __all__ = ["DEFAULT_OUT", "TARGET_RATIO", "measure", "speed_markdown", "speed_summary"]
@@ -149,6 +150,10 @@ def speed_markdown(data: dict[str, Any]) -> str:
               f"CPUs, 1-min load "
               f"{before:.1f} before and {after:.1f} after. Command: `{data['command']}`."]
     return "\n".join(lines)
+
+
+#: the generated tables this study renders (``benchmarks/tables.py`` finds them)
+TABLES = [TableSpec("sac-speed", "sac_speed.json", speed_markdown)]
 
 
 def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, dict[str, SACConfig]]:

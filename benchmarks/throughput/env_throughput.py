@@ -19,7 +19,9 @@ import json
 import os
 import platform
 import time
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -27,6 +29,7 @@ import stable_baselines3
 
 import envs
 from benchmarks.results_io import RESULTS_DIR
+from benchmarks.table_registry import TableSpec
 from envs.pitch_env import ChakaPitchEnv
 from envs.vec_env import ChakaPitchVecEnv
 
@@ -116,6 +119,25 @@ def run(repeats: int = 5, single_steps: int = 20_000) -> dict:
         "all_targets_pass": all(r.get("pass", True) for r in results.values()),
         "envs_module": envs.__file__,
     }
+
+
+def env_throughput_markdown(data: Mapping[str, Any]) -> str:
+    """The environment page's table, rendered from ``env_throughput.json``."""
+    lines = ["| configuration | env-steps/s (median of runs) | target |", "|---|---:|---|"]
+    for name, entry in data["results"].items():
+        target = entry.get("target_env_steps_per_s")
+        verdict = "" if target is None else (
+            f"≥ {target:,} ({'pass' if entry['pass'] else '**fail**'})")
+        lines.append(f"| {name} | {entry['env_steps_per_s']:,.0f} | {verdict} |")
+    before, after = (data["load_average_1_5_15_min"][k][0] for k in ("before", "after"))
+    lines += ["", f"Measured {data['date']} on {data['machine']['cpu_count']} CPUs, "
+              f"{data['repeats']} runs each, 1-min load average {before:.1f} before and "
+              f"{after:.1f} after (`python benchmarks/throughput/env_throughput.py`)."]
+    return "\n".join(lines)
+
+
+#: the generated tables this study renders (``benchmarks/tables.py`` finds them)
+TABLES = [TableSpec("env-throughput", "env_throughput.json", env_throughput_markdown)]
 
 
 def main() -> None:

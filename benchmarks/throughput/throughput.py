@@ -59,8 +59,9 @@ from stable_baselines3.common.logger import configure
 
 import envs  # registers ChakaPitch-v0
 from benchmarks.results_io import RESULTS_DIR, code_path
-from benchmarks.tables import refresh_pages
+from benchmarks.table_registry import refresh_pages
 from benchmarks.throughput.throughput_profile import profile_call
+from benchmarks.throughput.throughput_report import TABLES as REPORT_TABLES
 from benchmarks.throughput.throughput_report import claims, plot_rates, throughput_markdown
 from envs.dynamics import rk4_batch
 from envs.task import PitchTrackingTask, make_task_config
@@ -498,7 +499,7 @@ def main() -> None:
     parser.add_argument("--tiny", action="store_true", help="seconds-long budgets (plumbing)")
     args = parser.parse_args()
     if args.markdown_only:
-        refresh_pages()
+        refresh_pages(REPORT_TABLES)
         return
     base = TINY if args.tiny else Budgets()
     budgets = Budgets(**{**asdict(base), "repeats": args.repeats if not args.tiny else 1})
@@ -506,7 +507,7 @@ def main() -> None:
     run_benchmark(budgets, args.out, args.markdown, args.max_load, args.max_wait_s,
                   command=command)
     if args.out == RESULTS_JSON:
-        refresh_pages()
+        refresh_pages(REPORT_TABLES)
 
 
 if __name__ == "__main__":

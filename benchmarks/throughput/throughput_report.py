@@ -12,6 +12,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from benchmarks.table_registry import TableSpec
+
 PAPER_STEPS = 10_000_000  # 20,000 episodes x 500 steps
 ENV_ID = "ChakaPitch-v0"
 #: (claim, learn run, target ratio over the RK4-only ceiling at the same N)
@@ -189,6 +191,10 @@ def throughput_markdown(json_path: str | Path | Mapping[str, Any]) -> str:
             f"{res['method']}. Reproduce with `.venv/bin/{res['command']}`; raw figures in "
             f"`benchmarks/results/throughput.json`.", ""]
     return "\n".join(out)
+
+
+#: the generated tables this study renders (``benchmarks/tables.py`` finds them)
+TABLES = [TableSpec("throughput", "throughput.json", throughput_markdown)]
 
 
 def claims(result: Mapping[str, Any]) -> list[dict[str, Any]]:

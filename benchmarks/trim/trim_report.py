@@ -20,6 +20,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from benchmarks.results_io import RESULTS_DIR
+from benchmarks.table_registry import TableSpec
 from envs.aircraft import CRUISE, PAPER_MODES, PAPER_TRIM, REFERENCE_AIRSPEED_MPS
 from envs.dynamics import (
     THETA,
@@ -206,6 +207,10 @@ def trim_markdown(data: dict) -> str:
                  "(no equilibrium of Table 1); its thrust, read as newtons, balances the drag at "
                  f"{t2['altitude_where_table2_thrust_in_newtons_balances_body_x_m']:.0f} m.")
     return "\n".join(lines)
+
+
+#: the generated tables this study renders (``benchmarks/tables.py`` finds them)
+TABLES = [TableSpec("trim", "trim.json", trim_markdown)]
 
 
 def main(argv: list[str] | None = None) -> Path:

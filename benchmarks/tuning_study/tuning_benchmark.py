@@ -43,12 +43,14 @@ from typing import Any
 import numpy as np
 
 from benchmarks.results_io import RESULTS_DIR, repo_relative
+from benchmarks.table_registry import TableSpec
 from envs.flight_policy import flown_with
 from experiments.formulations import HAND_MADE_DEFAULT, TUNED_PARAMS_FILE
 from experiments.params import TrialSpec, decode_tabularq_kwargs, save_params
 from tuning import objective as objective_module
 from tuning import optimize, selection
 from tuning import study as study_lib
+from tuning.report import render_markdown as render_tuning_markdown
 
 #: undisturbed target sets: ITAE <= the PID's, effort <= 1.5 x the PID's
 UNDISTURBED_TARGET_SETS = ("nominal", "servo", "takeoff", "offdesign_altitude_3km",
@@ -287,6 +289,16 @@ def scale_free_markdown(data: dict[str, Any]) -> str:
                          f"| {_f(r['effort_ratio_mean'])} ({_f(r['effort_ratio_worst'])}) | "
                          f"{r['bounds'][0]}, {r['bounds'][1]} | {'yes' if r['met'] else 'no'} |")
     return "\n".join(lines)
+
+
+#: the generated tables this study renders (``benchmarks/tables.py`` finds them); the raw
+#: study's table is rendered by ``tuning.report``, which cannot know the benchmarks
+TABLES = [
+    TableSpec("tuning", "tuning.json", render_tuning_markdown),
+    TableSpec("tuning-study", "tuning_study.json", study_markdown),
+    TableSpec("tuning-study-faa", "tuning_study_faa.json", study_markdown),
+    TableSpec("tuning-scale-free", "tuning_scale_free.json", scale_free_markdown),
+]
 
 
 def build_parser() -> argparse.ArgumentParser:
