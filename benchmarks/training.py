@@ -5,7 +5,7 @@ formulation (:mod:`experiments.formulations`) with an exact episode count
 (:func:`episode_plan`), recording every finished episode's return in episode order
 (:class:`EpisodeReturnCallback`), optionally with a progress bar, Q-table heatmaps
 (:func:`table_axes`) and the evaluation ITAE and effort beside the PID's in TensorBoard
-(:class:`EvaluationLogCallback`). The result is a :class:`TrainingRun`;
+(:class:`PoliciesBesidePID`, evaluated periodically). The result is a :class:`TrainingRun`;
 :func:`greedy_controller` and :func:`faa_controller` fly it, :func:`moving_mean` and
 :func:`first_positive_episode` read its returns.
 """
@@ -23,6 +23,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from benchmarks.controllers import Controller, controller_overrides, pid_controller
+from benchmarks.periodic_evaluation import PeriodicEvaluation
 from benchmarks.results_io import jsonable, machine_load
 from experiments.formulations import Formulation, resolve_tabularq_kwargs
 
@@ -78,17 +79,18 @@ class EpisodeReturnCallback(BaseCallback):
         return True
 
 
-class EvaluationLogCallback(BaseCallback):
-    """Fly the model on an evaluation set during training and log how it does beside the PID.
+class PoliciesBesidePID:
+    """TabularQ's greedy and FAA policies flown on one evaluation set, beside the tuned PID:
+    the probe of a :class:`~benchmarks.periodic_evaluation.PeriodicEvaluation` that
+    :func:`train_formulation` logs for TensorBoard.
 
-    Every ``eval_freq`` env steps and at the end of training, the greedy and FAA policies
-    fly every initial condition of ``set_name``; the mean ITAE (deg s^2) and control effort
-    Σ|ΔδE| (rad) go to the logger as ``eval/<set>/itae_deg_s2_greedy``, ``..._faa`` and
-    ``..._pid`` (the tuned PID on the same set, the same numbers at every step), and
-    ``eval/<set>/control_effort_rad_*`` likewise. A TensorBoard run also gets a custom-
+    Each point flies every initial condition of ``set_name``; the mean ITAE (deg s^2) and
+    control effort Σ|ΔδE| (rad) go to the logger as ``eval/<set>/itae_deg_s2_greedy``,
+    ``..._faa`` and ``..._pid`` (the tuned PID on the same set, flown once at the start, the
+    same numbers at every step), and ``eval/<set>/control_effort_rad_*`` likewise; the point
+    is ``{"env_steps", "<metric>_<policy>": mean}``. A TensorBoard run also gets a custom-
     scalars layout that draws each metric's three curves in one chart ("CUSTOM SCALARS").
 
-    :param eval_freq: env steps (summed over envs) between evaluations.
     :param task_kwargs: the training task's keywords (the controller interface is taken
         from them, :func:`envs.evaluation.controller_interface`).
     :param set_name: the evaluation set (``envs.evaluation.EVALUATION_SETS``).
@@ -96,19 +98,11 @@ class EvaluationLogCallback(BaseCallback):
 
     METRICS = ("itae_deg_s2", "control_effort_rad")
 
-    def __init__(self, eval_freq: int, task_kwargs: Mapping[str, Any],
-                 set_name: str = "nominal") -> None:
+    def __init__(self, task_kwargs: Mapping[str, Any], set_name: str = "nominal") -> None:
         from envs.evaluation import controller_interface, get_evaluation_set
 
-        super().__init__()
-        if eval_freq < 1:
-            raise ValueError(f"eval_freq must be >= 1, got {eval_freq}")
-        self.eval_freq = int(eval_freq)
         self.eval_set = get_evaluation_set(set_name)  # ValueError lists the valid names
         self.overrides = controller_interface(task_kwargs)
-        self.history: list[dict[str, float]] = []
-        self.wall_time_s = 0.0
-        self._next = 0
         self._pid: dict[str, float] = {}
 
     def _means(self, controller: Any, overrides: Mapping[str, Any] | None = None
@@ -119,15 +113,13 @@ class EvaluationLogCallback(BaseCallback):
         m = batch_metrics(rollout(controller, self.eval_set, overrides))
         return {k: float(np.mean(m[k])) for k in self.METRICS}
 
-    def _on_training_start(self) -> None:
-        t0 = time.perf_counter()
+    def start(self, callback: PeriodicEvaluation) -> None:
+        """Fly the PID once and add the TensorBoard layout."""
         pid = pid_controller().for_phase(self.eval_set.task_kwargs.get("phase", "cruise"))
         self._pid = self._means(pid, {})
-        self._next = self.num_timesteps + self.eval_freq
-        self._add_layout()
-        self.wall_time_s += time.perf_counter() - t0
+        self._add_layout(callback)
 
-    def _add_layout(self) -> None:
+    def _add_layout(self, callback: PeriodicEvaluation) -> None:
         """One chart per metric with the greedy, FAA and PID curves, on TensorBoard outputs."""
         from stable_baselines3.common.logger import TensorBoardOutputFormat
 
@@ -135,35 +127,22 @@ class EvaluationLogCallback(BaseCallback):
         layout = {f"eval {name} vs PID": {
             metric: ["Multiline", [f"eval/{name}/{metric}_{p}" for p in ("greedy", "faa", "pid")]]
             for metric in self.METRICS}}
-        for fmt in self.logger.output_formats:
+        for fmt in callback.logger.output_formats:
             if isinstance(fmt, TensorBoardOutputFormat):
                 fmt.writer.add_custom_scalars(layout)
 
-    def evaluate(self) -> dict[str, float]:
-        """Fly the set now, log and return ``{"<metric>_<policy>": mean}``."""
-        t0 = time.perf_counter()
-        row = {"env_steps": float(self.num_timesteps)}
-        for label, controller in (("greedy", self.model), ("faa", self.model.faa_policy())):
+    def point(self, callback: PeriodicEvaluation) -> dict[str, float]:
+        """Fly the set now, log and return ``{"env_steps", "<metric>_<policy>": mean}``."""
+        model = callback.model
+        row = {"env_steps": float(callback.num_timesteps)}
+        for label, controller in (("greedy", model), ("faa", model.faa_policy())):
             row.update({f"{k}_{label}": v for k, v in self._means(controller).items()})
         row.update({f"{k}_pid": v for k, v in self._pid.items()})
         for key, value in row.items():
             if key != "env_steps":
-                self.logger.record(f"eval/{self.eval_set.name}/{key}", value)
-        self.logger.dump(step=self.num_timesteps)
-        self.history.append(row)
-        self.wall_time_s += time.perf_counter() - t0
+                callback.logger.record(f"eval/{self.eval_set.name}/{key}", value)
+        callback.logger.dump(step=callback.num_timesteps)
         return row
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps >= self._next:
-            self.evaluate()
-            while self._next <= self.num_timesteps:
-                self._next += self.eval_freq
-        return True
-
-    def _on_training_end(self) -> None:
-        if not self.history or self.history[-1]["env_steps"] != self.num_timesteps:
-            self.evaluate()
 
 
 def table_axes(task_kwargs: Mapping[str, Any]) -> dict[str, Any]:
@@ -263,7 +242,7 @@ def train_formulation(
     :param verbose: TabularQ verbosity.
     :param progress_bar: show SB3's progress bar.
     :param n_evals: evaluations during training logged beside the PID's
-        (:class:`EvaluationLogCallback`, on the ``nominal`` set, ``takeoff`` for take-off
+        (:class:`PoliciesBesidePID`, on the ``nominal`` set, ``takeoff`` for take-off
         training); 0: none.
     :param heatmaps: log the greedy-policy and value tables as TensorBoard images, as often
         as the evaluations (or 10 times when there are none).
@@ -290,17 +269,18 @@ def train_formulation(
     callback = EpisodeReturnCallback()
     callbacks: list[BaseCallback] = [callback]
     every = max(plan["n_envs"], plan["total_timesteps"] // (n_evals if n_evals > 0 else 10))
-    evaluation = None
+    evaluation = beside_pid = None
     if n_evals > 0:
         set_name = "takeoff" if task_kwargs.get("phase") == "takeoff" else "nominal"
-        evaluation = EvaluationLogCallback(every, task_kwargs, set_name)
+        beside_pid = PoliciesBesidePID(task_kwargs, set_name)
+        evaluation = PeriodicEvaluation(beside_pid, every)
         callbacks.append(evaluation)
     if heatmaps:
         callbacks.append(TableHeatmapCallback(log_freq=every, **table_axes(task_kwargs)))
     if tensorboard_log is not None:
-        metrics = ("rollout/ep_rew_mean",) if evaluation is None else tuple(
-            f"eval/{evaluation.eval_set.name}/{m}_{p}"
-            for m in EvaluationLogCallback.METRICS for p in ("faa", "greedy"))
+        metrics = ("rollout/ep_rew_mean",) if beside_pid is None else tuple(
+            f"eval/{beside_pid.eval_set.name}/{m}_{p}"
+            for m in PoliciesBesidePID.METRICS for p in ("faa", "greedy"))
         callbacks.append(RunConfigCallback(jsonable({
             "formulation": name, "seed": seed, "task": task_kwargs, "tabularq": tabq_kwargs,
             "flight": dict(formulation.flight), **plan}), metrics))
@@ -308,7 +288,7 @@ def train_formulation(
         plan["total_timesteps"], callback=callbacks, log_interval=plan["n_envs"],
         tb_log_name=name, progress_bar=progress_bar,
     )
-    eval_wall = 0.0 if evaluation is None else evaluation.wall_time_s
+    eval_wall = 0.0 if evaluation is None else evaluation.eval_wall_time_s
     wall = time.perf_counter() - t0 - eval_wall
     return TrainingRun(
         name=name,

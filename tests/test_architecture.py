@@ -225,3 +225,44 @@ def test_studies_register_their_own_tables():
     assert len(declaring) >= 8, declaring  # the scan sees the studies
     assert all(_is_study_module(m) for m in declaring), sorted(declaring)
     assert building <= declaring, sorted(building - declaring)
+
+
+#: what a callback that flies controllers itself would call
+_FLYING = {"evaluate", "rollout", "batch_metrics", "evaluation_score", "score_controller"}
+
+
+def _calls_flying(call: ast.Call) -> bool:
+    """``evaluate(...)``, ``evaluation.rollout(...)``...; a callback's own ``self.evaluate()``
+    is not flying."""
+    func = call.func
+    if isinstance(func, ast.Name):
+        return func.id in _FLYING
+    return isinstance(func, ast.Attribute) and func.attr in _FLYING and \
+        not (isinstance(func.value, ast.Name) and func.value.id == "self")
+
+
+def _callback_classes(package: str) -> dict[str, ast.ClassDef]:
+    """The SB3 callbacks (classes deriving from ``BaseCallback``) of a package."""
+    return {f"{name}.{node.name}": node for name, path in MODULES.items()
+            if name.split(".")[0] == package
+            for node in ast.walk(ast.parse(path.read_text(), str(path)))
+            if isinstance(node, ast.ClassDef)
+            and any(getattr(b, "id", getattr(b, "attr", None)) == "BaseCallback"
+                    for b in node.bases)}
+
+
+def test_one_periodic_evaluation_callback():
+    """Evaluation during training is scheduled, timed apart and kept as a curve once, by
+    ``benchmarks.periodic_evaluation.PeriodicEvaluation``; what is flown is its probe's
+    business, so no benchmark callback flies a controller or keeps a curve itself.
+    (``tuning`` cannot import the benchmarks: its pruning ``ScoreCallback`` is its own.)"""
+    callbacks = _callback_classes("benchmarks")
+    assert "benchmarks.periodic_evaluation.PeriodicEvaluation" in callbacks, sorted(callbacks)
+    flying = sorted(name for name, cls in callbacks.items() for node in ast.walk(cls)
+                    if isinstance(node, ast.Call) and _calls_flying(node))
+    assert not flying, f"callbacks that fly controllers themselves: {flying}"
+    curves = sorted({name for name, cls in callbacks.items() for node in ast.walk(cls)
+                     if isinstance(node, ast.Attribute) and node.attr == "history"
+                     and isinstance(node.value, ast.Name) and node.value.id == "self"
+                     and isinstance(node.ctx, ast.Store)})
+    assert curves == ["benchmarks.periodic_evaluation.PeriodicEvaluation"], curves

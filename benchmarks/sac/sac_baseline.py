@@ -332,17 +332,18 @@ def train_sac(
     import torch
     from stable_baselines3.common.callbacks import CallbackList
 
-    from benchmarks.sac.sac_callbacks import LearningCurveCallback, WallClockBudget
+    from benchmarks.periodic_evaluation import PeriodicEvaluation, SetsCurve
+    from benchmarks.sac.sac_callbacks import WallClockBudget
     from envs.evaluation import controller_interface
 
     torch.set_num_threads(int(cfg.torch_threads))
     device = use_device(cfg.device, cfg.backend, cfg.torch_threads)
     scaling = cfg.scaling()
     flight = cfg.flight()
-    curve = LearningCurveCallback(
-        lambda m: flown_with(SACController(m, scaling), flight), cfg.curve_sets,
-        cfg.eval_every_steps,
-        controller_interface(cfg.task_kwargs()), verbose=int(progress))
+    curve = PeriodicEvaluation(
+        SetsCurve(lambda m: flown_with(SACController(m, scaling), flight), cfg.curve_sets,
+                  controller_interface(cfg.task_kwargs())),
+        cfg.eval_every_steps, verbose=int(progress))
     start = latest_checkpoint(checkpoint_dir) if resume and checkpoint_dir else None
     tb = str(TB_DIR) if tensorboard else None
     if start is None:
