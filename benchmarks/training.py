@@ -156,13 +156,10 @@ def table_axes(task_kwargs: Mapping[str, Any]) -> dict[str, Any]:
 
     cfg = envs.make_task_config(**task_kwargs)
     deg = 180.0 / math.pi
-    obs = [TableAxis("θ − θ_des", "deg", deg)]
-    if cfg.observation == "mdp":
-        obs.append(TableAxis("q", "deg/s", deg))
-    if cfg.observe_error_integral:
-        obs.append(TableAxis("∫(θ − θ_des) dt", "deg s", deg))
-    if cfg.observe_previous_action:
-        obs.append(TableAxis("previous δE", "deg", deg))
+    axes = {"error": TableAxis("θ − θ_des", "deg", deg), "q": TableAxis("q", "deg/s", deg),
+            "error_integral": TableAxis("∫(θ − θ_des) dt", "deg s", deg),
+            "previous_action": TableAxis("previous δE", "deg", deg)}
+    obs = [axes[f] for f in cfg.observed_fields]
     action = {"trim_offset": "δE − δE_trim", "incremental": "δE step"}.get(cfg.action_mode, "δE")
     return {"obs_axes": obs, "action_axis": TableAxis(action, "deg", deg),
             "value_axis": TableAxis("max_a Q", "discounted return")}

@@ -79,6 +79,7 @@ from .task_config import (
     DEFAULT_SENSOR_NOISE,
     DEFAULT_TURBULENCE_SIGMA_MPS,
     ERROR_LIMIT_RAD,
+    OBSERVATION_FIELD_UNITS,
     OBSERVATIONS,
     Q_LIMIT_RADPS,
     TRIM_REFERENCES,
@@ -92,6 +93,7 @@ __all__ = [
     "ACTION_MODES",
     "DEFAULT_SENSOR_NOISE",
     "DEFAULT_TURBULENCE_SIGMA_MPS",
+    "OBSERVATION_FIELD_UNITS",
     "OBSERVATIONS",
     "PitchTrackingTask",
     "TRIM_REFERENCES",
@@ -186,7 +188,7 @@ class PitchTrackingTask:
         self.reward_config: RewardConfig = get_reward_config(cfg.reward)
         self.reward_term_names = TERM_NAMES
         self.reference: Reference = make_reference(cfg.reference)
-        self._obs_fields = self._observed_fields()
+        self._obs_fields = cfg.observed_fields
         self.observation_space, self.action_space = self._make_spaces()
         self._obs_low = self.observation_space.low.astype(np.float64)
         self._obs_high = self.observation_space.high.astype(np.float64)
@@ -266,18 +268,6 @@ class PitchTrackingTask:
     def trim_delta_e_rad(self) -> float:
         """The trim elevator the controller is given (rad): see ``trim_reference``."""
         return self._trim_delta_e_rad
-
-    def _observed_fields(self) -> tuple[str, ...]:
-        """The observation's columns, in order (the one place that decides them)."""
-        cfg = self.config
-        fields = ["error"]
-        if cfg.observation == "mdp":
-            fields.append("q")
-        if cfg.observe_error_integral:
-            fields.append("error_integral")
-        if cfg.observe_previous_action:
-            fields.append("previous_action")
-        return tuple(fields)
 
     def _make_spaces(self) -> tuple[spaces.Box, spaces.Box]:
         cfg = self.config

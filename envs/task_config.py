@@ -24,6 +24,11 @@ ACTION_MODES = ("absolute", "trim_offset", "incremental")
 TRIM_REFERENCES = ("flown", "design")
 DEFAULT_TURBULENCE_SIGMA_MPS = 10.0
 DEFAULT_SENSOR_NOISE = 0.1
+#: Every observation column the task can have, in the order it puts them, with its unit;
+#: which of them a configuration observes is :attr:`TaskConfig.observed_fields`.
+OBSERVATION_FIELD_UNITS = {"error": "rad (theta - theta_des)", "q": "rad/s (q)",
+                           "error_integral": "rad s (error integral)",
+                           "previous_action": "rad (previous elevator)"}
 # Observation-space limits (sensor ranges); the envelope terminates well inside them.
 ERROR_LIMIT_RAD = math.pi
 Q_LIMIT_RADPS = 5.0
@@ -203,6 +208,16 @@ class TaskConfig:
     def servo_enabled(self) -> bool:
         """True when the elevator goes through the actuator model (a lag or a rate limit)."""
         return bool(self.servo_time_constant_s) or self.servo_rate_limit_dps is not None
+
+    @property
+    def observed_fields(self) -> tuple[str, ...]:
+        """The observation's columns, in order (the one place that decides them): the error
+        theta - theta_des, then q (``"mdp"``), the error integral and the previous elevator
+        when observed (units: :data:`OBSERVATION_FIELD_UNITS`)."""
+        observed = {"error": True, "q": self.observation == "mdp",
+                    "error_integral": self.observe_error_integral,
+                    "previous_action": self.observe_previous_action}
+        return tuple(f for f in OBSERVATION_FIELD_UNITS if observed[f])
 
     @property
     def episode_steps(self) -> int:

@@ -266,3 +266,15 @@ def test_one_periodic_evaluation_callback():
                      and isinstance(node.value, ast.Name) and node.value.id == "self"
                      and isinstance(node.ctx, ast.Store)})
     assert curves == ["benchmarks.periodic_evaluation.PeriodicEvaluation"], curves
+
+
+def test_one_rule_names_the_observation_columns():
+    """Which columns the observation has, in which order, is decided by
+    ``TaskConfig.observed_fields`` alone: the task, the SAC scaling and the table axes ask
+    it, so no other module reads the observe_* switches of a configuration."""
+    switches = {"observe_error_integral", "observe_previous_action"}
+    readers = sorted({name for name, path in MODULES.items()
+                      for node in ast.walk(ast.parse(path.read_text(), str(path)))
+                      if isinstance(node, ast.Attribute) and node.attr in switches
+                      and isinstance(node.ctx, ast.Load)})
+    assert readers == ["envs.task_config"], readers

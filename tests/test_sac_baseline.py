@@ -24,7 +24,6 @@ from benchmarks.sac.sac_scaling import (
     PitchScaling,
     ScaledVecEnv,
     make_scaled_env,
-    observed_fields,
     scaling_for_task,
 )
 from envs import ChakaPitchEnv, ChakaPitchVecEnv
@@ -70,7 +69,7 @@ def test_scaling_for_task_follows_the_task_spaces(kwargs):
     cfg = make_task_config(**kwargs)
     env = ChakaPitchVecEnv(1, seed=0, **kwargs)
     s = scaling_for_task(cfg)
-    assert len(s.obs_scales) == env.observation_space.shape[0] == len(observed_fields(cfg))
+    assert len(s.obs_scales) == env.observation_space.shape[0] == len(cfg.observed_fields)
     assert (s.action_low_rad, s.action_high_rad) == pytest.approx(
         (float(env.action_space.low[0]), float(env.action_space.high[0])))
     with pytest.raises(ValueError, match="observes"):

@@ -205,6 +205,28 @@ def test_observation_is_the_tracking_error_and_extensions():
     assert make_task(1, observation="pomdp").observation_space.shape == (1,)
 
 
+@pytest.mark.parametrize("kwargs, fields", [
+    ({}, ("error", "q")),
+    ({"observation": "pomdp"}, ("error",)),
+    ({"observation": "pomdp", "observe_previous_action": True}, ("error", "previous_action")),
+    ({"observe_error_integral": True, "observe_previous_action": True},
+     ("error", "q", "error_integral", "previous_action")),
+])
+def test_the_config_names_the_observation_columns_the_task_produces(kwargs, fields):
+    """``TaskConfig.observed_fields`` is the rule the task builds its observation by (and
+    the SAC scaling reads): the named columns are those the step fills, in that order."""
+    cfg = make_task_config(**kwargs)
+    assert cfg.observed_fields == fields
+    task = make_task(1, **kwargs)
+    task.reset(theta0_rad=0.5 * DEG)
+    obs, _, _, _, info = task.step(np.array([-0.03]))
+    expected = {"error": info["state"][0, THETA] - info["theta_des_rad"][0],
+                "q": info["state"][0, Q], "error_integral": info["error_rad"][0] * task.dt_s,
+                "previous_action": -0.03}
+    assert task.observation_space.shape == (len(fields),)
+    np.testing.assert_allclose(obs[0], [expected[f] for f in fields], rtol=1e-12)
+
+
 def test_error_integral_is_limited():
     task = make_task(1, observe_error_integral=True, error_integral_limit_rads=0.001)
     task.reset(theta0_rad=2.0 * DEG)  # error +1 deg: the integral grows 1.7e-4 rad s a step

@@ -19,32 +19,17 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from envs.task import OBSERVATION_FIELD_UNITS
+
 # Factor on the training reward by preset (see benchmarks/sac/sac_baseline.py).
 DEFAULT_REWARD_SCALES = {"paper": 1e-3, "paper_absolute_rate": 1e-3, "tracking": 1.0}
 # What a SACController saved by the earlier paper-task runs expects of the evaluation task.
 EVAL_TASK_OVERRIDES = {"observation": "mdp", "action_mode": "absolute"}
-#: Physical size of one model unit per observed field: 0.02 rad (1.15 deg) of pitch error,
-#: 0.05 rad/s of pitch rate, 0.01 rad s of error integral, 0.1 rad of previous elevator.
+#: Physical size of one model unit per observed field (the task's columns,
+#: ``TaskConfig.observed_fields``): 0.02 rad (1.15 deg) of pitch error, 0.05 rad/s of pitch
+#: rate, 0.01 rad s of error integral, 0.1 rad of previous elevator.
 FIELD_SCALES: dict[str, float] = {"error": 0.02, "q": 0.05, "error_integral": 0.01,
                                   "previous_action": 0.1}
-_FIELD_UNITS = {"error": "rad (theta - theta_des)", "q": "rad/s (q)",
-                "error_integral": "rad s (error integral)",
-                "previous_action": "rad (previous elevator)"}
-
-
-def observed_fields(config: Any) -> tuple[str, ...]:
-    """The observation's columns of a task configuration, in the task's order.
-
-    :param config: an ``envs.task.TaskConfig``.
-    """
-    fields = ["error"]
-    if config.observation == "mdp":
-        fields.append("q")
-    if config.observe_error_integral:
-        fields.append("error_integral")
-    if config.observe_previous_action:
-        fields.append("previous_action")
-    return tuple(fields)
 
 
 def scaling_for_task(config: Any, obs_scales: tuple[float, ...] | None = None) -> PitchScaling:
@@ -55,7 +40,7 @@ def scaling_for_task(config: Any, obs_scales: tuple[float, ...] | None = None) -
     :param obs_scales: one scale per observed field; ``None``: :data:`FIELD_SCALES`.
     :raises ValueError: if ``obs_scales`` does not have one entry per observed field.
     """
-    fields = observed_fields(config)
+    fields = config.observed_fields
     if obs_scales is None:
         obs_scales = tuple(FIELD_SCALES[f] for f in fields)
     elif len(obs_scales) != len(fields):
@@ -134,7 +119,7 @@ class PitchScaling:
             "action_low_rad": self.action_low_rad,
             "action_high_rad": self.action_high_rad,
             "fields": list(self.fields),
-            "obs_units": [_FIELD_UNITS.get(f, f) for f in self.fields],
+            "obs_units": [OBSERVATION_FIELD_UNITS.get(f, f) for f in self.fields],
         }
 
     @classmethod
