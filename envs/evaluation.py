@@ -213,18 +213,16 @@ def get_evaluation_set(spec: str | EvaluationSet) -> EvaluationSet:
 def given_trim_delta_e_rad(set_spec: str | EvaluationSet) -> float:
     """The trim elevator a controller flying a set may use (rad).
 
-    The trim of the set's flight condition, or with ``trim_reference="design"`` (the
+    The task's own rule (:func:`envs.task.given_trim_delta_e_rad`) on the set's conditions:
+    the trim of the set's flight condition, or with ``trim_reference="design"`` (the
     off-design sets) the trim of the phase's design point, as the task's trim-offset actions
     use it. Give it to absolute-action controllers (the PID, no control) so that every
     controller knows the same trim.
     """
+    from .task import given_trim_delta_e_rad as given_trim_of_config
     from .task import make_task_config
-    from .trim import trim
 
-    cfg = make_task_config(**get_evaluation_set(set_spec).task_kwargs)
-    if cfg.trim_reference == "design":
-        return float(trim(cfg.phase, REFERENCE_AIRSPEED_MPS, None).delta_e_rad)
-    return float(trim(cfg.phase, cfg.airspeed_mps, cfg.altitude_m).delta_e_rad)
+    return given_trim_of_config(make_task_config(**get_evaluation_set(set_spec).task_kwargs))
 
 
 @dataclass

@@ -98,6 +98,7 @@ __all__ = [
     "PitchTrackingTask",
     "TRIM_REFERENCES",
     "TaskConfig",
+    "given_trim_delta_e_rad",
     "inside_envelope",
     "make_task_config",
 ]
@@ -109,6 +110,19 @@ THETA_LIMIT_RAD = kernel.THETA_LIMIT_RAD
 #: a reference with random parameters adds its theta_des table (8 bytes a step of an episode)
 GENERATOR_BYTES = 900
 STATE_AND_STEP_BYTES = 1200
+
+
+def given_trim_delta_e_rad(config: TaskConfig) -> float:
+    """The trim elevator a controller flying ``config`` is given (rad): the trim of the flown
+    condition, or with ``trim_reference="design"`` the trim of the phase's design point
+    (160 m/s at the default altitude), which is all a controller flying off design may know.
+    Trim-offset actions offset it and the elevator starts there at reset.
+
+    :param config: the task's configuration.
+    """
+    if config.trim_reference == "design":
+        return float(trim(config.phase, REFERENCE_AIRSPEED_MPS, None).delta_e_rad)
+    return float(trim(config.phase, config.airspeed_mps, config.altitude_m).delta_e_rad)
 
 
 def estimated_bytes(num_envs: int, config: TaskConfig, block_steps: int = 128) -> int:
@@ -196,7 +210,7 @@ class PitchTrackingTask:
         self._action_limit = cfg.resolved_action_limit_rad
         self._thrust_n = float(self.trim_point.thrust_n)
         # the trim a controller is given (trim-offset actions, elevator at reset)
-        self._trim_delta_e_rad = self._reference_trim_delta_e_rad()
+        self._trim_delta_e_rad = given_trim_delta_e_rad(cfg)
         self._check_trim_error_within_travel()
         self.gust = DrydenVerticalGust(n, cfg.dt_s, cfg.turbulence_sigma_mps,
                                        cfg.turbulence_length_m)
@@ -231,13 +245,6 @@ class PitchTrackingTask:
         if seed is None:
             return [None] * self.num_envs
         return [int(seed) + i for i in range(self.num_envs)]
-
-    def _reference_trim_delta_e_rad(self) -> float:
-        """Trim elevator of the flown condition, or of the design point (``trim_reference``)."""
-        cfg = self.config
-        if cfg.trim_reference == "design":
-            return float(trim(cfg.phase, REFERENCE_AIRSPEED_MPS, None).delta_e_rad)
-        return float(self.trim_point.delta_e_rad)
 
     def _pack_params(self) -> np.ndarray:
         cfg, gust = self.config, self.gust

@@ -278,3 +278,15 @@ def test_one_rule_names_the_observation_columns():
                       if isinstance(node, ast.Attribute) and node.attr in switches
                       and isinstance(node.ctx, ast.Load)})
     assert readers == ["envs.task_config"], readers
+
+
+def test_one_rule_gives_a_controller_its_trim():
+    """The trim elevator a controller is given (the flown condition's, or the design
+    point's with ``trim_reference="design"``) is decided by ``envs.task.given_trim_delta_e_rad``
+    alone: the task and the evaluation sets ask it, and only the configuration's validation
+    reads the switch besides."""
+    readers = sorted({name for name, path in MODULES.items()
+                      for node in ast.walk(ast.parse(path.read_text(), str(path)))
+                      if isinstance(node, ast.Attribute) and node.attr == "trim_reference"
+                      and isinstance(node.ctx, ast.Load)})
+    assert readers == ["envs.task", "envs.task_config"], readers

@@ -245,6 +245,18 @@ def test_off_design_sets_give_every_controller_the_design_trim_only():
     assert pid["aggregate"]["steady_state_error_deg"]["min"] > 0.05
 
 
+def test_a_set_gives_its_controllers_the_trim_its_task_gives():
+    """The trim an absolute-action controller is handed on a set is the one the set's task
+    offsets trim-offset actions by and starts the elevator at, on every set."""
+    from envs.evaluation import given_trim_delta_e_rad
+    from envs.task import PitchTrackingTask, make_task_config
+
+    for name, s in EVALUATION_SETS.items():
+        task = PitchTrackingTask(1, make_task_config(**s.task_kwargs), seed=0)
+        task.reset()
+        assert given_trim_delta_e_rad(name) == task.trim_delta_e_rad == task.delta_e_rad[0], name
+
+
 def test_benchmark_pid_gets_the_trim_the_tables_get_on_every_set():
     """The benchmarks' PID (and no control) hold the trim a trim-offset table is given:
     the design point's on the off-design sets, never the flown condition's."""
