@@ -41,6 +41,9 @@ def test_quick_front_and_pareto_plot(tmp_path):
     path = pid_front.main(["--quick", "--out", str(tmp_path / "pid_front.json")])
     data = json.loads(path.read_text())
     assert len(data["points"]) == 2
+    # the record names the tuner and the objective where they live
+    assert data["method"].startswith("benchmarks.pid.gain_tuning.tune_pid, ")
+    assert data["objective"].endswith("(benchmarks.pid.gain_tuning.pid_objective)")
     for p in data["points"]:
         for s in pid_front.FRONT_SETS:
             assert p[s]["itae_deg_s2"] > 0 and p[s]["control_effort_rad"] > 0

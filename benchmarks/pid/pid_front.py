@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.pid.gain_tuning import tune_pid
+from benchmarks.pid.gain_tuning import pid_objective, tune_pid
 from benchmarks.table_registry import TableSpec
 from envs.evaluation import evaluate
 from envs.pid import PIDController
@@ -95,6 +95,11 @@ def front_markdown(data: dict[str, Any]) -> str:
 TABLES = [TableSpec("pid-front", "pid_front.json", front_markdown)]
 
 
+def _qualified(function: Any) -> str:
+    """``module.name`` of a function, for the record (it follows the function if it moves)."""
+    return f"{function.__module__}.{function.__qualname__}"
+
+
 def run_front(weights: Sequence[float], maxiter: int, popsize: int, seed: int) -> list[dict]:
     points = []
     for w in weights:
@@ -130,8 +135,8 @@ def main(argv: list[str] | None = None) -> Path:
     data = {
         "benchmark": "pid_front",
         "objective": "mean nominal-set ITAE (deg s^2) + effort_weight * mean sum|d dE| (rad) "
-                     "+ 1000 * fraction terminated (envs.pid.pid_objective)",
-        "method": f"envs.pid.tune_pid, differential evolution, seed={args.seed}, "
+                     f"+ 1000 * fraction terminated ({_qualified(pid_objective)})",
+        "method": f"{_qualified(tune_pid)}, differential evolution, seed={args.seed}, "
                   f"maxiter={maxiter}, popsize={popsize}",
         "bounds": {k: list(v) for k, v in FRONT_GAIN_BOUNDS.items()},
         "sets": list(FRONT_SETS),
