@@ -320,56 +320,41 @@ def action_rows(actions: Any, n: int, controller: Any) -> np.ndarray:
 
 
 class _Recorder:
-    """Fills the ``(N, T + 1)`` arrays of :class:`Trajectories` step by step."""
+    """Fills the ``(N, T + 1)`` arrays of :class:`Trajectories` step by step.
 
-    _FIELDS = (
-        "time_s",
-        "theta_rad",
-        "theta_des_rad",
-        "q_radps",
-        "alpha_rad",
-        "delta_e_rad",
-        "delta_e_command_rad",
-        "reward",
-        "error_rad",
-        "action_clipped",
-    )
+    Each step copies what the task returns into time-major buffers (one contiguous row per
+    step, nothing derived); the angle of attack, the error, the times and the NaN of the
+    samples after an env terminated are computed once, in :meth:`finish`.
+    """
 
     def __init__(self, task: Any, n_steps: int, theta0_deg: np.ndarray):
         n = task.num_envs
-        self.arrays = {f: np.full((n, n_steps + 1), np.nan) for f in self._FIELDS}
-        self.valid = np.zeros((n, n_steps + 1), dtype=bool)
+        rows = n_steps + 1
+        self.state = np.full((rows, n, 6), np.nan)
+        self.theta_des = np.full((rows, n), np.nan)
+        self.delta_e = np.full((rows, n), np.nan)
+        self.command = np.full((rows, n), np.nan)
+        self.reward = np.full((rows, n), np.nan)
+        self.clipped = np.zeros((rows, n), dtype=bool)
+        self.time_s = np.full(rows, np.nan)
+        self.valid = np.zeros((rows, n), dtype=bool)
         self.alive = np.ones(n, dtype=bool)
         self.terminated = np.zeros(n, dtype=bool)
         self.diverged = np.zeros(n, dtype=bool)
         self.theta0_deg = theta0_deg
-        self._write(0, 0.0, np.zeros(n), task.state, task.theta_des_rad, task.delta_e_rad,
-                    task.delta_e_command_rad, np.zeros(n))
-        self.valid[:, 0] = True
+        self._write(0, 0.0, 0.0, task.state, task.theta_des_rad, task.delta_e_rad,
+                    task.delta_e_command_rad, False)
+        self.valid[0] = True
 
-    def _write(self, k: int, time_s, reward, state, theta_des, delta_e, command,
+    def _write(self, k: int, time_s: float, reward, state, theta_des, delta_e, command,
                clipped) -> None:
-        live = self.alive
-        st = np.asarray(state, dtype=np.float64)
-        theta_des = np.asarray(theta_des, dtype=np.float64)
-        values = {
-            "time_s": np.broadcast_to(np.asarray(time_s, dtype=np.float64), live.shape),
-            "theta_rad": st[:, 3],
-            "theta_des_rad": theta_des,
-            "q_radps": st[:, 2],
-            "alpha_rad": np.arctan2(st[:, 1], st[:, 0]),
-            "delta_e_rad": np.asarray(delta_e, dtype=np.float64).reshape(-1),
-            "delta_e_command_rad": np.asarray(command, dtype=np.float64).reshape(-1),
-            "reward": np.asarray(reward, dtype=np.float64),
-            "error_rad": st[:, 3] - theta_des,
-            "action_clipped": np.asarray(clipped, dtype=np.float64),
-        }
-        if live.all():  # the usual case: a plain column write
-            for name, v in values.items():
-                self.arrays[name][:, k] = v
-            return
-        for name, v in values.items():
-            self.arrays[name][live, k] = v[live]
+        self.time_s[k] = time_s
+        self.state[k] = state
+        self.theta_des[k] = theta_des
+        self.delta_e[k] = np.reshape(delta_e, -1)
+        self.command[k] = np.reshape(command, -1)
+        self.reward[k] = reward
+        self.clipped[k] = clipped
 
     def record(self, k: int, time_s, reward, info: Mapping[str, Any], terminated) -> None:
         live = self.alive
@@ -383,18 +368,37 @@ class _Recorder:
             info.get("delta_e_command_rad", info["delta_e_rad"]),
             info["action_clipped"],
         )
-        self.valid[live, k] = True
-        diverged = np.asarray(info.get("diverged", np.zeros_like(terminated)), dtype=bool)
-        self.diverged |= live & diverged
+        self.valid[k] = live
+        diverged = info.get("diverged")
+        if diverged is not None:
+            self.diverged |= live & np.asarray(diverged, dtype=bool)
         self.terminated |= live & terminated
         self.alive = live & ~terminated
 
     def finish(self, set_name: str, config: dict[str, Any]) -> Trajectories:
-        a = self.arrays
-        a["action_clipped"] = a["action_clipped"] > 0.5
+        valid = self.valid.T.copy()
+        st = self.state
+        theta = st[:, :, 3]
+        arrays = {
+            "time_s": np.broadcast_to(self.time_s[:, None], valid.T.shape),
+            "theta_rad": theta,
+            "theta_des_rad": self.theta_des,
+            "q_radps": st[:, :, 2],
+            "alpha_rad": np.arctan2(st[:, :, 1], st[:, :, 0]),
+            "delta_e_rad": self.delta_e,
+            "delta_e_command_rad": self.command,
+            "reward": self.reward,
+            "error_rad": theta - self.theta_des,
+        }
+        out = {}
+        for name, a in arrays.items():
+            a = np.ascontiguousarray(a.T, dtype=np.float64)  # a copy: (N, T + 1)
+            a[~valid] = np.nan
+            out[name] = a
         return Trajectories(
-            **a,
-            valid=self.valid,
+            **out,
+            action_clipped=self.clipped.T & valid,
+            valid=valid,
             terminated=self.terminated,
             diverged=self.diverged,
             theta0_deg=self.theta0_deg,

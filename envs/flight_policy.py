@@ -87,13 +87,19 @@ class HeldFilteredPolicy:
             self._held = np.zeros((n, 1))
             self._out = np.full((n, 1), self.initial_action)
             start = np.ones(n, dtype=bool)
-        self._count[start] = 0
-        self._out[start] = self.initial_action
-        decide = self._count % self.hold_steps == 0
-        if decide.any():
+        if start.any():
+            self._count[start] = 0
+            self._out[start] = self.initial_action
+        # every env decides every step without a hold: no per-env mask to build
+        decide = None if self.hold_steps == 1 else self._count % self.hold_steps == 0
+        if decide is None or decide.any():
             actions, state = self.predictor.predict(obs, state=state, episode_start=start,
                                                     deterministic=deterministic)
-            self._held[decide] = action_rows(actions, n, self.predictor)[decide]
+            rows = action_rows(actions, n, self.predictor)
+            if decide is None:
+                self._held[:] = rows
+            else:
+                self._held[decide] = rows[decide]
         self._count += 1
         if self._gain == 1.0:
             self._out[:] = self._held

@@ -29,6 +29,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import is_vectorized_observation
 
 from sb3_tabq.discretize import ActionGrid, BoxDiscretizer, Indexer
+from sb3_tabq.faa_blend import MembershipLayout
 from sb3_tabq.memory import check_fits_in_memory
 
 SelfTabularQPolicy = TypeVar("SelfTabularQPolicy", bound="TabularQPolicy")
@@ -324,21 +325,28 @@ class FAAPolicy(TabularQPolicy):
         return out
 
     def blend(self, obs: np.ndarray, table: np.ndarray) -> np.ndarray:
-        """Membership-weighted mean over cells of a per-cell table.
+        """Membership-weighted mean over cells of a per-cell table (compiled:
+        :func:`sb3_tabq.faa_blend.blend_box`, the maths of :meth:`memberships` and a
+        contraction one dimension at a time).
 
         :param obs: ``(N, d)`` Box observations
-        :param table: ``(n_cells, m)`` values per cell
+        :param table: ``(n_cells, m)`` values per cell, or ``(k, n_cells, m)``: one table per
+            ``N // k`` consecutive rows
         :return: ``(N, m)``
         """
-        mfs = self.memberships(obs)
-        shape = self.indexer.shape
-        n = mfs[0].shape[0]
-        x = mfs[0] @ table.reshape(shape[0], -1)  # (N, rest)
-        norm = mfs[0].sum(axis=1)
-        for d in range(1, len(shape)):
-            x = np.einsum("nj,njr->nr", mfs[d], x.reshape(n, shape[d], -1))
-            norm = norm * mfs[d].sum(axis=1)
-        return x / norm[:, None]
+        table = np.asarray(table)
+        rows = None if table.ndim == 2 else np.asarray(obs).shape[0] // max(len(table), 1)
+        return self.membership_layout().blend(obs, table, self.faa_window, rows)
+
+    def membership_layout(self) -> MembershipLayout:
+        """The memberships' centres, sigmas and inner edges as the compiled blend reads them
+        (built once)."""
+        cached = self.__dict__.get("_membership_layout")
+        if cached is None or cached[0] is not self._sigmas:  # rebuilt for new sigmas
+            cached = (self._sigmas, MembershipLayout(self._centres, self._sigmas,
+                                                     self.indexer._inner))
+            self.__dict__["_membership_layout"] = cached
+        return cached[1]
 
     def act(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if not isinstance(self.indexer, BoxDiscretizer):
