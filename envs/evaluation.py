@@ -48,6 +48,7 @@ __all__ = [
     "NoControl",
     "OFF_DESIGN_SETS",
     "SERVO_SETS",
+    "StackedControllers",
     "Trajectories",
     "batch_metrics",
     "evaluate",
@@ -267,6 +268,7 @@ def rollout(
     set_spec: str | EvaluationSet,
     task_overrides: Mapping[str, Any] | None = None,
     repeats: int = 1,
+    same_streams: bool = False,
 ) -> Trajectories:
     """Run one episode of every initial condition of a set, in one batched task.
 
@@ -275,6 +277,10 @@ def rollout(
     :param task_overrides: ``make_task_config`` kwargs merged over the set's conditions.
     :param repeats: tile the initial conditions this many times (env = r * n_ic + ic);
         used to roll out many controllers (e.g. a PID per env) in one task.
+    :param same_streams: every repeat gets the set's own random streams (env
+        ``r * n_ic + ic`` seeded as env ``ic``), so each repeat flies exactly the
+        turbulence and noise of a rollout of its own (False: env ``i`` is seeded
+        ``seed + i``, every repeat other streams).
     :return: the recorded :class:`Trajectories`.
     """
     from .task import PitchTrackingTask, make_task_config
@@ -288,6 +294,9 @@ def rollout(
     theta0_deg = np.tile(np.asarray(eval_set.theta0_deg, dtype=np.float64), repeats)
     n = theta0_deg.shape[0]
     task = PitchTrackingTask(num_envs=n, config=config, seed=eval_set.seed)
+    if same_streams and repeats > 1:
+        n_ic = len(eval_set.theta0_deg)
+        task.seed([eval_set.seed + i % n_ic for i in range(n)])
     obs = task.reset(theta0_rad=np.deg2rad(theta0_deg))
     n_steps = int(round(config.episode_seconds / config.dt_s))
     rec = _Recorder(task, n_steps, theta0_deg)
@@ -303,6 +312,41 @@ def rollout(
         if not rec.alive.any():
             break
     return rec.finish(eval_set.name, kwargs)
+
+
+class StackedControllers:
+    """Several controllers flown in one batched rollout: controller ``k`` gets the ``k``-th
+    block of ``N / len(controllers)`` consecutive rows (``rollout(..., repeats=k)``, where
+    each block holds one copy of the set's initial conditions), with its own ``state``.
+
+    :param controllers: objects with SB3's ``predict``
+    """
+
+    def __init__(self, controllers: Sequence[Any]) -> None:
+        if not controllers:
+            raise ValueError("StackedControllers needs at least one controller")
+        self.controllers = list(controllers)
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, list[Any]]:
+        """SB3-style: ``(actions (N, 1), states)``, one state per controller."""
+        obs = np.asarray(observation)
+        k = len(self.controllers)
+        if obs.ndim != 2 or obs.shape[0] % k:
+            raise ValueError(f"{k} controllers need observations (N, d) with N a multiple "
+                             f"of {k}, got shape {obs.shape}")
+        rows = obs.shape[0] // k
+        states = [None] * k if state is None else list(state)
+        out = np.empty((obs.shape[0], 1))
+        for i, controller in enumerate(self.controllers):
+            block = slice(i * rows, (i + 1) * rows)
+            start = None if episode_start is None else np.asarray(episode_start)[block]
+            actions, states[i] = controller.predict(obs[block], state=states[i],
+                                                    episode_start=start,
+                                                    deterministic=deterministic)
+            out[block] = action_rows(actions, rows, controller)
+        return out, states
 
 
 def action_rows(actions: Any, n: int, controller: Any) -> np.ndarray:

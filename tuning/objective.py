@@ -84,13 +84,16 @@ __all__ = [
     "ObjectiveConfig",
     "ScoreCallback",
     "exit_fraction",
+    "fly_cached_seeds",
     "objective_values",
     "parse_eval_sets",
     "parse_objectives",
     "ratio_values",
     "reference_parts",
+    "report_flown",
     "robust_sets",
     "score_controller",
+    "score_controllers",
     "train_and_score",
 ]
 
@@ -315,15 +318,40 @@ def score_controller(
     :return: ``(score, {set: {"itae_deg_s2", "control_effort_rad", "terminated_fraction",
         "score"}})``
     """
-    from envs.evaluation import controller_interface, evaluation_score, rollout
+    return score_controllers([controller], eval_sets, task_kwargs, effort_weight)[0]
+
+
+def score_controllers(
+    controllers: Sequence[Any],
+    eval_sets: Sequence[str] = ("nominal",),
+    task_kwargs: Mapping[str, Any] | None = None,
+    effort_weight: float = 1.0,
+) -> list[tuple[float, dict[str, dict[str, float]]]]:
+    """:func:`score_controller` of several controllers with the same interface, flown
+    together: one batched rollout per set (``envs.evaluation.StackedControllers``, every
+    controller on the set's own random streams), the same numbers as one rollout each.
+
+    :return: one ``(score, parts)`` per controller, in order
+    """
+    from envs.evaluation import (
+        StackedControllers,
+        controller_interface,
+        evaluation_score,
+        get_evaluation_set,
+        rollout,
+    )
 
     overrides = controller_interface(task_kwargs or {})
-    parts: dict[str, dict[str, float]] = {}
+    k = len(controllers)
+    flown = controllers[0] if k == 1 else StackedControllers(controllers)
+    parts: list[dict[str, dict[str, float]]] = [{} for _ in range(k)]
     for name in eval_sets:
-        got = evaluation_score(rollout(controller, name, overrides), effort_weight)
-        parts[name] = {k: float(v[0]) for k, v in got.items()}
-    score = float(np.mean([p["score"] for p in parts.values()]))
-    return score, parts
+        n_ic = len(get_evaluation_set(name).theta0_deg)
+        trajs = rollout(flown, name, overrides, repeats=k, same_streams=True)
+        got = evaluation_score(trajs, effort_weight, group_size=n_ic)
+        for i in range(k):
+            parts[i][name] = {key: float(v[i]) for key, v in got.items()}
+    return [(float(np.mean([p["score"] for p in one.values()])), one) for one in parts]
 
 
 class ScoreCallback(BaseCallback):
@@ -403,23 +431,63 @@ def _train(spec: TrialSpec, config: ObjectiveConfig, report: Any, tensorboard_lo
     return cb.history[-1][1], info, model
 
 
-def _fly_cached(spec: TrialSpec, config: ObjectiveConfig, report: Any, seed: int,
-                table: tuple[np.ndarray, np.ndarray]) -> tuple[float, dict[str, Any], Any]:
-    """Score a cached final table as ``spec`` flies it (no training): one evaluation, at
-    the end of the budget, reported like the training's last one."""
-    from envs.flight_policy import flown_with
-
+def _cached_model(spec: TrialSpec, seed: int, table: tuple[np.ndarray, np.ndarray]) -> Any:
+    """A model of ``spec`` holding a cached final table (no training)."""
     model = _make_model(spec, 1, seed)
     model.env.close()
     q, visited = table
     model.policy.q_np[...] = q
     model.policy.visited_np[...] = visited
-    score, parts = score_controller(flown_with(model.faa_policy(), spec.flight), config.eval_sets,
-                                    spec.task_kwargs, config.effort_weight)
+    return model
+
+
+def _flown_info(score: float, parts: dict[str, Any], config: ObjectiveConfig,
+                report: Any) -> dict[str, Any]:
+    """The info of a cached table's one evaluation, at the end of the budget, reported like
+    the training's last one."""
     step = eval_points(config.total_timesteps, config.n_envs, 1)[-1]
     stopped = bool(report is not None and report(score, parts, step))
-    info = {"parts": parts, "history": [(step, score)], "stopped": stopped, "trained": False}
-    return score, info, model
+    return {"parts": parts, "history": [(step, score)], "stopped": stopped, "trained": False}
+
+
+def _fly_cached(spec: TrialSpec, config: ObjectiveConfig, report: Any, seed: int,
+                table: tuple[np.ndarray, np.ndarray]) -> tuple[float, dict[str, Any], Any]:
+    """Score a cached final table as ``spec`` flies it (no training)."""
+    from envs.flight_policy import flown_with
+
+    model = _cached_model(spec, seed, table)
+    score, parts = score_controller(flown_with(model.faa_policy(), spec.flight), config.eval_sets,
+                                    spec.task_kwargs, config.effort_weight)
+    return score, _flown_info(score, parts, config, report), model
+
+
+def fly_cached_seeds(spec: TrialSpec, config: ObjectiveConfig, seeds: Sequence[int],
+                     cache: Any) -> list[tuple[float, dict[str, Any]]] | None:
+    """Every seed's cached table of ``spec``, flown together (:func:`score_controllers`):
+    what :func:`train_and_score` scores for each seed from the cache, in one batched rollout
+    per set. None when a seed's table is not (yet) cached: then train or wait per seed.
+
+    :return: one ``(score, parts)`` per seed, or None
+    """
+    from envs.flight_policy import flown_with
+    from tuning.table_cache import training_key
+
+    tables = [cache.get(training_key(spec, seed, config.total_timesteps, config.n_envs))
+              for seed in seeds]
+    if not seeds or any(table is None for table in tables):
+        return None
+    controllers = [flown_with(_cached_model(spec, seed, table).faa_policy(), spec.flight)
+                   for seed, table in zip(seeds, tables, strict=True)]
+    return score_controllers(controllers, config.eval_sets, spec.task_kwargs,
+                             config.effort_weight)
+
+
+def report_flown(flown: tuple[float, dict[str, Any]], config: ObjectiveConfig,
+                 report: Callable[[float, dict, int], bool] | None = None) -> dict[str, Any]:
+    """The info :func:`train_and_score` returns for a cached table, from one seed's result
+    of :func:`fly_cached_seeds` (``report`` is called as there)."""
+    score, parts = flown
+    return _flown_info(score, parts, config, report)
 
 
 def train_and_score(

@@ -574,14 +574,21 @@ def make_objective(config: objective_module.ObjectiveConfig,
 
     def train(trial: optuna.Trial, spec: Any) -> list[list[float]]:
         per_seed, parts_per_seed, exits, trained = [], [], [], 0
+        # every seed's table cached (a flight-only trial): all seeds flown in one rollout
+        flown = None if cache is None else objective_module.fly_cached_seeds(
+            spec, config, config.train_seeds, cache)
         for k, seed in enumerate(config.train_seeds):
             first = k == 0
             run_config = config if first else dataclasses.replace(config, n_evals=1)
-            tb = None if trial_log_dir is None else str(
-                pathlib.Path(trial_log_dir)
-                / (f"trial_{trial.number}" if first else f"trial_{trial.number}_seed{seed}"))
-            _, info, _ = objective_module.train_and_score(
-                spec, run_config, reporter(trial, k, per_seed), tb, seed=seed, cache=cache)
+            if flown is not None:
+                info = objective_module.report_flown(flown[k], run_config,
+                                                     reporter(trial, k, per_seed))
+            else:
+                tb = None if trial_log_dir is None else str(
+                    pathlib.Path(trial_log_dir)
+                    / (f"trial_{trial.number}" if first else f"trial_{trial.number}_seed{seed}"))
+                _, info, _ = objective_module.train_and_score(
+                    spec, run_config, reporter(trial, k, per_seed), tb, seed=seed, cache=cache)
             trained += bool(info.get("trained", True))
             trial.set_user_attr("trainings", trained)
             trial.set_user_attr("trainings_saved", k + 1 - trained)
