@@ -257,3 +257,20 @@ def test_benchmark_pid_gets_the_trim_the_tables_get_on_every_set():
         given = given_trim_delta_e_rad(name)
         assert pid.for_phase(phase).trim_delta_e_rad == pytest.approx(given, abs=1e-12), name
         assert idle.for_phase(phase).action_value == pytest.approx(given, abs=1e-12), name
+
+
+def test_stacked_controllers_on_the_same_streams_fly_as_each_alone():
+    from envs.evaluation import StackedControllers
+    from envs.pid import TUNED_GAINS
+
+    gains = [PIDController.tuned(), PIDController(**{k: 0.5 * v for k, v in TUNED_GAINS.items()})]
+    stacked = rollout(StackedControllers(gains), "turbulence_noise", repeats=2,
+                      same_streams=True)
+    for k, pid in enumerate(gains):
+        alone = rollout(pid, "turbulence_noise")
+        block = slice(20 * k, 20 * (k + 1))
+        for name in ("theta_rad", "delta_e_rad", "reward", "valid"):
+            np.testing.assert_array_equal(getattr(stacked, name)[block], getattr(alone, name))
+    # without them the second block flies other turbulence and noise
+    other = rollout(StackedControllers(gains), "turbulence_noise", repeats=2)
+    assert not np.array_equal(other.theta_rad[20:], stacked.theta_rad[20:])

@@ -191,3 +191,33 @@ def test_window_is_a_box_of_cells_per_dimension():
             m = np.exp(-0.5 * (((x[0] - centres[i]) / 0.5) ** 2 + ((x[1] - centres[j]) / 0.5) ** 2))
             num, den = num + m * levels[i, j], den + m
     assert model.faa_policy().predict(x)[0][0] == pytest.approx(num / den, rel=1e-6)
+
+
+def _numpy_blend(faa, obs, table):
+    """The membership-weighted mean written with numpy from ``memberships`` (the reference
+    the compiled blend must reproduce)."""
+    mfs = faa.memberships(obs)
+    shape = faa.indexer.shape
+    weights = mfs[0]
+    for m in mfs[1:]:  # the full product over cells, C order
+        weights = (weights[:, :, None] * m[:, None, :]).reshape(len(obs), -1)
+    return weights @ table.reshape(int(np.prod(shape)), -1) / weights.sum(axis=1)[:, None]
+
+
+@pytest.mark.parametrize("window", [None, 0, 1, 3])
+def test_compiled_blend_equals_the_membership_formula(window):
+    model = model_with_table(obs_dim=3, n_bins=[5, 4, 6], seed=4, faa_sigma_scale=0.7,
+                             faa_window=window)
+    faa = model.faa_policy()
+    rng = np.random.default_rng(5)
+    obs = rng.uniform(-1.3, 1.3, (300, 3))
+    tables = rng.normal(size=(2, faa.indexer.n_cells, 2))
+    for table in tables:
+        np.testing.assert_allclose(faa.blend(obs, table), _numpy_blend(faa, obs, table),
+                                   rtol=0, atol=1e-12)
+    # several tables at once: the first half of the rows on table 0, the second on table 1
+    both = faa.blend(obs, tables)
+    np.testing.assert_array_equal(both[:150], faa.blend(obs[:150], tables[0]))
+    np.testing.assert_array_equal(both[150:], faa.blend(obs[150:], tables[1]))
+    with pytest.raises(ValueError, match="do not split"):
+        faa.blend(obs[:299], tables)

@@ -189,6 +189,19 @@ def test_a_cached_table_flies_as_the_trained_one_and_keys_follow_the_training(tm
                 training_key(BASE, 3, 4096, 64), training_key(BASE, 3, 2048, 128)}) == 5
 
 
+def test_every_seeds_cached_table_flown_together_scores_as_each_alone(tmp_path):
+    # a disturbed set too: the batched rollout must give each seed the set's own streams
+    config = _config(total_timesteps=4096, n_seeds=2,
+                     eval_sets=("nominal", "servo_turbulence_noise"))
+    cache = TableCache(tmp_path / "tables")
+    assert objective_module.fly_cached_seeds(BASE, config, config.train_seeds, cache) is None
+    alone = [objective_module.train_and_score(BASE, config, seed=s, cache=cache)[1]["parts"]
+             for s in config.train_seeds]
+    flown = objective_module.fly_cached_seeds(BASE, config, config.train_seeds, cache)
+    assert [parts for _, parts in flown] == alone  # the same numbers, bit for bit
+    assert alone[0] != alone[1]  # two different tables, not one flown twice
+
+
 # ------------------------------------------------------------------ pruning
 def test_the_pareto_median_pruner_stops_only_points_dominated_by_the_median():
     study = optuna.create_study(directions=["minimize", "minimize"])
