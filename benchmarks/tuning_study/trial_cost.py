@@ -14,10 +14,11 @@ each further seed, the robust sets), timed as the study runs it:
   same run, the plain path that flies each seed's table on its own (``train_and_score``
   from the cache); both must give the same values, bit for bit.
 
-It writes ``--out`` (default ``benchmarks/results/tuning_trial_cost.json``): the seconds,
-the values, the machine load, and the trials per hour the study would reach with
-``--workers`` processes and ``--flight-variants`` flight-only trials after each trained one,
-before pruning.
+It writes ``--out`` (default ``benchmarks/results/tuning_trial_cost.json``): the wall and
+CPU seconds (on a shared machine the wall time counts the other jobs; the CPU time is what a
+worker with a core of its own would wait), the values, the machine load, and the trials per
+hour the study would reach with ``--workers`` processes on a core each and
+``--flight-variants`` flight-only trials after each trained one, before pruning.
 """
 
 from __future__ import annotations
@@ -35,9 +36,10 @@ from tuning.table_cache import TableCache
 
 
 def _trial(spec: Any, config: objective_module.ObjectiveConfig, cache: TableCache,
-           batched: bool) -> tuple[float, list[list[float]]]:
-    """Seconds and per-seed values of one trial (trained, or flown from ``cache``)."""
-    start = time.perf_counter()
+           batched: bool) -> tuple[float, float, list[list[float]]]:
+    """Wall and CPU seconds and per-seed values of one trial (trained, or flown from
+    ``cache``)."""
+    start, cpu = time.perf_counter(), time.process_time()
     flown = (objective_module.fly_cached_seeds(spec, config, config.train_seeds, cache)
              if batched else None)
     values = []
@@ -48,7 +50,7 @@ def _trial(spec: Any, config: objective_module.ObjectiveConfig, cache: TableCach
         else:
             info = objective_module.train_and_score(spec, run, seed=seed, cache=cache)[1]
         values.append(objective_module.objective_values(info["parts"], config.objectives))
-    return time.perf_counter() - start, values
+    return time.perf_counter() - start, time.process_time() - cpu, values
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -70,32 +72,35 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     load_before = machine_load()
     with tempfile.TemporaryDirectory() as root:
         cache = TableCache(root)
-        trained_s, trained_values = _trial(spec, config, cache, batched=False)
-        plain_s, plain_values = _trial(spec, config, cache, batched=False)
-        batched_s, batched_values = _trial(spec, config, cache, batched=True)
+        trained_s, trained_cpu, trained_values = _trial(spec, config, cache, batched=False)
+        plain_s, plain_cpu, plain_values = _trial(spec, config, cache, batched=False)
+        batched_s, batched_cpu, batched_values = _trial(spec, config, cache, batched=True)
     if not (trained_values == plain_values == batched_values):
         raise SystemExit(f"the flight-only values differ from the trained ones: "
                          f"{trained_values}, {plain_values}, {batched_values}")
-    cycle_s = trained_s + args.flight_variants * batched_s
+    # a worker with a core of its own: the CPU seconds (the wall time counts other jobs)
+    cycle_s = trained_cpu + args.flight_variants * batched_cpu
     per_hour = args.workers * 3600.0 * (1 + args.flight_variants) / cycle_s
     result = {
         "benchmark": "tuning_trial_cost",
         "formulation": args.formulation,
         "timesteps": args.timesteps, "n_envs": args.n_envs, "train_seeds": args.train_seeds,
         "n_evals": args.n_evals, "eval_sets": list(config.eval_sets),
-        "trained_trial_s": trained_s,
-        "flight_only_trial_s": batched_s,
+        "trained_trial_s": trained_s, "trained_trial_cpu_s": trained_cpu,
+        "flight_only_trial_s": batched_s, "flight_only_trial_cpu_s": batched_cpu,
         "flight_only_trial_one_rollout_per_seed_s": plain_s,
-        "batched_speed_up": plain_s / batched_s,
+        "flight_only_trial_one_rollout_per_seed_cpu_s": plain_cpu,
+        "batched_speed_up_cpu": plain_cpu / batched_cpu,
         "values_per_seed": trained_values,
         "workers": args.workers, "flight_variants": args.flight_variants,
         "trials_per_hour_before_pruning": per_hour,
         "machine_load": {"before": load_before, "after": machine_load()},
     }
     write_json(args.out, result)
-    print(f"trained trial {trained_s:.1f} s, flight-only {batched_s:.2f} s (one rollout per "
-          f"seed {plain_s:.2f} s); {per_hour:.0f} trials/h with {args.workers} workers and "
-          f"{args.flight_variants} flight variants, before pruning -> {args.out}")
+    print(f"CPU (wall) seconds: trained trial {trained_cpu:.1f} ({trained_s:.1f}), flight-only "
+          f"{batched_cpu:.2f} ({batched_s:.2f}), one rollout per seed {plain_cpu:.2f} "
+          f"({plain_s:.2f}); {per_hour:.0f} trials/h with {args.workers} workers on a core "
+          f"each and {args.flight_variants} flight variants, before pruning -> {args.out}")
     return result
 
 
