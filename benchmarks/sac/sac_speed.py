@@ -27,6 +27,7 @@ ratios show its spread under the machine's load, which is recorded before and af
 from __future__ import annotations
 
 import argparse
+import shlex
 import statistics
 import sys
 import time
@@ -265,7 +266,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, list[
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     a, configs = parse_args(argv)
-    command = " ".join(["python", "benchmarks/sac/sac_speed.py",
+    command = shlex.join(["python", "benchmarks/sac/sac_speed.py",
                         *(sys.argv[1:] if argv is None else argv)])
     load_before = machine_load()
     measured = measure(configs, a.steps, a.rounds, a.warmup)
