@@ -20,11 +20,12 @@ def _write_inputs(tmp_path):
                     for s in (0, 1)}}
     (tmp_path / "tabular_flyable.json").write_text(json.dumps(tab))
     curve = [{"env_steps": 10, "training_wall_time_s": 1.0, **_sets(9.0, 0.1, 1.0)}]
-    sac = {"per_seed": {str(s): {"training": {"wall_time_s": 600.0, "env_steps": 300_000,
-                                              "device": "cpu"},
+    sac = {"per_seed": {str(s): {"training": {"wall_time_s": 600.0, "env_steps": 1_000_000,
+                                              "device": "cpu:0", "backend": "sbx"},
                                  "sets": _sets(0.5, 0.2, 0.15, exits=s), "learning_curve": curve}
                         for s in (0, 1)},
-           "pid": _sets(0.3, 0.09, 0.18)}
+           "pid": _sets(0.3, 0.09, 0.18),
+           "config": {"n_envs": 1, "train_freq": 16, "gradient_steps": 16}}
     (tmp_path / "sac_flyable.json").write_text(json.dumps(sac))
 
 
@@ -52,7 +53,10 @@ def test_points_tables_and_plot_from_results(tmp_path):
     assert "|  | SAC | 0 | 1 |  |" in head
     # one training gives both TabularQ policies: one row of cost
     assert "| training wall time (s) | TabularQ | 30 | 31 |  |" in head
-    assert "|  | SAC | 300,000 | 300,000 |  |" in head
+    assert "|  | SAC | 1,000,000 | 1,000,000 |  |" in head
+    # which SAC, at which update setting, under both tables
+    setting = "SAC: sbx on cpu:0, 1 env, train_freq 16, gradient_steps 16"
+    assert setting in head and setting in qvc.quality_markdown(data)
     assert "TabularQ FAA: nominal ITAE 0.33–3.7×" in head
 
 

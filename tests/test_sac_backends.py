@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
@@ -133,6 +134,17 @@ def both_runs(tmp_path_factory):
     calls: dict[str, dict[str, list]] = {}
     current: list[str] = []
     make_env, evaluate = sac_baseline.make_training_env, envs.evaluation.evaluate
+    build = sac_baseline.make_model
+
+    def spy_model(cfg, env, device, *args, **kwargs):
+        model = build(cfg, env, device, *args, **kwargs)
+        keywords = algorithm_kwargs(cfg, device)
+        lr = keywords.pop("learning_rate")
+        keywords.pop("device")  # SBX's is the torch side's, always the CPU
+        calls[current[0]]["models"].append(
+            (type(model).__module__.split(".")[0], keywords,
+             [lr(progress) for progress in (1.0, 0.5, 0.0)]))
+        return model
 
     def spy_env(cfg, scaling, seed, n_envs):
         calls[current[0]]["envs"].append((cfg.task_config(), scaling, seed, n_envs))
@@ -144,13 +156,14 @@ def both_runs(tmp_path_factory):
         return evaluate(controller, sets, overrides, *args, **kwargs)
 
     mp.setattr(sac_baseline, "make_training_env", spy_env)
+    mp.setattr(sac_baseline, "make_model", spy_model)
     mp.setattr(envs.evaluation, "evaluate", spy_evaluate)
     out = {}
     tmp = tmp_path_factory.mktemp("backends")
     try:
         for backend in ("sb3", "sbx") if sbx_available() else ("sb3",):
             current[:] = [backend]
-            calls[backend] = {"envs": [], "evaluations": []}
+            calls[backend] = {"envs": [], "evaluations": [], "models": []}
             cfg = _tiny_config(backend)
             model_file = tmp / "models" / f"sac_{backend}.zip"
             result = run(cfg, tmp / f"sac_{backend}.json", model_file, sets=_tiny_sets(),
@@ -167,6 +180,13 @@ def test_both_backends_train_on_one_formulation_and_are_scored_by_one_evaluator(
     # the same training envs (task configuration, scaling, seed, count) for both
     assert calls["sb3"]["envs"] == calls["sbx"]["envs"]
     assert len(calls["sb3"]["envs"]) == 1
+    # one model each, built by the same function from the same keywords and schedule,
+    # of each backend's own class
+    (sb3_class, sb3_kw, sb3_lr), = calls["sb3"]["models"]
+    (sbx_class, sbx_kw, sbx_lr), = calls["sbx"]["models"]
+    assert (sb3_class, sbx_class) == ("stable_baselines3", "sbx")
+    assert sb3_kw == sbx_kw and sb3_lr == pytest.approx(sbx_lr)
+    assert sb3_lr == pytest.approx([7.3e-4, 3.65e-4, 0.0])
     # the same evaluator calls: the curve's sets at each point, then every set at the end
     assert calls["sb3"]["evaluations"] == calls["sbx"]["evaluations"]
     assert [names for names, _ in calls["sbx"]["evaluations"]] == [
@@ -242,6 +262,36 @@ def test_a_crashed_run_resumes_from_its_last_checkpoint(backend, tmp_path):
     assert model_file.exists() and latest_checkpoint(ckpt)[1]["env_steps"] == 300
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_train_freq_16_keeps_one_gradient_step_per_env_step_through_a_resume(backend,
+                                                                             tmp_path):
+    """The 1,000,000-step runs' setting (``train_freq`` 16, ``gradient_steps`` 16, one env):
+    16 gradient steps after each 16 env steps past the learning starts, on both backends,
+    and a crash and resume between checkpoints loses and repeats none of them."""
+    cfg = _tiny_config(backend, n_envs=1, timesteps=320, learning_starts=96, train_freq=16,
+                       gradient_steps=16, eval_every_steps=100)
+    model_file = tmp_path / "models" / "sac.zip"
+    ckpt = checkpoint_path(model_file)
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        sac_baseline.train_sac(cfg, model_file, tensorboard=False, checkpoint_dir=ckpt,
+                               checkpoint_every=100, extra_callbacks=(_Crash(250),))
+    # checkpoints are taken between rollouts: the first start of a rollout at or past
+    # 100 and 200 env steps is at 112 and 208 (rollouts of 16 from 0)
+    folder, state = latest_checkpoint(ckpt)
+    assert folder.name == "step_000000208" and state["env_steps"] == 208
+    model, record = sac_baseline.train_sac(cfg, model_file, tensorboard=False,
+                                           checkpoint_dir=ckpt, checkpoint_every=100,
+                                           resume=True)
+    # rollouts end at 16, 32, ...; training follows those ending past 96: 112 ... 320
+    assert record["env_steps"] == 320 and record["gradient_steps"] == 320 - 96
+    assert record["resumed_at_env_steps"] == [208]
+    curve = record["learning_curve"]
+    # the curve's points land on their env steps, mid-rollout, with the updates done so far
+    assert [p["env_steps"] for p in curve] == [100, 200, 300, 320]
+    assert [p["gradient_steps"] for p in curve] == [0, 96, 192, 224]
+    assert model.replay_buffer.size() == 320
+
+
 def test_resume_refuses_another_configuration_and_starts_afresh_without_checkpoint(tmp_path):
     cfg = _tiny_config("sb3", timesteps=150, n_envs=1, eval_every_steps=150)
     ckpt = tmp_path / "ckpt"
@@ -281,31 +331,58 @@ def test_cli_checkpoint_options_are_checked(capsys):
 
 # --------------------------------------------------------------- the speed benchmark
 def test_speed_summary_by_hand():
-    chunks = [{"backend": b, "env_steps_per_s": v, "cpu_ms_per_env_step": 1e3 / v / 0.8,
-               "cpu_per_wall": 0.8}
-              for b, values in (("sb3", (100, 90, 110)), ("sbx", (300, 200, 250)))
-              for v in values]
-    s = sac_speed.speed_summary({"chunks": chunks})
-    assert s["per_backend"]["sb3"]["median_env_steps_per_s"] == 100
-    assert s["ratio_sbx_over_sb3"] == pytest.approx(2.5) and s["meets_target"]
-    assert s["cpu_time_ratio_sb3_over_sbx"] == pytest.approx(2.5)
-    assert s["ratio_per_round"] == pytest.approx([3.0, 200 / 90, 250 / 110], abs=1e-3)
+    chunks = [{"backend": b, "train_freq": tf, "gradient_steps_per_train": tf,
+               "env_steps_per_s": v, "env_steps": 100, "gradient_steps": 100,
+               "cpu_ms_per_env_step": 1e3 / v / 0.8, "cpu_per_wall": 0.8}
+              for tf, per in ((16, (("sb3", (100, 90, 110)), ("sbx", (300, 200, 250)))),
+                              (1, (("sb3", (80, 80, 80)), ("sbx", (100, 150, 200)))))
+              for b, values in per for v in values]
+    s16, s1 = sac_speed.speed_summary({"chunks": chunks})["settings"]
+    assert (s16["train_freq"], s16["gradient_steps"], s1["train_freq"]) == (16, 16, 1)
+    assert s16["per_backend"]["sb3"]["median_env_steps_per_s"] == 100
+    assert s16["per_backend"]["sbx"]["gradient_steps_per_env_step"] == 1.0
+    assert s16["ratio_sbx_over_sb3"] == pytest.approx(2.5) and s16["meets_target"]
+    assert s16["cpu_time_ratio_sb3_over_sbx"] == pytest.approx(2.5)
+    assert s16["ratio_per_round"] == pytest.approx([3.0, 200 / 90, 250 / 110], abs=1e-3)
+    assert s1["ratio_sbx_over_sb3"] == pytest.approx(150 / 80) and not s1["meets_target"]
 
 
-def test_speed_benchmark_interleaves_the_backends(tmp_path, capsys):
+def test_speed_benchmark_interleaves_backends_and_settings(tmp_path, capsys):
     backends = ["sb3", "sbx"] if sbx_available() else ["sb3"]
     out = tmp_path / "speed.json"
-    result = sac_speed.main(["--backends", *backends, "--steps", "20", "--rounds", "2",
+    result = sac_speed.main(["--backends", *backends, "--train-freq", "4", "1",
+                             "--gradient-steps", "4", "1", "--steps", "20", "--rounds", "2",
                              "--warmup", "60", "--learning-starts", "40", "--out", str(out)])
     saved = json.loads(out.read_text())
-    assert saved["per_backend"] == result["per_backend"]
-    order = [c["backend"] for c in saved["chunks"]]
-    assert order == backends + backends[::-1]  # alternated, the order switched each round
-    assert all(c["env_steps"] == 20 and c["env_steps_per_s"] > 0 for c in saved["chunks"])
+    assert saved["settings"] == result["settings"]
+    assert (saved["train_freq"], saved["gradient_steps"]) == ([4, 1], [4, 1])
+    models = [(b, tf) for tf in (4, 1) for b in backends]
+    order = [(c["backend"], c["train_freq"]) for c in saved["chunks"]]
+    assert order == models + models[::-1]  # alternated, the order reversed each round
+    # one gradient step per env step in both settings, on every backend
+    assert all(c["env_steps"] == 20 == c["gradient_steps"] and c["env_steps_per_s"] > 0
+               for c in saved["chunks"])
+    assert [(e["train_freq"], e["gradient_steps"]) for e in saved["settings"]] == [(4, 4),
+                                                                                  (1, 1)]
     assert {saved["devices"][b]["backend"] for b in backends} == set(backends)
     params = {json.dumps(saved["devices"][b]["parameters"]) for b in backends}
     assert len(params) == 1  # the same networks
-    assert ("ratio_sbx_over_sb3" in saved) == (len(backends) == 2)
-    with pytest.raises(SystemExit):
-        sac_speed.main(["--warmup", "10", "--learning-starts", "40"])
-    assert "must exceed --learning-starts" in capsys.readouterr().err
+    assert all(("ratio_sbx_over_sb3" in e) == (len(backends) == 2) for e in saved["settings"])
+    table = sac_speed.speed_markdown(saved)
+    assert table.count("| 4/4 |") == len(backends) and table.count("| 1/1 |") == len(backends)
+    assert "--train-freq 4 1" in table
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--warmup", "1008", "--learning-starts", "1000"], "by at least the largest --train-freq"),
+    (["--train-freq", "16", "1", "--gradient-steps", "16"], "must pair up"),
+    (["--train-freq", "16", "--gradient-steps", "16", "--steps", "1000"],
+     "--steps \\(1000\\) must be a multiple of every --train-freq \\(16\\)"),
+    (["--train-freq", "1", "1", "--gradient-steps", "1", "1"], "must be distinct"),
+    (["--train-freq", "0", "--gradient-steps", "1"], ">= 1"),
+])
+def test_speed_benchmark_refuses_bad_settings_at_start_up(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        sac_speed.parse_args(["--backends", "sb3", *argv])
+    assert exc.value.code == 2
+    assert re.search(message, capsys.readouterr().err)

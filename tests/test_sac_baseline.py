@@ -19,7 +19,13 @@ from benchmarks.sac.sac_baseline import (
     parse_args,
     run,
 )
-from benchmarks.sac.sac_report import sac_seeds_markdown, summarize, targets
+from benchmarks.sac.sac_report import (
+    sac_seeds_markdown,
+    summarize,
+    target_verdict,
+    targets,
+    verdict_line,
+)
 from benchmarks.sac.sac_scaling import (
     PitchScaling,
     ScaledVecEnv,
@@ -280,9 +286,11 @@ def test_report_over_seeds_and_its_table(tiny_run, tmp_path):
     assert data["seeds"] == [0, 1] and data["sets"] == ["nominal", "servo"]
     exits = sum(r["n_terminated"] for r in result["evaluation"].values())
     assert data["seeds_meeting_all_targets"] == (2 if exits == 0 else 0)
+    assert data["target_verdict"]["pass"] == (exits == 0)
     table = sac_seeds_markdown(data)
     assert table.count("| nominal |") == 1 and "| servo |" in table
     assert "240 env steps" in table
+    assert verdict_line(data["target_verdict"]) in table
     with pytest.raises(FileNotFoundError, match="seed 7"):
         summarize("flyable", [7], tmp_path, pid=pid)
 
@@ -298,6 +306,29 @@ def test_targets_by_hand():
     assert not t["turbulence_noise_rms_le_pid"]["pass"]
     assert not t["no_envelope_exit_any_set"]["pass"]
     assert t["no_envelope_exit_any_set"]["value"] == 1
+
+
+def test_target_verdict_two_of_three_seeds_by_hand():
+    def seed(itae_ok, rms_ok, exits):
+        return {"nominal_itae_le_pid": {"pass": itae_ok},
+                "turbulence_noise_rms_le_pid": {"pass": rms_ok},
+                "no_envelope_exit_any_set": {"pass": exits == 0, "value": exits}}
+
+    two = target_verdict({"0": seed(True, True, 0), "1": seed(False, True, 0),
+                          "2": seed(True, True, 0)})
+    assert two["pass"] and (two["seeds_meeting"], two["seeds_needed"]) == (2, 2)
+    assert two["per_seed"] == {"0": True, "1": False, "2": True}
+    assert two["seeds_leaving_envelope"] == []
+    assert "**met**, 2 of 3 (seeds 0, 2)" in verdict_line(two)
+    # an envelope exit fails the seed however good its ITAE and RMS error are
+    one = target_verdict({"0": seed(True, True, 1), "1": seed(False, True, 0),
+                          "2": seed(True, True, 0)})
+    assert not one["pass"] and one["seeds_meeting"] == 1
+    assert one["seeds_leaving_envelope"] == ["0"]
+    assert "**missed**, 1 of 3 (seeds 2)" in verdict_line(one)
+    assert "seed(s) 0" in verdict_line(one)
+    assert target_verdict({"0": seed(True, True, 0)})["seeds_needed"] == 1
+    assert not target_verdict({})["pass"]
 
 
 def test_default_model_path_names_the_default_formulation():

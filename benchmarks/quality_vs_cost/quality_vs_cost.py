@@ -115,6 +115,7 @@ def sac_points(sac: Mapping[str, Any]) -> list[dict[str, Any]]:
         t = run["training"]
         points.append({"algorithm": "SAC", "seed": int(seed), "wall_time_s": t["wall_time_s"],
                        "env_steps": t["env_steps"], "device": t.get("device"),
+                       "backend": t.get("backend", "sb3"),
                        **_metrics(run["sets"]), "curve": run["learning_curve"]})
     return points
 
@@ -182,8 +183,19 @@ def quality_markdown(data: Mapping[str, Any]) -> str:
     lines += ["", f"Formulation `{data['formulation']}`; t+n: the turbulence + sensor noise "
               f"set. Sources: {', '.join(data['sources'])}. Training wall time on this "
               "machine, without the evaluations; TabularQ's seeds trained one after the other "
-              "in one process, SAC's in parallel processes (one torch thread each)."]
+              "in one process, SAC's in parallel processes (one CPU thread each)"
+              + _sac_setting(data) + "."]
     return "\n".join(lines)
+
+
+def _sac_setting(data: Mapping[str, Any]) -> str:
+    """``"; SAC: sbx on cpu:0, train_freq 16, gradient_steps 16"`` (empty when unknown)."""
+    sac = data.get("sac_setting")
+    if not sac:
+        return ""
+    return (f"; SAC: {', '.join(sac['backends'])} on {', '.join(sac['devices'])}, "
+            f"{sac['n_envs']} env, train_freq {sac['train_freq']}, gradient_steps "
+            f"{sac['gradient_steps']}")
 
 
 #: the rows of the headline table: (set or None, key, row label, has a PID value)
@@ -236,8 +248,8 @@ def headline_markdown(data: Mapping[str, Any]) -> str:
     lines += ["", f"Formulation `{data['formulation']}` for both learners; nominal: the set "
               f"`{NOMINAL}`, a 1° step; t+n: the set `{DISTURBED}`, the same step in "
               "turbulence with 10 % sensor noise; envelope exits summed over every evaluation "
-              "set; training wall time on this machine; the tuned PID needs no training "
-              "(`benchmarks/results/quality_vs_cost.json`)."]
+              "set; training wall time on this machine" + _sac_setting(data) + "; the tuned "
+              "PID needs no training (`benchmarks/results/quality_vs_cost.json`)."]
     return "\n".join(lines)
 
 
@@ -256,8 +268,15 @@ def build(formulation: str, results_dir: Path) -> dict[str, Any]:
                                 "this script with --train-tabular")
     sac = load_json(sac_file)
     runs, tab_source = tab
+    sac_pts = sac_points(sac)
+    config = sac.get("config", {})
+    setting = {"backends": sorted({p["backend"] for p in sac_pts}),
+               "devices": sorted({str(p["device"]) for p in sac_pts}),
+               "n_envs": config.get("n_envs"), "train_freq": config.get("train_freq"),
+               "gradient_steps": config.get("gradient_steps")}
     return {"formulation": formulation, "sets": [NOMINAL, DISTURBED],
-            "points": tabular_points(runs) + sac_points(sac),
+            "points": tabular_points(runs) + sac_pts,
+            "sac_setting": setting if config else None,
             "pid": {s: sac["pid"][s] for s in (NOMINAL, DISTURBED) if s in sac["pid"]},
             "sources": [tab_source, sac_file.name]}
 

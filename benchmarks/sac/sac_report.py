@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -25,14 +26,16 @@ from typing import Any
 from benchmarks.markdown_tables import fmt
 from benchmarks.results_io import RESULTS_DIR, load_json, write_json
 
-__all__ = ["SUMMARY_METRICS", "plot_learning_curves", "sac_seeds_markdown", "sac_table_markdown",
-           "summarize", "summary_path", "targets"]
+__all__ = ["SUMMARY_METRICS", "TARGET_SEED_FRACTION", "plot_learning_curves", "sac_seeds_markdown",
+           "sac_table_markdown", "summarize", "summary_path", "target_verdict", "targets"]
 
 #: per-set numbers kept in the summary (means over the set's initial conditions)
 SUMMARY_METRICS = ("itae_deg_s2", "rms_error_deg", "control_effort_rad", "command_effort_rad",
                    "steady_state_error_deg", "overshoot_pct", "reversals_per_s")
 #: the disturbed set of the headline and of the targets
 DISTURBED = "turbulence_noise"
+#: the share of the seeds that must meet every per-seed target (2 of 3)
+TARGET_SEED_FRACTION = 2 / 3
 
 TABLE_METRICS = (
     ("rise_time_s", "rise (s)", "{:.2f}"),
@@ -73,6 +76,37 @@ def targets(sac: Mapping[str, Any], pid: Mapping[str, Any]) -> dict[str, dict[st
             ok = value is not None and bound is not None and value <= bound
             checks[name] = {"pass": bool(ok), "value": value, "bound": bound}
     return checks
+
+
+def target_verdict(checks: Mapping[str, Mapping[str, Mapping[str, Any]]],
+                   fraction: float = TARGET_SEED_FRACTION) -> dict[str, Any]:
+    """The study's target over the seeds: at least ``fraction`` of them (2 of 3) meet every
+    check of :func:`targets` (nominal ITAE and turbulence + noise RMS error <= the PID's,
+    no envelope exit on any set).
+
+    :param checks: seed -> :func:`targets` of that seed.
+    :return: ``{"pass", "seeds_meeting", "seeds_needed", "seeds", "per_seed",
+        "seeds_leaving_envelope"}``; ``per_seed``: seed -> whether it met every check.
+    """
+    per_seed = {s: all(c["pass"] for c in v.values()) for s, v in checks.items()}
+    needed = math.ceil(fraction * len(per_seed) - 1e-9)
+    meeting = sum(per_seed.values())
+    return {"pass": bool(per_seed) and meeting >= needed, "seeds_meeting": meeting,
+            "seeds_needed": needed, "seeds": len(per_seed), "per_seed": per_seed,
+            "seeds_leaving_envelope": [s for s, v in checks.items()
+                                       if not v["no_envelope_exit_any_set"]["pass"]]}
+
+
+def verdict_line(verdict: Mapping[str, Any]) -> str:
+    """One sentence: how many seeds met every target, against how many must."""
+    met = [s for s, ok in verdict["per_seed"].items() if ok]
+    exits = verdict["seeds_leaving_envelope"]
+    return (f"Target ({verdict['seeds_needed']} of {verdict['seeds']} seeds meeting every "
+            f"check): **{'met' if verdict['pass'] else 'missed'}**, "
+            f"{verdict['seeds_meeting']} of {verdict['seeds']} "
+            f"({'seeds ' + ', '.join(met) if met else 'none'}); "
+            + (f"left the envelope on some set: seed(s) {', '.join(exits)}."
+               if exits else "no seed left the envelope on any set."))
 
 
 def _pid_summary(set_names: Sequence[str]) -> dict[str, Any]:
@@ -130,6 +164,7 @@ def summarize(formulation: str, seeds: Sequence[int], results_dir: Path = RESULT
         "targets": checks,
         "seeds_meeting_all_targets": sum(all(c["pass"] for c in v.values())
                                          for v in checks.values()),
+        "target_verdict": target_verdict(checks),
     }
 
 
@@ -238,17 +273,19 @@ def sac_seeds_markdown(data: Mapping[str, Any]) -> str:
             cells.append(f"{'yes' if t['pass'] else '**no**'} ({fmt(t['value'])} vs "
                          f"{fmt(t['bound'])})")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines.append("")
+    lines += ["", verdict_line(data.get("target_verdict") or target_verdict(data["targets"])),
+              ""]
     cost = []
     for s in seeds:
         t = data["per_seed"][s]["training"]
         cost.append(f"seed {s}: {t['env_steps']:,} env steps, {t['gradient_steps']:,} gradient "
                     f"steps in {t['wall_time_s'] / 60:.1f} min ({t['env_steps_per_s']:.0f} env "
                     f"steps/s, {t.get('backend', 'sb3')} on {t['device']}, "
-                    f"{t['torch_threads']} torch thread(s), 1-min load "
+                    f"{t['torch_threads']} CPU thread(s), 1-min load "
                     f"{t['load_before']['loadavg'][0]:.1f} at the start"
                     + "".join(f", resumed at {n:,}" for n in t.get("resumed_at_env_steps", []))
-                    + ")")
+                    + (", stopped by the wall-clock cap" if t.get("stopped_by_wall_clock")
+                       else "") + ")")
     lines.append("Training cost: " + "; ".join(cost) + ".")
     c = data["config"]
     task = ", ".join(f"{k}={v}" for k, v in data["task_kwargs"].items())
@@ -328,6 +365,7 @@ def main(argv: list[str] | None = None) -> Path:
     data["learning_curves_png"] = png.name
     if not a.no_responses:
         data["response_pngs"] = plot_responses(data, a.results_dir)
+    print(verdict_line(data["target_verdict"]).replace("**", ""))
     return write_json(out, data)  # then python benchmarks/tables.py renders the pages
 
 

@@ -267,7 +267,7 @@ def parse_args(argv: list[str] | None = None) -> tuple[argparse.Namespace, list[
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     a, configs = parse_args(argv)
     command = shlex.join(["python", "benchmarks/sac/sac_speed.py",
-                        *(sys.argv[1:] if argv is None else argv)])
+                          *(sys.argv[1:] if argv is None else argv)])
     load_before = machine_load()
     measured = measure(configs, a.steps, a.rounds, a.warmup)
     summary = speed_summary(measured)
