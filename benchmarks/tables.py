@@ -77,6 +77,7 @@ TABLES.update({
     "sac-tracking": ("sac_tracking.json", sac_table_markdown),
     "sac-tracking-gamma0995": ("sac_tracking_gamma0995.json", sac_table_markdown),
     "sac-default": (f"sac_{DEFAULT_FORMULATION}.json", sac_seeds_markdown),
+    "sac-default-160k": (f"sac_{DEFAULT_FORMULATION}_160k.json", sac_seeds_markdown),
     "sac-speed": ("sac_speed.json", sac_speed_markdown),
     "quality-vs-cost": ("quality_vs_cost.json", quality_markdown),
     "quality-headline": ("quality_vs_cost.json", headline_markdown),

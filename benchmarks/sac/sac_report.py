@@ -9,6 +9,11 @@ line per seed, the PID as a dashed line) and, when seed 0's model is saved, its 
 beside the PID's (``sac_<formulation>_response_<set>.png``)::
 
     python benchmarks/sac/sac_report.py [--formulation flyable] [--seeds 0 1 2]
+        [--results-dir benchmarks/results] [--out <results-dir>/sac_<formulation>.json]
+
+It prints, and records (``target_verdict``), whether the study's target is met: at least
+2 of 3 seeds with nominal ITAE and turbulence + noise RMS error at most the PID's and no
+envelope exit on any set.
 
 ``sac_table_markdown`` renders the one-row-per-set table of a single result file (the
 earlier paper-task runs, ``sac.json`` and ``sac_tracking*.json``).
@@ -348,6 +353,9 @@ def main(argv: list[str] | None = None) -> Path:
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--results-dir", type=Path, default=RESULTS_DIR)
     p.add_argument("--no-responses", action="store_true", help="skip the response plots")
+    p.add_argument("--out", type=Path, default=None,
+                   help="summary JSON (default <results-dir>/sac_<formulation>.json); the "
+                        "learning-curve figure is named after it")
     a = p.parse_args(argv)
     try:
         get_formulation(a.formulation)
@@ -359,7 +367,7 @@ def main(argv: list[str] | None = None) -> Path:
         data = summarize(a.formulation, a.seeds, a.results_dir)
     except FileNotFoundError as exc:
         p.error(str(exc))
-    out = summary_path(a.formulation, a.results_dir)
+    out = a.out if a.out is not None else summary_path(a.formulation, a.results_dir)
     png = out.with_name(f"{out.stem}_learning_curves.png")
     plot_learning_curves(data, png)
     data["learning_curves_png"] = png.name
