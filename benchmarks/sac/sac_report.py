@@ -299,7 +299,7 @@ def sac_seeds_markdown(data: Mapping[str, Any]) -> str:
               f"registry, `action_limit_rad` SAC's own): {task}. Flight-time settings: "
               f"{flight}. SAC: gamma {c['gamma']:.4g}, net {list(c['net_arch'])}, learning rate "
               f"{c['learning_rate']:g} ({c['lr_schedule']}), batch {c['batch_size']}, tau "
-              f"{c['tau']:g}, {c['n_envs']} envs, train_freq {c['train_freq']}, gradient_steps "
+              f"{c['tau']:g}, n_envs {c['n_envs']}, train_freq {c['train_freq']}, gradient_steps "
               f"{c['gradient_steps']}, learning_starts {c['learning_starts']:,}, gSDE "
               f"{'on' if c['use_sde'] else 'off'}, ent_coef {c['ent_coef']}, reward scale "
               f"{c['reward_scale']:g}, observation scales {data['scaling']['obs_scales']}."]
