@@ -48,6 +48,7 @@ __all__ = [
     "NoControl",
     "OFF_DESIGN_SETS",
     "SERVO_SETS",
+    "StackedControllers",
     "Trajectories",
     "batch_metrics",
     "evaluate",
@@ -267,6 +268,7 @@ def rollout(
     set_spec: str | EvaluationSet,
     task_overrides: Mapping[str, Any] | None = None,
     repeats: int = 1,
+    same_streams: bool = False,
 ) -> Trajectories:
     """Run one episode of every initial condition of a set, in one batched task.
 
@@ -275,6 +277,10 @@ def rollout(
     :param task_overrides: ``make_task_config`` kwargs merged over the set's conditions.
     :param repeats: tile the initial conditions this many times (env = r * n_ic + ic);
         used to roll out many controllers (e.g. a PID per env) in one task.
+    :param same_streams: every repeat gets the set's own random streams (env
+        ``r * n_ic + ic`` seeded as env ``ic``), so each repeat flies exactly the
+        turbulence and noise of a rollout of its own (False: env ``i`` is seeded
+        ``seed + i``, every repeat other streams).
     :return: the recorded :class:`Trajectories`.
     """
     from .task import PitchTrackingTask, make_task_config
@@ -288,6 +294,9 @@ def rollout(
     theta0_deg = np.tile(np.asarray(eval_set.theta0_deg, dtype=np.float64), repeats)
     n = theta0_deg.shape[0]
     task = PitchTrackingTask(num_envs=n, config=config, seed=eval_set.seed)
+    if same_streams and repeats > 1:
+        n_ic = len(eval_set.theta0_deg)
+        task.seed([eval_set.seed + i % n_ic for i in range(n)])
     obs = task.reset(theta0_rad=np.deg2rad(theta0_deg))
     n_steps = int(round(config.episode_seconds / config.dt_s))
     rec = _Recorder(task, n_steps, theta0_deg)
@@ -305,6 +314,41 @@ def rollout(
     return rec.finish(eval_set.name, kwargs)
 
 
+class StackedControllers:
+    """Several controllers flown in one batched rollout: controller ``k`` gets the ``k``-th
+    block of ``N / len(controllers)`` consecutive rows (``rollout(..., repeats=k)``, where
+    each block holds one copy of the set's initial conditions), with its own ``state``.
+
+    :param controllers: objects with SB3's ``predict``
+    """
+
+    def __init__(self, controllers: Sequence[Any]) -> None:
+        if not controllers:
+            raise ValueError("StackedControllers needs at least one controller")
+        self.controllers = list(controllers)
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, list[Any]]:
+        """SB3-style: ``(actions (N, 1), states)``, one state per controller."""
+        obs = np.asarray(observation)
+        k = len(self.controllers)
+        if obs.ndim != 2 or obs.shape[0] % k:
+            raise ValueError(f"{k} controllers need observations (N, d) with N a multiple "
+                             f"of {k}, got shape {obs.shape}")
+        rows = obs.shape[0] // k
+        states = [None] * k if state is None else list(state)
+        out = np.empty((obs.shape[0], 1))
+        for i, controller in enumerate(self.controllers):
+            block = slice(i * rows, (i + 1) * rows)
+            start = None if episode_start is None else np.asarray(episode_start)[block]
+            actions, states[i] = controller.predict(obs[block], state=states[i],
+                                                    episode_start=start,
+                                                    deterministic=deterministic)
+            out[block] = action_rows(actions, rows, controller)
+        return out, states
+
+
 def action_rows(actions: Any, n: int, controller: Any) -> np.ndarray:
     """A controller's ``predict`` output for ``n`` observation rows as ``(n, 1)`` floats.
 
@@ -320,56 +364,41 @@ def action_rows(actions: Any, n: int, controller: Any) -> np.ndarray:
 
 
 class _Recorder:
-    """Fills the ``(N, T + 1)`` arrays of :class:`Trajectories` step by step."""
+    """Fills the ``(N, T + 1)`` arrays of :class:`Trajectories` step by step.
 
-    _FIELDS = (
-        "time_s",
-        "theta_rad",
-        "theta_des_rad",
-        "q_radps",
-        "alpha_rad",
-        "delta_e_rad",
-        "delta_e_command_rad",
-        "reward",
-        "error_rad",
-        "action_clipped",
-    )
+    Each step copies what the task returns into time-major buffers (one contiguous row per
+    step, nothing derived); the angle of attack, the error, the times and the NaN of the
+    samples after an env terminated are computed once, in :meth:`finish`.
+    """
 
     def __init__(self, task: Any, n_steps: int, theta0_deg: np.ndarray):
         n = task.num_envs
-        self.arrays = {f: np.full((n, n_steps + 1), np.nan) for f in self._FIELDS}
-        self.valid = np.zeros((n, n_steps + 1), dtype=bool)
+        rows = n_steps + 1
+        self.state = np.full((rows, n, 6), np.nan)
+        self.theta_des = np.full((rows, n), np.nan)
+        self.delta_e = np.full((rows, n), np.nan)
+        self.command = np.full((rows, n), np.nan)
+        self.reward = np.full((rows, n), np.nan)
+        self.clipped = np.zeros((rows, n), dtype=bool)
+        self.time_s = np.full(rows, np.nan)
+        self.valid = np.zeros((rows, n), dtype=bool)
         self.alive = np.ones(n, dtype=bool)
         self.terminated = np.zeros(n, dtype=bool)
         self.diverged = np.zeros(n, dtype=bool)
         self.theta0_deg = theta0_deg
-        self._write(0, 0.0, np.zeros(n), task.state, task.theta_des_rad, task.delta_e_rad,
-                    task.delta_e_command_rad, np.zeros(n))
-        self.valid[:, 0] = True
+        self._write(0, 0.0, 0.0, task.state, task.theta_des_rad, task.delta_e_rad,
+                    task.delta_e_command_rad, False)
+        self.valid[0] = True
 
-    def _write(self, k: int, time_s, reward, state, theta_des, delta_e, command,
+    def _write(self, k: int, time_s: float, reward, state, theta_des, delta_e, command,
                clipped) -> None:
-        live = self.alive
-        st = np.asarray(state, dtype=np.float64)
-        theta_des = np.asarray(theta_des, dtype=np.float64)
-        values = {
-            "time_s": np.broadcast_to(np.asarray(time_s, dtype=np.float64), live.shape),
-            "theta_rad": st[:, 3],
-            "theta_des_rad": theta_des,
-            "q_radps": st[:, 2],
-            "alpha_rad": np.arctan2(st[:, 1], st[:, 0]),
-            "delta_e_rad": np.asarray(delta_e, dtype=np.float64).reshape(-1),
-            "delta_e_command_rad": np.asarray(command, dtype=np.float64).reshape(-1),
-            "reward": np.asarray(reward, dtype=np.float64),
-            "error_rad": st[:, 3] - theta_des,
-            "action_clipped": np.asarray(clipped, dtype=np.float64),
-        }
-        if live.all():  # the usual case: a plain column write
-            for name, v in values.items():
-                self.arrays[name][:, k] = v
-            return
-        for name, v in values.items():
-            self.arrays[name][live, k] = v[live]
+        self.time_s[k] = time_s
+        self.state[k] = state
+        self.theta_des[k] = theta_des
+        self.delta_e[k] = np.reshape(delta_e, -1)
+        self.command[k] = np.reshape(command, -1)
+        self.reward[k] = reward
+        self.clipped[k] = clipped
 
     def record(self, k: int, time_s, reward, info: Mapping[str, Any], terminated) -> None:
         live = self.alive
@@ -383,18 +412,37 @@ class _Recorder:
             info.get("delta_e_command_rad", info["delta_e_rad"]),
             info["action_clipped"],
         )
-        self.valid[live, k] = True
-        diverged = np.asarray(info.get("diverged", np.zeros_like(terminated)), dtype=bool)
-        self.diverged |= live & diverged
+        self.valid[k] = live
+        diverged = info.get("diverged")
+        if diverged is not None:
+            self.diverged |= live & np.asarray(diverged, dtype=bool)
         self.terminated |= live & terminated
         self.alive = live & ~terminated
 
     def finish(self, set_name: str, config: dict[str, Any]) -> Trajectories:
-        a = self.arrays
-        a["action_clipped"] = a["action_clipped"] > 0.5
+        valid = self.valid.T.copy()
+        st = self.state
+        theta = st[:, :, 3]
+        arrays = {
+            "time_s": np.broadcast_to(self.time_s[:, None], valid.T.shape),
+            "theta_rad": theta,
+            "theta_des_rad": self.theta_des,
+            "q_radps": st[:, :, 2],
+            "alpha_rad": np.arctan2(st[:, :, 1], st[:, :, 0]),
+            "delta_e_rad": self.delta_e,
+            "delta_e_command_rad": self.command,
+            "reward": self.reward,
+            "error_rad": theta - self.theta_des,
+        }
+        out = {}
+        for name, a in arrays.items():
+            a = np.ascontiguousarray(a.T, dtype=np.float64)  # a copy: (N, T + 1)
+            a[~valid] = np.nan
+            out[name] = a
         return Trajectories(
-            **a,
-            valid=self.valid,
+            **out,
+            action_clipped=self.clipped.T & valid,
+            valid=valid,
             terminated=self.terminated,
             diverged=self.diverged,
             theta0_deg=self.theta0_deg,
