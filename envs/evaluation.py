@@ -436,7 +436,9 @@ class _Recorder:
         }
         out = {}
         for name, a in arrays.items():
-            a = np.ascontiguousarray(a.T, dtype=np.float64)  # a copy: (N, T + 1)
+            # always a copy, (N, T + 1): for N = 1 the transpose is already contiguous, and
+            # ascontiguousarray would hand back a view (read-only for the broadcast time)
+            a = np.array(a.T, dtype=np.float64, order="C")
             a[~valid] = np.nan
             out[name] = a
         return Trajectories(

@@ -1,5 +1,6 @@
 """Evaluation sets, rollouts and evaluate() on the real task, with the PID and NoControl."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -95,6 +96,16 @@ def test_repeats_tile_the_initial_conditions(pid_nominal):
     tr = rollout(PIDController.tuned(), "nominal", repeats=2)
     assert tr.num_envs == 40
     np.testing.assert_allclose(tr.theta_rad[20:], pid_nominal.theta_rad)
+
+
+def test_a_set_of_one_initial_condition_flies_as_that_condition_in_the_full_set(pid_nominal):
+    nominal = EVALUATION_SETS["nominal"]
+    one = dataclasses.replace(nominal, theta0_deg=(nominal.theta0_deg[0],))
+    tr = rollout(PIDController.tuned(), one)
+    assert tr.num_envs == 1 and tr.theta_rad.flags.writeable
+    np.testing.assert_array_equal(tr.theta_rad[0], pid_nominal.theta_rad[0])
+    np.testing.assert_array_equal(tr.time_s[0], pid_nominal.time_s[0])
+    assert evaluate(PIDController.tuned(), (one,))["nominal"]["n_envs"] == 1
 
 
 def test_evaluate_is_json_serialisable_with_expected_keys(tmp_path):
