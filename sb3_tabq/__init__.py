@@ -4,7 +4,7 @@
 __version__ = "0.1.0"
 
 from sb3_tabq.discretize import ActionGrid, BoxDiscretizer
-from sb3_tabq.policies import FAAPolicy, TabularQPolicy
+from sb3_tabq.policies import FAAConfig, FAAPolicy, TabularQPolicy
 from sb3_tabq.tabular_q import TabularQ
 from sb3_tabq.wrappers import DiscretizeObservation
 
@@ -12,6 +12,7 @@ __all__ = [
     "ActionGrid",
     "BoxDiscretizer",
     "DiscretizeObservation",
+    "FAAConfig",
     "FAAPolicy",
     "TabularQ",
     "TabularQPolicy",

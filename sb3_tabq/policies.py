@@ -14,11 +14,20 @@ For a ``Box`` action space the action is the action-grid level; for ``Discrete``
 index (plus ``start``), as an ``np.ndarray`` like DQN's (shape ``()`` for one observation).
 Greedy ties are broken by the lowest index here, so ``predict`` is a fixed function of the
 table; training breaks them at random (see ``sb3_tabq.tabular_q``).
+
+How FAA flies a table is one validated frozen dataclass, :class:`FAAConfig`: ``FAAPolicy``
+takes it, ``TabularQ(faa=...)`` keeps the model's, and the parameter files, the rl-zoo3
+files and the tuning's search space write and read its fields, so an FAA setting is added
+here only.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import numbers
 import warnings
+from collections.abc import Mapping
 from typing import Any, TypeVar
 
 import numpy as np
@@ -28,7 +37,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import Schedule
 from stable_baselines3.common.utils import is_vectorized_observation
 
-from sb3_tabq.discretize import ActionGrid, BoxDiscretizer, Indexer
+from sb3_tabq.discretize import ActionGrid, BoxDiscretizer, Indexer, check_count
 from sb3_tabq.memory import check_fits_in_memory
 
 SelfTabularQPolicy = TypeVar("SelfTabularQPolicy", bound="TabularQPolicy")
@@ -45,10 +54,6 @@ class TabularQPolicy(BasePolicy):
     :param indexer: maps observations to table rows (see ``sb3_tabq.discretize``)
     :param action_grid: levels of a ``Box`` action space (``None`` for ``Discrete``)
     :param q_init: initial value of every table entry
-    :param faa_window: FAA only: consider cells within this many cells of the observation's
-        cell in each dimension (``None``: all cells)
-    :param faa_sigma_scale: FAA only: membership sigma as a fraction of the cell width (the
-        paper's 0.5, "half the cell width"; larger blends more neighbours, smoother output)
     :param normalize_images: unused (SB3 signature: ``BasePolicy.save`` stores it)
     """
 
@@ -63,13 +68,9 @@ class TabularQPolicy(BasePolicy):
         indexer: Indexer | None = None,
         action_grid: ActionGrid | None = None,
         q_init: float = 0.0,
-        faa_window: int | None = None,
-        faa_sigma_scale: float = 0.5,
         normalize_images: bool = True,
     ) -> None:
         super().__init__(observation_space, action_space, normalize_images=normalize_images)
-        if not (np.isfinite(faa_sigma_scale) and faa_sigma_scale > 0):
-            raise ValueError(f"faa_sigma_scale must be finite and > 0, got {faa_sigma_scale}")
         if indexer is None:
             raise ValueError("TabularQPolicy needs an observation indexer")
         if isinstance(action_space, spaces.Box) and action_grid is None:
@@ -77,8 +78,6 @@ class TabularQPolicy(BasePolicy):
         self.indexer = indexer
         self.action_grid = action_grid
         self.q_init = float(q_init)
-        self.faa_window = faa_window
-        self.faa_sigma_scale = float(faa_sigma_scale)
         self.n_actions = action_grid.n_actions if action_grid is not None else int(action_space.n)
         self._action_start = int(getattr(action_space, "start", 0))
         check_fits_in_memory(indexer.n_cells * self.n_actions, BYTES_PER_ENTRY, "Q-table")
@@ -125,12 +124,21 @@ class TabularQPolicy(BasePolicy):
     ) -> SelfTabularQPolicy:
         """SB3 ``BasePolicy.load``, always onto the CPU (the table is numpy's memory).
 
+        A file saved before the FAA settings became :class:`FAAConfig` (constructor keywords
+        ``faa_sigma_scale``, ``faa_window``) loads with those values as its ``faa``.
+
         :param path: file written by ``BasePolicy.save``
         :param device: ignored (a warning if neither ``"cpu"`` nor ``"auto"``)
         :raises ValueError: if the saved table holds NaN or infinite entries
         """
         warn_if_not_cpu(device)
-        policy = super().load(path, device="cpu")
+        # BasePolicy.load, with the saved constructor keywords of earlier versions folded
+        saved = th.load(path, map_location="cpu", weights_only=False)
+        data = fold_legacy_faa_keywords(saved["data"])
+        if not issubclass(cls, FAAPolicy):
+            data.pop("faa", None)  # a greedy policy does not fly FAA
+        policy = cls(**data)
+        policy.load_state_dict(saved["state_dict"])
         check_finite_table(policy.q_np)
         return policy
 
@@ -140,8 +148,6 @@ class TabularQPolicy(BasePolicy):
             indexer=self.indexer,
             action_grid=self.action_grid,
             q_init=self.q_init,
-            faa_window=self.faa_window,
-            faa_sigma_scale=self.faa_sigma_scale,
         )
         return data
 
@@ -279,13 +285,114 @@ def warn_if_not_cpu(device: th.device | str) -> None:
         )
 
 
+@dataclasses.dataclass(frozen=True)
+class FAAConfig:
+    """How fuzzy action assignment flies a table: the settings of :class:`FAAPolicy`.
+
+    ``TabularQ(faa=...)`` takes one (or a dict of its fields) and uses it wherever FAA acts:
+    the ``"FAAPolicy"`` policy, ``TabularQ.faa_policy()`` and ``train_with_faa``. Every field
+    is checked here, at construction.
+
+    :param sigma_scale: membership sigma as a fraction of the cell width (the paper's 0.5,
+        "half the cell width"; larger blends more neighbours, smoother output)
+    :param window: consider only cells within this many cells of the observation's cell in
+        each dimension (``None``: all cells)
+    :raises ValueError: naming the field (a string for a number, a width <= 0, a window < 0)
+    """
+
+    sigma_scale: float = 0.5
+    window: int | None = None
+
+    def __post_init__(self) -> None:
+        scale = self.sigma_scale
+        if isinstance(scale, (bool, np.bool_)) or not isinstance(scale, numbers.Real):
+            raise ValueError(f"FAAConfig.sigma_scale must be a number, got {scale!r}")
+        if not (math.isfinite(scale) and scale > 0.0):
+            raise ValueError(f"FAAConfig.sigma_scale must be finite and > 0, got {scale}")
+        object.__setattr__(self, "sigma_scale", float(scale))
+        if self.window is not None:
+            window = check_count(self.window, "FAAConfig.window (cells, or None: all)", 0)
+            object.__setattr__(self, "window", window)
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        """The settings, in declaration order."""
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def from_value(cls, value: FAAConfig | Mapping[str, Any] | None) -> FAAConfig:
+        """An ``FAAConfig`` from itself, a dict of its fields (a parameter or rl-zoo3 file's
+        form) or ``None`` (the defaults).
+
+        :raises ValueError: for another type or an unknown field (the message lists them)
+        """
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if not isinstance(value, Mapping):
+            raise ValueError(f"faa must be an FAAConfig, a dict of its fields "
+                             f"{list(cls.field_names())} or None, got {value!r}")
+        return cls().replace(**value)
+
+    def replace(self, **changes: Any) -> FAAConfig:
+        """A copy with ``changes`` (field values) applied, checked like a new one.
+
+        :raises ValueError: for an unknown field (the message lists the valid ones)
+        """
+        unknown = sorted(set(changes) - set(self.field_names()))
+        if unknown:
+            raise ValueError(f"unknown FAA setting(s) {unknown}; valid: "
+                             f"{list(self.field_names())}")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as plain data (JSON, YAML); :meth:`from_value` reads it back."""
+        return dataclasses.asdict(self)
+
+
+#: constructor keywords of earlier versions -> the ``FAAConfig`` field that replaced each
+LEGACY_FAA_KEYWORDS = {"faa_sigma_scale": "sigma_scale", "faa_window": "window"}
+
+
+def fold_legacy_faa_keywords(kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """``kwargs`` with the FAA keywords of earlier versions folded into ``faa``: what a zip,
+    a policy file or a parameter file saved before :class:`FAAConfig` holds. Fields given
+    in ``faa`` win over the old keywords.
+
+    :param kwargs: saved keywords or attributes
+    :return: a new dict without the old keywords (unchanged when it has none)
+    """
+    out = dict(kwargs)
+    old = {LEGACY_FAA_KEYWORDS[k]: out.pop(k) for k in LEGACY_FAA_KEYWORDS if k in out}
+    if old:
+        given = out.get("faa")
+        given = given.to_dict() if isinstance(given, FAAConfig) else dict(given or {})
+        out["faa"] = FAAConfig.from_value({**old, **given})
+    return out
+
+
+def check_no_legacy_faa_keywords(kwargs: Mapping[str, Any], where: str) -> None:
+    """Refuse the FAA keywords of earlier versions, naming their new place.
+
+    :param kwargs: the keywords given
+    :param where: the call they were given to (for the message)
+    :raises ValueError: if one is present
+    """
+    old = [k for k in LEGACY_FAA_KEYWORDS if k in kwargs]
+    if old:
+        new = ", ".join(f"{LEGACY_FAA_KEYWORDS[k]}=..." for k in old)
+        raise ValueError(f"{where} no longer takes {old}: the FAA settings are one object, "
+                         f"faa=FAAConfig({new}) (or faa={{...}} with those fields)")
+
+
 class FAAPolicy(TabularQPolicy):
     """Fuzzy action assignment (paper Eqs. 15-16).
 
     For a ``Box`` observation the action is the membership-weighted mean of the greedy action
     values of the cells: ``a = sum_c MF_c a*(c) / sum_c MF_c``, with the separable Gaussian
     ``MF_c = prod_d exp(-0.5 ((x_d - centre_cd) / sigma_cd)^2)`` and ``sigma = half the cell
-    width`` (``faa_sigma_scale`` times the width; 0.5 is the paper's). Centres and widths
+    width`` (``faa.sigma_scale`` times the width; 0.5 is the paper's). Centres and widths
     come from ``BoxDiscretizer.membership_params`` (outer catch-all
     cells take their neighbour's width, see there).
 
@@ -298,26 +405,36 @@ class FAAPolicy(TabularQPolicy):
     For a ``Discrete`` action space the membership-weighted vote over the greedy actions picks
     the action. For ``Discrete``/``MultiDiscrete`` observations there are no neighbours to blend:
     FAA equals the greedy policy.
+
+    :param args: as :class:`TabularQPolicy`
+    :param faa: the FAA settings (:class:`FAAConfig` or a dict of its fields; ``None``: the
+        paper's)
+    :param kwargs: as :class:`TabularQPolicy`
     """
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
+    def __init__(
+        self, *args: Any, faa: FAAConfig | Mapping[str, Any] | None = None, **kwargs: Any
+    ) -> None:
         super().__init__(*args, **kwargs)
+        self.faa = FAAConfig.from_value(faa)
         if isinstance(self.indexer, BoxDiscretizer):
             self._centres, widths = self.indexer.membership_params()
-            self._sigmas = [self.faa_sigma_scale * w for w in widths]
-        if self.faa_window is not None and self.faa_window < 0:
-            raise ValueError(f"faa_window must be >= 0 or None, got {self.faa_window}")
+            self._sigmas = [self.faa.sigma_scale * w for w in widths]
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "faa": self.faa}
 
     def memberships(self, obs: np.ndarray) -> list[np.ndarray]:
         """Per-dimension memberships ``(N, n_bins_d)`` of a batch of Box observations,
         each scaled so that its largest entry is 1."""
         obs = np.asarray(obs, dtype=np.float64).reshape(-1, self.indexer.obs_dim)
-        near = self.indexer.index_per_dim(obs) if self.faa_window is not None else None
+        window = self.faa.window
+        near = self.indexer.index_per_dim(obs) if window is not None else None
         out = []
         for d, (c, s) in enumerate(zip(self._centres, self._sigmas, strict=True)):
             logm = -0.5 * ((obs[:, d, None] - c[None, :]) / s[None, :]) ** 2
             if near is not None:
-                far = np.abs(np.arange(len(c))[None, :] - near[d][:, None]) > self.faa_window
+                far = np.abs(np.arange(len(c))[None, :] - near[d][:, None]) > window
                 logm[far] = -np.inf
             logm -= logm.max(axis=1, keepdims=True)
             out.append(np.exp(logm))

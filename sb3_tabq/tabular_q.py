@@ -64,7 +64,7 @@ import numbers
 import pathlib
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -85,7 +85,15 @@ from sb3_tabq.discretize import (
 )
 from sb3_tabq.exploration import epsilon_greedy_actions, epsilon_greedy_one, row_max
 from sb3_tabq.persistence import atomic_save, check_is_tabular_q_zip
-from sb3_tabq.policies import FAAPolicy, TabularQPolicy, check_finite_table, warn_if_not_cpu
+from sb3_tabq.policies import (
+    FAAConfig,
+    FAAPolicy,
+    TabularQPolicy,
+    check_finite_table,
+    check_no_legacy_faa_keywords,
+    fold_legacy_faa_keywords,
+    warn_if_not_cpu,
+)
 from sb3_tabq.schedules import (
     EXPLORATION_KEYWORDS,
     LEARNING_RATE_KEYWORDS,
@@ -126,13 +134,16 @@ class TabularQ(BaseAlgorithm):
     :param train_with_faa: choose the exploiting action with FAA during training (paper's
         pseudocode). For a Box action the FAA action is sent to the env and the TD update uses
         the nearest grid level.
-    :param faa_window: FAA: only cells within this many cells per dimension (None: all)
-    :param faa_sigma_scale: FAA: membership sigma as a fraction of the cell width (paper: 0.5)
+    :param faa: how FAA flies the table, wherever it does (the ``"FAAPolicy"`` policy,
+        :meth:`faa_policy`, ``train_with_faa``): an :class:`~sb3_tabq.policies.FAAConfig`
+        or a dict of its fields (``{"sigma_scale": 0.5, "window": None}``); ``None``: the
+        paper's. Saved with the model.
     :param duplicate_update: how envs that hit the same entry in one vectorised step combine:
         ``"compound"`` (default) or ``"mean"`` (see the module docstring)
     :param stats_window_size: episodes averaged for ``rollout/ep_rew_mean``
     :param tensorboard_log: TensorBoard log directory (None: no TensorBoard)
-    :param policy_kwargs: extra keyword arguments of the policy
+    :param policy_kwargs: extra keyword arguments of the policy (the FAA settings are
+        ``faa``, not a policy keyword: they also shape :meth:`faa_policy`)
     :param verbose: 0 silent, 1 training logs to stdout
     :param seed: seed of the exploration RNG, the env and the action space
     :param device: ignored: the table always lives on the CPU (a warning unless "cpu"/"auto")
@@ -144,6 +155,11 @@ class TabularQ(BaseAlgorithm):
         "FAAPolicy": FAAPolicy,
     }
     policy: TabularQPolicy
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> TabularQ:
+        # before __init__, whose TypeError would not say where the old keywords went
+        check_no_legacy_faa_keywords(kwargs, "TabularQ")
+        return super().__new__(cls)
 
     def __init__(
         self,
@@ -164,8 +180,7 @@ class TabularQ(BaseAlgorithm):
         n_action_levels: int = 11,
         q_init: float = 0.0,
         train_with_faa: bool = False,
-        faa_window: int | None = None,
-        faa_sigma_scale: float = 0.5,
+        faa: FAAConfig | Mapping[str, Any] | None = None,
         duplicate_update: str = "compound",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -186,9 +201,8 @@ class TabularQ(BaseAlgorithm):
             EXPLORATION_KEYWORDS, default=0.1,
         )
         check_keywords({"learning_rate": learning_rate, "epsilon": epsilon, "gamma": gamma,
-                        "q_init": q_init, "faa_window": faa_window,
-                        "faa_sigma_scale": faa_sigma_scale, "seed": seed,
-                        "duplicate_update": duplicate_update,
+                        "q_init": q_init, "faa": faa, "policy_kwargs": policy_kwargs,
+                        "seed": seed, "duplicate_update": duplicate_update,
                         "n_action_levels": n_action_levels,
                         "stats_window_size": stats_window_size})
         seed = None if seed is None else int(seed)  # random.seed refuses numpy integers
@@ -217,8 +231,8 @@ class TabularQ(BaseAlgorithm):
         self.n_action_levels = check_count(n_action_levels, "n_action_levels")
         self.q_init = float(q_init)
         self.train_with_faa = bool(train_with_faa)
-        self.faa_window = faa_window
-        self.faa_sigma_scale = float(faa_sigma_scale)
+        # None only while SB3's load builds the model: _setup_model takes the saved one
+        self.faa = FAAConfig.from_value(faa) if faa is not None or _init_setup_model else None
         self.duplicate_update = duplicate_update
         self.exploration_rate = 0.0
         self._rng: np.random.Generator | None = None
@@ -233,6 +247,7 @@ class TabularQ(BaseAlgorithm):
         self._setup_lr_schedule()
         self.exploration_schedule = FloatSchedule(self.epsilon)
         self.exploration_rate = self.exploration_schedule(self._current_progress_remaining)
+        self._restore_faa()
         self.policy = self._make_policy(self.policy_class)
         if self._rng is None:  # fresh model; a loaded one keeps its saved RNG state
             self._rng = np.random.default_rng(self.seed)
@@ -241,10 +256,20 @@ class TabularQ(BaseAlgorithm):
             self._predict_rng = np.random.default_rng(None if self.seed is None else self.seed + 1)
         self._faa_helper = self.policy if isinstance(self.policy, FAAPolicy) else self.faa_policy()
 
+    def _restore_faa(self) -> None:
+        """The FAA settings of a loaded model: those given to ``load``, else the saved ones
+        (a zip saved before ``FAAConfig`` holds them as ``faa_sigma_scale``/``faa_window``)."""
+        saved = fold_legacy_faa_keywords(
+            {k: self.__dict__.pop(k) for k in ("faa_sigma_scale", "faa_window")
+             if k in self.__dict__})
+        self.faa = FAAConfig.from_value(self.faa if self.faa is not None else saved.get("faa"))
+
     def _make_policy(self, policy_class: type[TabularQPolicy], **overrides: Any) -> TabularQPolicy:
-        """A fresh policy of ``policy_class`` on this model's spaces (``overrides``: its kwargs)."""
+        """A fresh policy of ``policy_class`` on this model's spaces (``overrides``: its kwargs;
+        an FAA policy gets the model's ``faa`` unless they give one)."""
         indexer = make_indexer(self.observation_space, self.obs_edges, self.n_bins)
         grid = make_action_grid(self.action_space, self.action_levels, self.n_action_levels)
+        faa = {"faa": self.faa} if issubclass(policy_class, FAAPolicy) else {}
         return policy_class(
             self.observation_space,
             self.action_space,
@@ -252,8 +277,7 @@ class TabularQ(BaseAlgorithm):
             indexer=indexer,
             action_grid=grid,
             q_init=self.q_init,
-            faa_window=self.faa_window,
-            **{"faa_sigma_scale": self.faa_sigma_scale, **self.policy_kwargs, **overrides},
+            **{**faa, **self.policy_kwargs, **overrides},
         )
 
     def set_random_seed(self, seed: int | None = None) -> None:
@@ -292,14 +316,19 @@ class TabularQ(BaseAlgorithm):
         self.policy = new
         self._faa_helper = new if isinstance(new, FAAPolicy) else self.faa_policy()
 
-    def faa_policy(self, sigma_scale: float | None = None) -> FAAPolicy:
-        """An ``FAAPolicy`` that shares this model's Q-table (no copy; later training shows).
+    def faa_policy(
+        self, faa: FAAConfig | Mapping[str, Any] | None = None, **changes: Any
+    ) -> FAAPolicy:
+        """An ``FAAPolicy`` that shares this model's Q-table (no copy; later training shows),
+        so a table trained greedy flies with FAA settings chosen now.
 
-        :param sigma_scale: membership width for this policy (``None``: the model's
-            ``faa_sigma_scale``)
+        :param faa: the settings (an ``FAAConfig`` or a dict of its fields; ``None``: the
+            model's ``faa``)
+        :param changes: fields to change on top of those, e.g. ``sigma_scale=1.0``
+        :raises ValueError: for an unknown field or a bad value (the message names it)
         """
-        scale = self.faa_sigma_scale if sigma_scale is None else float(sigma_scale)
-        helper = self._make_policy(FAAPolicy, faa_sigma_scale=scale)
+        config = self.faa if faa is None else FAAConfig.from_value(faa)
+        helper = self._make_policy(FAAPolicy, faa=config.replace(**changes))
         helper.q_table = self.policy.q_table
         helper.visited = self.policy.visited
         return helper
@@ -699,12 +728,11 @@ def check_keywords(values: dict[str, Any]) -> None:
         raise ValueError(f"gamma must be in [0, 1], got {values['gamma']}")
     if "q_init" in values and not math.isfinite(_number(values["q_init"], "q_init")):
         raise ValueError(f"q_init must be finite, got {values['q_init']}")
-    if "faa_sigma_scale" in values:
-        scale = _number(values["faa_sigma_scale"], "faa_sigma_scale")
-        if not (math.isfinite(scale) and scale > 0.0):
-            raise ValueError(f"faa_sigma_scale must be finite and > 0, got {scale}")
-    if values.get("faa_window") is not None:
-        check_count(values["faa_window"], "faa_window (cells, or None: all)", 0)
+    if "faa" in values:
+        FAAConfig.from_value(values["faa"])
+    if "faa" in (values.get("policy_kwargs") or {}):
+        raise ValueError("policy_kwargs['faa'] is not read: give the FAA settings as "
+                         "TabularQ(faa=...), which also shapes faa_policy() and train_with_faa")
     if values.get("seed") is not None:
         check_count(values["seed"], "seed (or None)", 0)
     for name in ("n_action_levels", "stats_window_size"):
@@ -722,6 +750,7 @@ def check_load_keywords(kwargs: dict[str, Any]) -> None:
 
     :raises ValueError: naming the keyword
     """
+    check_no_legacy_faa_keywords(kwargs, "TabularQ.load")
     valid = set(inspect.signature(TabularQ.__init__).parameters) - set(_NOT_LOAD_KEYWORDS)
     unknown = sorted(set(kwargs) - valid - {"policy_class"})
     if unknown:
