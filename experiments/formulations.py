@@ -4,9 +4,10 @@ A formulation is what it takes to train a tabular controller: the env's task key
 (``envs.task.make_task_config`` fields, e.g. ``observation``, ``reward``, ``action_mode``),
 the ``TabularQ`` keywords and the number of training episodes. ``tabularq_kwargs`` may
 name a :mod:`experiments.presets` preset under the key ``"preset"``; the other entries
-override the preset's (:func:`resolve_tabularq_kwargs`). The FAA membership width is the
-``TabularQ`` keyword ``faa_sigma_scale`` (a fraction of the cell width; the paper's is 0.5),
-so it travels with the formulation and is saved with the model. Keeping the entries
+override the preset's (:func:`resolve_tabularq_kwargs`). The FAA settings are the
+``TabularQ`` keyword ``faa`` (a dict of :class:`sb3_tabq.FAAConfig` fields, e.g.
+``{"sigma_scale": 0.65}``: sigma as a fraction of the cell width, the paper's is 0.5), so
+they travel with the formulation and are saved with the model. Keeping the entries
 JSON-able (preset names, not schedule objects) lets every result file record exactly what
 was trained.
 

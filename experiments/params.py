@@ -16,8 +16,8 @@ is a spec written as plain JSON, schema ``"sb3_tabq-tuning-params/2"``::
         "epsilon": {"schedule": "linear", ...},     # or a number
         "obs_edges": [[...theta error edges, rad], [...q edges, rad/s]],
         "action_levels": [...],                     # rad
-        "faa_sigma_scale": 0.5,                     # FAA width, fraction of the cell width
-        "faa_window": null, "q_init": 0.0, ...      # any other TabularQ keyword
+        "faa": {"sigma_scale": 0.5, "window": null},  # sb3_tabq.FAAConfig fields
+        "q_init": 0.0, ...                          # any other TabularQ keyword
       },
       "flight": {"lowpass_tau_s": 0.05},   # how the FAA policy is flown (optional:
                                            # envs.flight_policy.HeldFilteredPolicy keywords)
@@ -26,8 +26,10 @@ is a spec written as plain JSON, schema ``"sb3_tabq-tuning-params/2"``::
       "study": {"name": ..., "storage": ..., "trial": ..., "metric": ..., ...}
     }
 
-The FAA membership width is the ``TabularQ`` keyword ``faa_sigma_scale`` (sigma as a
-fraction of the cell width, 0.5 is the paper's half a cell), like every other keyword.
+The FAA settings are the ``TabularQ`` keyword ``faa``, written as the fields of
+:class:`sb3_tabq.FAAConfig` (``sigma_scale``: sigma as a fraction of the cell width, 0.5 is
+the paper's half a cell; ``window``) and read back as an ``FAAConfig``. A file written before
+``FAAConfig`` (``faa_sigma_scale``, ``faa_window`` among the keywords) reads the same.
 
 :func:`load_params` returns ``(task_kwargs, tabularq_kwargs)`` ready for
 ``TabularQ(env=ChakaPitchVecEnv(n, **task_kwargs), **tabularq_kwargs)``; schedules come back
@@ -50,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from sb3_tabq.persistence import atomic_write_text
+from sb3_tabq.policies import FAAConfig, fold_legacy_faa_keywords
 from sb3_tabq.schedules import constant_schedule, linear_schedule
 
 SCHEMA = "sb3_tabq-tuning-params/2"
@@ -86,7 +89,7 @@ class TrialSpec:
 
     :param task_kwargs: keywords of ``envs.ChakaPitchVecEnv`` (``reward`` a preset or dict)
     :param tabularq_kwargs: keywords of ``sb3_tabq.TabularQ`` (presets resolved; the FAA
-        width is ``faa_sigma_scale``)
+        settings are ``faa``, an ``sb3_tabq.FAAConfig``)
     :param flight: how the FAA policy is flown: keywords of
         :class:`envs.flight_policy.HeldFilteredPolicy` (:data:`FLIGHT_KEYS`; empty: as it is)
     :raises ValueError: for a flight keyword outside :data:`FLIGHT_KEYS`
@@ -176,7 +179,8 @@ def _to_list(x: Any) -> Any:
 
 
 def encode_tabularq_kwargs(kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """JSON-able TabularQ keywords (schedules as dicts, arrays as lists).
+    """JSON-able TabularQ keywords (schedules as dicts, arrays as lists, ``faa`` as the
+    fields of its ``FAAConfig``).
 
     :param kwargs: TabularQ keywords, e.g. from ``experiments.presets.get_preset``
     """
@@ -188,6 +192,8 @@ def encode_tabularq_kwargs(kwargs: Mapping[str, Any]) -> dict[str, Any]:
             out[key] = [_to_list(e) for e in value]
         elif key in _ARRAY_KEYS:
             out[key] = _to_list(value)
+        elif key == "faa":
+            out[key] = FAAConfig.from_value(value).to_dict()
         elif isinstance(value, np.generic):
             out[key] = value.item()
         else:
@@ -197,8 +203,17 @@ def encode_tabularq_kwargs(kwargs: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def decode_tabularq_kwargs(data: Mapping[str, Any]) -> dict[str, Any]:
-    """TabularQ keywords from their JSON form (the inverse of :func:`encode_tabularq_kwargs`)."""
-    out = dict(data)
+    """TabularQ keywords from their JSON form (the inverse of :func:`encode_tabularq_kwargs`;
+    the FAA keywords of files written before ``FAAConfig`` are folded into ``faa``).
+
+    :raises ValueError: naming the keyword (a bad schedule, an unknown FAA field, ...)
+    """
+    out = fold_legacy_faa_keywords(data)
+    if "faa" in out:
+        try:
+            out["faa"] = FAAConfig.from_value(out["faa"])
+        except ValueError as exc:
+            raise ValueError(f"faa: {exc}") from None
     for key in _SCHEDULE_KEYS:
         if key in out:
             out[key] = decode_schedule(out[key], key)
@@ -269,7 +284,7 @@ def load_param_file(path: str | os.PathLike[str]) -> dict[str, Any]:
                          f"found {found!r})")
     if "faa" in doc:
         raise ValueError(f"{path}: a top-level 'faa' entry is not part of schema {SCHEMA!r}; "
-                         "the FAA width is the TabularQ keyword tabularq_kwargs.faa_sigma_scale")
+                         "the FAA settings are the TabularQ keyword tabularq_kwargs.faa")
     unknown = sorted(set(doc) - set(_TOP_LEVEL_KEYS))
     if unknown:
         raise ValueError(f"{path}: unknown top-level entries {unknown}; valid: "

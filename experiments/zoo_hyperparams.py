@@ -35,6 +35,7 @@ from experiments.formulations import (
     get_formulation,
     resolve_tabularq_kwargs,
 )
+from sb3_tabq.policies import FAAConfig
 from sb3_tabq.zoo import PACKAGE_HYPERPARAMS
 
 #: where ``sb3_tabq.zoo`` looks for the ``envs`` package's default file
@@ -54,7 +55,10 @@ SCHEDULE_KEYWORDS = {
 
 
 def _plain(value: Any, key: str) -> Any:
-    """``value`` as YAML-safe plain data (numpy arrays and tuples to lists)."""
+    """``value`` as YAML-safe plain data (numpy arrays and tuples to lists, an ``FAAConfig``
+    to the dict of its fields, which ``TabularQ(faa=...)`` reads back)."""
+    if isinstance(value, FAAConfig):
+        return value.to_dict()
     if isinstance(value, np.ndarray):
         return [_plain(v, key) for v in value.tolist()]
     if isinstance(value, (list, tuple)):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from _tabq_envs import PointEnv
 
-from sb3_tabq import FAAPolicy, TabularQ
+from sb3_tabq import FAAConfig, FAAPolicy, TabularQ
 
 
 def model_with_table(obs_dim=1, n_bins=4, n_levels=11, seed=0, **kwargs):
@@ -73,7 +73,7 @@ def test_equals_greedy_at_centre_when_neighbours_agree():
     assert greedy == pytest.approx(model.policy.action_grid.levels[7, 0])
     assert model.q_table[flat].argmax() == 7
     # window of one neighbouring cell: exactly greedy; all cells: within exp(-8) weights
-    windowed = model_with_table(obs_dim=2, n_bins=6, faa_window=1)
+    windowed = model_with_table(obs_dim=2, n_bins=6, faa=FAAConfig(window=1))
     windowed.q_table[:] = model.q_table
     assert windowed.faa_policy().predict(x)[0][0, 0] == pytest.approx(greedy, abs=1e-7)
     assert model.faa_policy().predict(x)[0][0, 0] == pytest.approx(greedy, abs=5e-3)
@@ -125,7 +125,7 @@ def test_sigma_scale_widens_the_blend():
     # the model's own setting is the default, and the paper's 0.5 is the default of that
     assert model.faa_policy().predict(x)[0][0] == pytest.approx(
         model.faa_policy(sigma_scale=0.5).predict(x)[0][0])
-    wide = TabularQ(env=PointEnv(1), n_bins=2, n_action_levels=3, faa_sigma_scale=2.0)
+    wide = TabularQ(env=PointEnv(1), n_bins=2, n_action_levels=3, faa={"sigma_scale": 2.0})
     wide.q_table[:] = model.q_table
     assert wide.faa_policy().predict(x)[0][0] == pytest.approx(
         model.faa_policy(sigma_scale=2.0).predict(x)[0][0])
@@ -133,19 +133,22 @@ def test_sigma_scale_widens_the_blend():
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
 def test_bad_sigma_scale_rejected(bad):
-    with pytest.raises(ValueError, match="faa_sigma_scale"):
-        TabularQ(env=PointEnv(1), n_bins=2, faa_sigma_scale=bad)
+    with pytest.raises(ValueError, match="FAAConfig.sigma_scale"):
+        TabularQ(env=PointEnv(1), n_bins=2, faa={"sigma_scale": bad})
+    model = TabularQ(env=PointEnv(1), n_bins=2)
+    with pytest.raises(ValueError, match="FAAConfig.sigma_scale"):
+        model.faa_policy(sigma_scale=bad)  # a flight-time choice is checked the same way
 
 
-# 5 uniform cells on [-1, 1]: centres -0.8 ... 0.8, width 0.4; with faa_sigma_scale 1 the
+# 5 uniform cells on [-1, 1]: centres -0.8 ... 0.8, width 0.4; with sigma_scale 1 the
 # membership sigma is 0.4, wide enough that every cell a window keeps or drops matters.
 # The greedy level of each cell, all different and not monotone in the cell:
 WINDOW_LEVELS = [0.25, -0.25, 0.0, 0.125, -0.125]
 
 
-def _window_model(faa_window):
-    model = TabularQ(env=PointEnv(1), n_bins=5, n_action_levels=5, faa_sigma_scale=1.0,
-                     faa_window=faa_window)
+def _window_model(window):
+    model = TabularQ(env=PointEnv(1), n_bins=5, n_action_levels=5,
+                     faa=FAAConfig(sigma_scale=1.0, window=window))
     levels = model.policy.action_grid.levels[:, 0]
     model.q_table[:] = 0.0
     for cell, level in enumerate(WINDOW_LEVELS):
@@ -176,8 +179,8 @@ def test_window_blends_exactly_the_cells_within_it(x, window, cells):
 def test_window_is_a_box_of_cells_per_dimension():
     # 4 x 4 cells on [-1, 1]^2 (centres -0.75 ... 0.75, width 0.5), sigma = the width;
     # observation in cell (0, 2): the window keeps rows 0..1 and columns 1..3
-    model = TabularQ(env=PointEnv(2), n_bins=4, n_action_levels=9, faa_sigma_scale=1.0,
-                     faa_window=1)
+    model = TabularQ(env=PointEnv(2), n_bins=4, n_action_levels=9,
+                     faa=FAAConfig(sigma_scale=1.0, window=1))
     n_levels = 9
     greedy = np.random.default_rng(7).permutation(16) % n_levels  # a level per cell
     model.q_table[:] = 0.0

@@ -35,6 +35,7 @@ from experiments.formulations import (
     resolve_tabularq_kwargs,
 )
 from experiments.params import save_params
+from sb3_tabq import FAAConfig
 
 DEFAULT = DEFAULT_FORMULATION
 
@@ -295,13 +296,13 @@ def test_formulation_registry_and_params(tmp_path):
     with pytest.raises(ValueError, match="already"):
         register_formulation("paper_mdp", f)
     path = save_params(tmp_path / "best.json", {"observation": "mdp"},
-                       {"gamma": 0.95, "faa_sigma_scale": 1.0},
+                       {"gamma": 0.95, "faa": {"sigma_scale": 1.0}},
                        training={"total_timesteps": 150_000, "n_envs": 100})
     name, g = formulation_from_params(path)
     # 150,000 steps of 500-step (5 s at 0.01 s) episodes: 300 episodes
     assert name == "params:best" and g.episodes == 300 and g.label == "best"
-    # the FAA width travels as a TabularQ keyword
-    assert g.tabularq_kwargs == {"gamma": 0.95, "faa_sigma_scale": 1.0}
+    # the FAA settings travel as a TabularQ keyword
+    assert g.tabularq_kwargs == {"gamma": 0.95, "faa": FAAConfig(sigma_scale=1.0)}
     # at 10 Hz decisions the same steps are ten times the episodes
     path = save_params(tmp_path / "fast.json", {"observation": "mdp", "dt_s": 0.1}, {},
                        training={"total_timesteps": 150_000})

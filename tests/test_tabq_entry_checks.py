@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sb3_tabq import TabularQ
+from sb3_tabq import FAAConfig, TabularQ
 from tests._tabq_envs import OneStepEnv, PointEnv
 
 
@@ -16,9 +16,15 @@ from tests._tabq_envs import OneStepEnv, PointEnv
     ({"obs_edges": [["a", "b"], None]}, "bin edges of observation dim 0"),
     ({"action_levels": "0.1"}, "action_levels"),
     ({"action_levels": ["a", "b"]}, "action_levels"),
-    ({"faa_sigma_scale": "0.5"}, "faa_sigma_scale"),
-    ({"faa_window": "2"}, "faa_window"),
-    ({"faa_window": -1}, "faa_window"),
+    ({"faa": {"sigma_scale": "0.5"}}, "FAAConfig.sigma_scale must be a number"),
+    ({"faa": {"window": "2"}}, "FAAConfig.window"),
+    ({"faa": {"window": -1}}, "FAAConfig.window"),
+    ({"faa": {"width": 1.0}}, r"unknown FAA setting\(s\) \['width'\]; valid: \['sigma_scale'"),
+    ({"faa": 0.5}, "faa must be an FAAConfig"),
+    ({"policy_kwargs": {"faa": {"window": 1}}}, r"give the FAA settings as TabularQ\(faa=...\)"),
+    # the keywords of earlier versions: refused, naming where they went
+    ({"faa_sigma_scale": 0.5}, r"no longer takes \['faa_sigma_scale'\].*FAAConfig\(sigma_scale"),
+    ({"faa_window": 2}, r"faa=FAAConfig\(window=...\)"),
     ({"gamma": "0.9"}, "gamma"),
     ({"gamma": 5.0}, "gamma"),
     ({"q_init": "0"}, "q_init"),
@@ -33,8 +39,9 @@ def test_a_bad_keyword_is_refused_by_name(kwargs, named):
 
 def test_numpy_numbers_are_numbers():
     model = TabularQ(env=PointEnv(2), gamma=np.float32(0.5), seed=np.int64(3),
-                     faa_window=np.int64(1), q_init=np.float64(0.0))
+                     faa={"window": np.int64(1)}, q_init=np.float64(0.0))
     assert model.gamma == 0.5 and model.seed == 3
+    assert model.faa.window == 1 and type(model.faa.window) is int
 
 
 def test_edges_for_a_discrete_observation_space_are_refused():
@@ -54,7 +61,8 @@ def saved(tmp_path):
     ({"gamma": "0.9"}, "gamma"),
     ({"duplicate_update": "sum"}, "duplicate_update"),
     ({"q_init": float("nan")}, "q_init"),
-    ({"faa_sigma_scale": -1.0}, "faa_sigma_scale"),
+    ({"faa": {"sigma_scale": -1.0}}, "FAAConfig.sigma_scale"),
+    ({"faa_sigma_scale": 1.0}, r"TabularQ.load no longer takes.*faa=FAAConfig"),
     ({"learning_rate": 2.0}, "learning_rate"),
     ({"epsilon": -0.1}, "epsilon"),
     ({"seed": -1}, "seed"),
@@ -69,8 +77,9 @@ def test_load_overrides_are_checked_as_the_constructor_checks_them(saved, kwargs
 
 def test_valid_load_overrides_still_apply(saved):
     model = TabularQ.load(saved, env=PointEnv(2), gamma=0.5, duplicate_update="mean",
-                          learning_rate=0.2, seed=4)
+                          learning_rate=0.2, seed=4, faa={"window": 2})
     assert model.gamma == 0.5 and model.duplicate_update == "mean"
+    assert model.faa == FAAConfig(window=2) and model.faa_policy().faa.window == 2
     assert model.lr_schedule(1.0) == 0.2
     model.learn(64)
     assert np.isfinite(model.q_table).all()

@@ -11,6 +11,7 @@ import pytest
 
 from experiments.params import TrialSpec, load_param_file, load_params, save_params
 from experiments.presets import geometric_edges, get_preset
+from sb3_tabq import FAAConfig
 from tuning import objective as objective_module
 from tuning import optimize
 from tuning.search_space import parse_groups, suggest, trim_centred_levels
@@ -70,7 +71,7 @@ def test_three_trial_study_writes_loadable_best_params_and_resumes(tmp_path):
     stored = spec.to_json()["tabularq_kwargs"]
     for got, want in zip(tq_kwargs["obs_edges"], stored["obs_edges"], strict=True):
         np.testing.assert_array_equal(got, want)
-    assert tq_kwargs["faa_window"] == stored["faa_window"]
+    assert tq_kwargs["faa"] == FAAConfig.from_value(stored["faa"]) == spec.tabularq_kwargs["faa"]
     assert tq_kwargs["learning_rate"](1.0) == pytest.approx(stored["learning_rate"]["start"])
 
     # same name again: the same study continues
@@ -286,8 +287,7 @@ def test_sampled_values_stay_inside_the_documented_ranges():
         assert tq["epsilon"](0.0) == pytest.approx(
             p["schedules.epsilon_start"] * p["schedules.epsilon_end_fraction"])
         assert 0.002 * 0.01 <= tq["learning_rate"](0.0) <= tq["learning_rate"](1.0) <= 0.5
-        assert tq["faa_sigma_scale"] == p["faa.faa_sigma_scale"]
-        assert tq["faa_window"] == p["faa.window"]
+        assert tq["faa"] == FAAConfig(p["faa.faa_sigma_scale"], p["faa.window"])
         assert spec.flight == {"lowpass_tau_s": p["faa.lowpass_tau_s"]}
         assert len(tq["action_levels"]) <= p["actions.n_levels"] + 1
         theta_edges, q_edges = tq["obs_edges"][:2]
@@ -333,26 +333,44 @@ def test_trim_centred_levels_hold_the_trim():
 
 # --------------------------------------------------------------------------- files, FAA
 def test_params_file_round_trip(tmp_path):
-    preset = {**get_preset("paper_mdp"), "faa_sigma_scale": 1.0}
+    preset = {**get_preset("paper_mdp"), "faa": FAAConfig(sigma_scale=1.0)}
     path = save_params(tmp_path / "p.json", {"reward": "paper"}, preset, score=float("nan"))
     doc = json.loads(path.read_text())
     assert doc["tabularq_kwargs"]["epsilon"] == {"schedule": "linear", "start": 0.1,
                                                  "end": 0.04, "end_fraction": 1.0}
     assert doc["score"] is None  # NaN is not JSON
+    assert doc["tabularq_kwargs"]["faa"] == {"sigma_scale": 1.0, "window": None}
     task_kwargs, kw = load_params(path)
     assert task_kwargs == {"reward": "paper"}
     assert kw["learning_rate"](0.5) == pytest.approx(0.011)
-    assert kw["faa_sigma_scale"] == 1.0  # the FAA width is a TabularQ keyword like any other
+    assert kw["faa"] == FAAConfig(sigma_scale=1.0)  # read back as the object TabularQ takes
     for a, b in zip(kw["obs_edges"], preset["obs_edges"], strict=True):
         np.testing.assert_array_equal(a, b)
     (tmp_path / "bad.json").write_text('{"task_kwargs": {}}')
     with pytest.raises(ValueError, match="schema"):
         load_params(tmp_path / "bad.json")
-    # a file with the FAA width outside tabularq_kwargs is refused, naming where it belongs
-    legacy = {**doc, "faa": {"sigma_scale": 2.0}}
-    (tmp_path / "legacy.json").write_text(json.dumps(legacy))
-    with pytest.raises(ValueError, match="faa_sigma_scale"):
-        load_params(tmp_path / "legacy.json")
+    # a file with the FAA settings outside tabularq_kwargs is refused, naming where they belong
+    misplaced = {**doc, "faa": {"sigma_scale": 2.0}}
+    (tmp_path / "misplaced.json").write_text(json.dumps(misplaced))
+    with pytest.raises(ValueError, match="tabularq_kwargs.faa"):
+        load_params(tmp_path / "misplaced.json")
+    # an unknown FAA field is refused naming the file and the valid fields
+    typo = {**doc, "tabularq_kwargs": {**doc["tabularq_kwargs"], "faa": {"sigma": 2.0}}}
+    (tmp_path / "typo.json").write_text(json.dumps(typo))
+    with pytest.raises(ValueError, match=r"typo.json: tabularq_kwargs.faa: .*'sigma'.*valid"):
+        load_params(tmp_path / "typo.json")
+
+
+def test_a_params_file_written_before_faa_config_reads_the_same(tmp_path):
+    """Files written with the FAA keywords of earlier versions (``faa_sigma_scale``,
+    ``faa_window`` among the TabularQ keywords) give the same FAA settings."""
+    doc = json.loads(save_params(tmp_path / "new.json", {"reward": "paper"},
+                                 get_preset("paper_mdp")).read_text())
+    old_tq = {**doc["tabularq_kwargs"], "faa_sigma_scale": 0.7, "faa_window": 2}
+    (tmp_path / "old.json").write_text(json.dumps({**doc, "tabularq_kwargs": old_tq}))
+    _, kw = load_params(tmp_path / "old.json")
+    assert kw["faa"] == FAAConfig(sigma_scale=0.7, window=2)
+    assert "faa_sigma_scale" not in kw and "faa_window" not in kw
 
 
 def test_flight_settings_round_trip_and_bad_ones_are_refused(tmp_path):
@@ -403,12 +421,12 @@ def test_faa_group_width_reaches_the_faa_policy():
 
     spec = TrialSpec({"reward": "paper"}, get_preset("paper_mdp"))
     study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=0))
-    drawn = suggest(study.ask(), spec, ("faa",)).tabularq_kwargs["faa_sigma_scale"]
+    drawn = suggest(study.ask(), spec, ("faa",)).tabularq_kwargs["faa"].sigma_scale
     assert 0.125 <= drawn <= 2.0
 
     def model_with(width: float | None) -> TabularQ:
         kw = get_preset("paper_mdp") if width is None else {
-            **get_preset("paper_mdp"), "faa_sigma_scale": width}
+            **get_preset("paper_mdp"), "faa": FAAConfig(sigma_scale=width)}
         m = TabularQ(env=envs.ChakaPitchVecEnv(2, seed=0), seed=0, **kw)
         m.q_table[:] = np.random.default_rng(0).normal(size=m.q_table.shape)
         return m
@@ -534,8 +552,7 @@ def test_the_enqueued_first_trial_is_the_base_formulation_itself():
     for key in ("epsilon", "learning_rate"):
         for t in (1.0, 0.5, 0.0):
             assert tq[key](t) == pytest.approx(want[key](t))
-    assert tq["faa_sigma_scale"] == want.get("faa_sigma_scale", 0.5)
-    assert tq["faa_window"] == want.get("faa_window")
+    assert tq["faa"] == FAAConfig.from_value(want.get("faa"))
     assert spec.flight == base.flight
     # the next trial is drawn by the sampler again
     assert suggest(study.ask(), base, groups).flight != base.flight

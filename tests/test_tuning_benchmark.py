@@ -13,6 +13,7 @@ import optuna
 import pytest
 
 from experiments import formulations
+from sb3_tabq import FAAConfig
 from tuning import objective as objective_module
 from tuning import optimize, selection
 from tuning import study as study_lib
@@ -89,7 +90,8 @@ def _fake_train(table, calls=None):
     def train(spec, config, report=None, tb=None, seed=None, cache=None):
         if calls is not None:
             calls.append(seed)
-        itae, effort, exits = table[(spec.tabularq_kwargs.get("faa_sigma_scale", 0.5), seed)]
+        faa = FAAConfig.from_value(spec.tabularq_kwargs.get("faa"))
+        itae, effort, exits = table[(faa.sigma_scale, seed)]
         parts = {"nominal": _part(itae * pid["itae_deg_s2"],
                                   effort * pid["control_effort_rad"], exits)}
         if report is not None:
@@ -180,7 +182,7 @@ def test_a_cached_table_flies_as_the_trained_one_and_keys_follow_the_training(tm
     assert flown["parts"]["nominal"] == pytest.approx(trained["parts"]["nominal"])
     other_flight = BASE.copy()
     other_flight.flight["lowpass_tau_s"] = 0.1
-    other_flight.tabularq_kwargs["faa_sigma_scale"] = 1.0
+    other_flight.tabularq_kwargs["faa"] = FAAConfig(sigma_scale=1.0, window=2)
     key = training_key(BASE, 3, 2048, 64)
     assert training_key(other_flight, 3, 2048, 64) == key
     other_reward = BASE.copy()
@@ -232,7 +234,7 @@ def test_the_choice_uses_only_fresh_seed_numbers(monkeypatch):
 # ------------------------------------------------------------------ the tuned formulation
 def _result(dominates):
     spec = BASE.copy()
-    spec.tabularq_kwargs["faa_sigma_scale"] = 0.7
+    spec.tabularq_kwargs["faa"] = FAAConfig(sigma_scale=0.7)
     fresh = {"mean": [0.9, 0.8] if dominates else [1.1, 0.8], "worst": [1.0, 0.9],
              "exit_fraction": 0.0}
     return {"dominates_reference": dominates, "fresh_seeds": [100, 101],
@@ -257,7 +259,7 @@ def test_the_chosen_point_is_registered_and_becomes_the_default_only_if_it_domin
     assert formulations.default_formulation(path) == want
     tuned = formulations.get_formulation("tuned")  # registered either way
     tq = formulations.resolve_tabularq_kwargs(tuned.tabularq_kwargs)
-    assert tq["faa_sigma_scale"] == 0.7 and tuned.flight == BASE.flight
+    assert tq["faa"] == FAAConfig(sigma_scale=0.7) and tuned.flight == BASE.flight
     model = TabularQ("TabularQPolicy", ChakaPitchVecEnv(8, seed=0, **tuned.task_kwargs), **tq)
     model.learn(64)
     assert formulations.default_formulation(tmp_path / "none.json") == "flyable"

@@ -26,9 +26,10 @@ Groups (``--groups``; the four first are the default):
     0.02 ... 0.5, learning rate 0.002 ... 0.5) and end value as a fraction of the start
     (log-uniform, epsilon 0.02 ... 1, learning rate 0.01 ... 1).
 ``faa``
-    TabularQ's FAA membership width ``faa_sigma_scale`` (log-uniform 0.125 ... 2; sigma as
-    a fraction of the cell width, 0.5 is the paper's half a cell), ``faa_window`` (one of
-    None = all cells, 1, 2, 4) and the time constant of the first-order low-pass the FAA
+    TabularQ's FAA settings (``faa``, the fields of :class:`sb3_tabq.FAAConfig` listed in
+    :data:`FAA_SEARCH`): the membership width ``sigma_scale`` (log-uniform 0.125 ... 2;
+    sigma as a fraction of the cell width, 0.5 is the paper's half a cell), ``window`` (one
+    of None = all cells, 1, 2, 4) and the time constant of the first-order low-pass the FAA
     output is flown through (``flight.lowpass_tau_s``, uniform 0 ... 0.2 s; 0 is none).
     They only change how the learned table is flown, not the training (``train_with_faa``
     stays False).
@@ -83,6 +84,7 @@ import optuna
 
 from experiments.params import TrialSpec
 from experiments.presets import ratio_edges, ratio_edges_of
+from sb3_tabq.policies import FAAConfig
 from sb3_tabq.schedules import linear_schedule
 
 GROUPS = ("reward", "bins", "schedules", "faa", "gamma", "actions", "training",
@@ -262,13 +264,22 @@ def suggest_schedules(trial: optuna.Trial, spec: TrialSpec) -> None:
     spec.tabularq_kwargs["learning_rate"] = linear_schedule(lr0, lr0 * lr_frac)
 
 
+#: the ``FAAConfig`` fields the ``faa`` group draws: field -> (Optuna name, draw). The names
+#: are those of earlier studies, so their storages and result files stay comparable.
+FAA_SEARCH: dict[str, tuple[str, Callable[[optuna.Trial, str], Any]]] = {
+    "sigma_scale": ("faa.faa_sigma_scale",
+                    lambda trial, name: trial.suggest_float(name, 0.125, 2.0, log=True)),
+    "window": ("faa.window", lambda trial, name: trial.suggest_categorical(name, [None, 1, 2, 4])),
+}
+
+
 def suggest_faa(trial: optuna.Trial, spec: TrialSpec) -> None:
-    """FAA membership width (fraction of the cell width), neighbourhood window, and the
-    time constant of the low-pass the FAA output is flown through (0: none)."""
-    spec.tabularq_kwargs["faa_sigma_scale"] = trial.suggest_float(
-        "faa.faa_sigma_scale", 0.125, 2.0, log=True)
-    spec.tabularq_kwargs["faa_window"] = trial.suggest_categorical(
-        "faa.window", [None, 1, 2, 4])
+    """The FAA settings of :data:`FAA_SEARCH` (membership width as a fraction of the cell
+    width, neighbourhood window) over the spec's, and the time constant of the low-pass the
+    FAA output is flown through (0: none)."""
+    drawn = {field: draw(trial, name) for field, (name, draw) in FAA_SEARCH.items()}
+    base = FAAConfig.from_value(spec.tabularq_kwargs.get("faa"))
+    spec.tabularq_kwargs["faa"] = base.replace(**drawn)
     spec.flight["lowpass_tau_s"] = trial.suggest_float("faa.lowpass_tau_s", 0.0, 0.2)
 
 
@@ -423,8 +434,8 @@ def base_params(base: TrialSpec, groups: Sequence[str]) -> dict[str, Any]:
             if got is not None:
                 point[f"schedules.{key}_start"], point[f"schedules.{key}_end_fraction"] = got
     if "faa" in chosen:
-        point["faa.faa_sigma_scale"] = float(tq.get("faa_sigma_scale", 0.5))
-        point["faa.window"] = tq.get("faa_window")
+        faa = FAAConfig.from_value(tq.get("faa"))
+        point.update({name: getattr(faa, field) for field, (name, _) in FAA_SEARCH.items()})
         point["faa.lowpass_tau_s"] = float(base.flight.get("lowpass_tau_s", 0.0))
     if "gamma" in chosen and "gamma" in tq:
         point["gamma.one_minus_gamma"] = 1.0 - float(tq["gamma"])

@@ -30,7 +30,7 @@ from sb3_tabq.persistence import atomic_open
 
 #: ``TabularQ`` keywords that only change how the learned table is flown (FAA), unless the
 #: FAA also chooses the exploiting action in training (``train_with_faa``)
-FLIGHT_ONLY_TABULARQ_KEYS = ("faa_sigma_scale", "faa_window")
+FLIGHT_ONLY_TABULARQ_KEYS = ("faa",)
 #: bumped when the trainer changes what a key trains
 KEY_VERSION = 1
 
