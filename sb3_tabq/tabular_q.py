@@ -86,6 +86,7 @@ from sb3_tabq.discretize import (
 from sb3_tabq.exploration import epsilon_greedy_actions, epsilon_greedy_one, row_max
 from sb3_tabq.persistence import atomic_save, check_is_tabular_q_zip
 from sb3_tabq.policies import (
+    LEGACY_FAA_KEYWORDS,
     FAAConfig,
     FAAPolicy,
     TabularQPolicy,
@@ -260,8 +261,7 @@ class TabularQ(BaseAlgorithm):
         """The FAA settings of a loaded model: those given to ``load``, else the saved ones
         (a zip saved before ``FAAConfig`` holds them as ``faa_sigma_scale``/``faa_window``)."""
         saved = fold_legacy_faa_keywords(
-            {k: self.__dict__.pop(k) for k in ("faa_sigma_scale", "faa_window")
-             if k in self.__dict__})
+            {k: self.__dict__.pop(k) for k in LEGACY_FAA_KEYWORDS if k in self.__dict__})
         self.faa = FAAConfig.from_value(self.faa if self.faa is not None else saved.get("faa"))
 
     def _make_policy(self, policy_class: type[TabularQPolicy], **overrides: Any) -> TabularQPolicy:
