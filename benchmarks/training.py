@@ -355,7 +355,7 @@ def greedy_controller(label: str, run: TrainingRun) -> Controller:
 
 def faa_controller(label: str, run: TrainingRun) -> Controller:
     """The fuzzy-action-assignment policy on a trained model's table (Eqs. 15-16), with the
-    model's own membership width (the formulation's ``faa_sigma_scale``), flown with the
+    model's own FAA settings (the formulation's ``faa``, an ``FAAConfig``), flown with the
     formulation's flight-time settings (:func:`envs.flight_policy.flown_with`)."""
     from envs.flight_policy import flown_with
 
