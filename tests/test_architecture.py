@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -194,3 +195,30 @@ def test_one_module_asks_whether_a_process_runs():
                      if isinstance(node, ast.Attribute) and node.attr == "kill"
                      and isinstance(node.value, ast.Name) and node.value.id == "os"})
     assert askers == ["sb3_tabq.processes"], askers
+
+
+def test_faa_settings_are_fields_of_one_config():
+    """An FAA setting is a field of ``sb3_tabq.policies.FAAConfig``: no module threads an
+    ``faa_*`` keyword through the layers (a parameter or a keyword argument anywhere; a key
+    in the layers that carry ``TabularQ`` keywords), and only ``sb3_tabq.policies`` names
+    the keywords of earlier versions (to fold them)."""
+    spelled = sorted({f"{name}: {word}" for name, path in MODULES.items()
+                      for node in ast.walk(ast.parse(path.read_text(), str(path)))
+                      for word in _faa_keywords(node, name.split(".")[0])})
+    assert spelled == ["sb3_tabq.policies: faa_sigma_scale",
+                       "sb3_tabq.policies: faa_window"], spelled
+
+
+def _faa_keywords(node: ast.AST, package: str) -> list[str]:
+    """The ``faa_*`` names ``node`` receives or passes as a keyword, or (outside the
+    studies, whose result keys may start with ``faa_``) writes as a string."""
+    if isinstance(node, ast.arg):
+        words = [node.arg]
+    elif isinstance(node, ast.keyword):
+        words = [node.arg or ""]
+    elif isinstance(node, ast.Constant) and isinstance(node.value, str) \
+            and package != "benchmarks":
+        words = [node.value]
+    else:
+        return []
+    return [w for w in words if re.fullmatch(r"faa_[a-z_]+", w) and w != "faa_policy"]

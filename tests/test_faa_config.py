@@ -178,17 +178,11 @@ def test_the_search_space_draws_config_fields_and_reproduces_the_base():
     assert isinstance(drawn, FAAConfig) and drawn != base.tabularq_kwargs["faa"]
 
 
-def test_faa_settings_are_not_written_twice():
-    """No module but ``sb3_tabq/policies.py`` spells the keywords of earlier versions, and
-    ``TabularQ`` has no FAA keyword but ``faa``: a new setting is a field there, not a
-    keyword threaded through the algorithm."""
+def test_tabular_q_takes_the_faa_settings_as_one_keyword():
+    """``faa`` is TabularQ's one FAA-settings keyword (``tests/test_architecture.py`` checks
+    no module threads an ``faa_*`` keyword instead)."""
     import inspect
 
-    root = pathlib.Path(__file__).resolve().parents[1]
-    spelled = [p.relative_to(root).as_posix()
-               for folder in ("sb3_tabq", "envs", "experiments", "tuning", "benchmarks")
-               for p in (root / folder).rglob("*.py")
-               if any(k in p.read_text() for k in ('"faa_sigma_scale"', '"faa_window"'))]
-    assert spelled == ["sb3_tabq/policies.py"]
     keywords = [k for k in inspect.signature(TabularQ.__init__).parameters if "faa" in k]
     assert keywords == ["train_with_faa", "faa"]
+    assert list(inspect.signature(FAAPolicy.__init__).parameters).count("faa") == 1
