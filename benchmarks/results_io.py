@@ -18,16 +18,20 @@ from typing import Any
 import numpy as np
 
 from sb3_tabq.persistence import atomic_write_text
+from sb3_tabq.policies import FAAConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 RESULTS_DIR = REPO_ROOT / "benchmarks" / "results"
 
 
 def jsonable(obj: Any) -> Any:
-    """Convert numpy scalars/arrays, tuples, paths and schedule objects to JSON types.
+    """Convert numpy scalars/arrays, tuples, paths and schedule objects to JSON types (an
+    ``FAAConfig`` to the dict of its fields, as a parameter file writes it).
 
     Non-finite floats become ``None`` (JSON has no NaN); unknown objects their ``repr``.
     """
+    if isinstance(obj, FAAConfig):
+        obj = obj.to_dict()
     if isinstance(obj, Mapping):
         return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):

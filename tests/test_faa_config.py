@@ -139,8 +139,9 @@ def _every_field_set() -> FAAConfig:
 
 
 def test_every_field_travels_through_every_file(tmp_path):
-    """The model zip, the parameter file, the rl-zoo3 file and the table cache's key carry
-    every field, because each writes the config's own fields."""
+    """The model zip, the parameter file, the rl-zoo3 file, a study's result record and the
+    table cache's key carry every field, because each writes the config's own fields."""
+    from benchmarks.results_io import jsonable
     from experiments.params import TrialSpec, load_params, save_params
     from experiments.zoo_hyperparams import _plain
     from tuning.table_cache import training_key
@@ -155,6 +156,8 @@ def test_every_field_travels_through_every_file(tmp_path):
     assert load_params(path)[1]["faa"] == config
     entry = yaml.safe_load(yaml.safe_dump({"faa": _plain(config, "faa")}))
     assert TabularQ(env=PointEnv(2), n_bins=3, **entry).faa == config  # as rl-zoo3 builds it
+    assert jsonable({"tabularq_kwargs": {"faa": config}}) == {
+        "tabularq_kwargs": {"faa": config.to_dict()}}
     # flight-only: no field enters the training key, unless FAA also trains
     plain, flown = TrialSpec({}, {}), TrialSpec({}, {"faa": config})
     assert training_key(plain, 0, 64, 1) == training_key(flown, 0, 64, 1)
