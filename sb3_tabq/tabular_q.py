@@ -138,7 +138,9 @@ class TabularQ(BaseAlgorithm):
     :param faa: how FAA flies the table, wherever it does (the ``"FAAPolicy"`` policy,
         :meth:`faa_policy`, ``train_with_faa``): an :class:`~sb3_tabq.policies.FAAConfig`
         or a dict of its fields (``{"sigma_scale": 0.5, "window": None}``); ``None``: the
-        paper's. Saved with the model.
+        paper's. Saved with the model. (The keywords of earlier versions,
+        ``faa_sigma_scale`` and ``faa_window``, are refused naming this one; zips saved
+        with them load with their values.)
     :param duplicate_update: how envs that hit the same entry in one vectorised step combine:
         ``"compound"`` (default) or ``"mean"`` (see the module docstring)
     :param stats_window_size: episodes averaged for ``rollout/ep_rew_mean``
