@@ -436,7 +436,9 @@ class _Recorder:
         }
         out = {}
         for name, a in arrays.items():
-            a = np.ascontiguousarray(a.T, dtype=np.float64)  # a copy: (N, T + 1)
+            # always a copy, (N, T + 1): ascontiguousarray returns a one-aircraft
+            # (1, T + 1) broadcast view as it is, read-only
+            a = np.array(a.T, dtype=np.float64, order="C")
             a[~valid] = np.nan
             out[name] = a
         return Trajectories(

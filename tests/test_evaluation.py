@@ -97,6 +97,19 @@ def test_repeats_tile_the_initial_conditions(pid_nominal):
     np.testing.assert_allclose(tr.theta_rad[20:], pid_nominal.theta_rad)
 
 
+def test_a_set_of_one_initial_condition_rolls_out_as_that_row_of_a_larger_set(pid_nominal):
+    """One aircraft (the paper's step set): every recorded array is its own writable copy,
+    the same numbers as the first aircraft of the full set."""
+    import dataclasses
+
+    one = dataclasses.replace(get_evaluation_set("nominal"), name="one",
+                              theta0_deg=get_evaluation_set("nominal").theta0_deg[:1])
+    tr = rollout(PIDController.tuned(), one)
+    assert tr.num_envs == 1
+    np.testing.assert_array_equal(tr.theta_rad[0], pid_nominal.theta_rad[0])
+    np.testing.assert_array_equal(tr.time_s[0], pid_nominal.time_s[0])
+
+
 def test_evaluate_is_json_serialisable_with_expected_keys(tmp_path):
     out = evaluate(PIDController.tuned(), sets=("nominal", "tracking"))
     text = json.dumps(out, allow_nan=False)  # NaN/inf would not be strict JSON
