@@ -436,8 +436,8 @@ class _Recorder:
         }
         out = {}
         for name, a in arrays.items():
-            # always a copy, (N, T + 1): ascontiguousarray returns a one-aircraft
-            # (1, T + 1) broadcast view as it is, read-only
+            # always a copy, (N, T + 1): for N = 1 the transpose is already contiguous, and
+            # ascontiguousarray would hand back a view (read-only for the broadcast time)
             a = np.array(a.T, dtype=np.float64, order="C")
             a[~valid] = np.nan
             out[name] = a
