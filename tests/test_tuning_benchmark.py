@@ -244,6 +244,36 @@ def test_the_choice_uses_only_fresh_seed_numbers(monkeypatch):
         selection.check_fresh_seeds([100, 100], config)
 
 
+def test_candidates_and_choice_go_by_the_margin_over_the_base_not_by_a_product(monkeypatch):
+    # study values (seed 0): the base (sigma 0.5) at (1, 1); sigma 0.2 hardly moves the
+    # elevator (5, 0.01): the smallest product (0.05) but 5x the base's ITAE; sigma 0.45 is
+    # 5 % worse on ITAE (1.05, 0.98); sigma 0.3 dominates the base (0.95, 0.97)
+    table = {(0.5, 0): (1.0, 1.0, 0.0), (0.2, 0): (5.0, 0.01, 0.0),
+             (0.45, 0): (1.05, 0.98, 0.0), (0.3, 0): (0.95, 0.97, 0.0)}
+    config = _config()
+    assert _faa(0.5) == base_params(BASE, ("faa",))
+    study = _study_of([0.5, 0.2, 0.45, 0.3], config, monkeypatch, table)
+    base = study_lib.base_trial(study, config)
+    assert base.number == 0
+    # hand-derived margins (largest ratio to the base's values): 5.0, 1.05, 0.97
+    assert [study_lib.margin(t.values, base.values) for t in study.trials[1:]] == \
+        pytest.approx([5.0, 1.05, 0.97])
+    assert [t.number for t in selection.top_candidates(study, config, 2, reference=base)] == \
+        [3, 2]  # the base itself is the reference, never a candidate
+    assert selection.top_candidates(study, config, 1)[0].number == 1  # the product's pick
+    assert study_lib.pareto_choice(study, config).number == 3
+    # with nothing that beats it, best.json is the base itself, not the smallest product
+    nothing_better = _study_of([0.5, 0.2, 0.45], config, monkeypatch, table)
+    assert study_lib.pareto_choice(nothing_better, config).number == 0
+    # on fresh seeds with nothing dominating, the choice is the closest to it
+    rows = {"degenerate": {"mean": [5.0, 0.01], "exit_fraction": 0.0},
+            "near": {"mean": [1.02, 0.99], "exit_fraction": 0.0}}
+    ref = {"mean": [1.0, 1.0], "exit_fraction": 0.0}
+    assert selection.choose(rows, ref, RATIO)[:2] == ("near", False)
+    with pytest.raises(ValueError, match="positive"):
+        study_lib.margin([1.0, 1.0], [0.0, 1.0])
+
+
 # ------------------------------------------------------------------ the tuned formulation
 def _result(dominates):
     spec = BASE.copy()

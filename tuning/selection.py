@@ -4,13 +4,19 @@ on those numbers only.
 A study's values are means over its few training seeds, and the best of many noisy trials
 is biased low (the winner's curse: a point that looked better on the study's seeds can lose
 on others). So, as rl-zoo3's maintainers do before calling settings tuned, the top
-``n_points`` feasible points (:func:`top_candidates`: Pareto rank, then the scalarised
-value within a rank) are retrained on ``fresh_seeds`` that the study never used
-(:func:`check_fresh_seeds`), beside the reference (the hand-made default), and
-:func:`choose` looks at nothing but those fresh-seed rows: of the candidates that never
-left the envelope on any fresh seed, those that dominate the reference on the mean of the
-fresh seeds, and among them (or, when none does, among all feasible ones) the smallest
-scalarised value. ``dominates_reference`` says whether the choice dominated it.
+``n_points`` feasible points (:func:`top_candidates`) are retrained on ``fresh_seeds`` that
+the study never used (:func:`check_fresh_seeds`), beside the reference (the hand-made
+default), and :func:`choose` looks at nothing but those fresh-seed rows: of the candidates
+that never left the envelope on any fresh seed, those that dominate the reference on the
+mean of the fresh seeds, and among them (or, when none does, among all feasible ones) the
+smallest :func:`tuning.study.margin` over the reference.
+
+Both rank by the margin, not by a product of the objectives: the point is to beat the
+reference, and a product rewards trading one objective away (a table that hardly moves the
+elevator has an effort ratio near 0 and so the smallest product, whatever its ITAE).
+Without a usable reference (none given, or a value that is not positive) they fall back to
+the Pareto rank and :func:`tuning.study.scalarised`. ``dominates_reference`` says whether
+the choice dominated the reference.
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ import numpy as np
 import optuna
 
 from tuning import objective as objective_module
-from tuning.study import is_feasible, scalarised, trial_spec
+from tuning.study import base_trial, is_feasible, margin, margin_applies, scalarised, trial_spec
 
 __all__ = ["check_fresh_seeds", "choose", "dominates", "reevaluate", "reevaluate_front",
            "top_candidates"]
@@ -49,18 +55,31 @@ def _ranks(values: Sequence[Sequence[float]]) -> list[int]:
 
 
 def top_candidates(study: optuna.Study, config: objective_module.ObjectiveConfig,
-                   n_points: int = 5) -> list[optuna.trial.FrozenTrial]:
-    """The ``n_points`` best feasible completed trials of distinct parameters: the Pareto
-    front first, then the next fronts, each ordered by :func:`tuning.study.scalarised`."""
+                   n_points: int = 5, reference: optuna.trial.FrozenTrial | None = None
+                   ) -> list[optuna.trial.FrozenTrial]:
+    """The ``n_points`` best feasible completed trials of distinct parameters.
+
+    :param reference: the trial to beat (the enqueued base, :func:`tuning.study.base_trial`):
+        the candidates are then the trials other than it with the smallest
+        :func:`tuning.study.margin` over its values (those that dominate it first).
+        Without one, or with a value that is not positive: the Pareto front first, then the
+        next fronts, each ordered by :func:`tuning.study.scalarised`.
+    """
     seen, trials = set(), []
+    if reference is not None:
+        seen.add(repr(sorted(reference.params.items())))
     for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
         key = repr(sorted(t.params.items()))
         if is_feasible(t) and key not in seen:
             seen.add(key)
             trials.append(t)
     ranks = _ranks([t.values for t in trials])
-    order = sorted(range(len(trials)), key=lambda i: (
-        ranks[i], scalarised(trials[i].values, config.objectives, config.effort_weight)))
+    if reference is not None and margin_applies(reference.values):
+        order = sorted(range(len(trials)),
+                       key=lambda i: (margin(trials[i].values, reference.values), ranks[i]))
+    else:
+        order = sorted(range(len(trials)), key=lambda i: (
+            ranks[i], scalarised(trials[i].values, config.objectives, config.effort_weight)))
     return [trials[i] for i in order[:n_points]]
 
 
@@ -116,6 +135,8 @@ def choose(rows: Mapping[Any, Mapping[str, Any]], reference: Mapping[str, Any],
     :return: ``(candidate or None, dominates_reference, reason)``
     """
     def value(key: Any) -> float:
+        if margin_applies(reference["mean"]):
+            return margin(rows[key]["mean"], reference["mean"])
         return scalarised(rows[key]["mean"], objectives, effort_weight)
 
     if not rows:
@@ -124,11 +145,13 @@ def choose(rows: Mapping[Any, Mapping[str, Any]], reference: Mapping[str, Any],
     if not feasible:
         return None, False, "every candidate left the envelope on a fresh seed"
     winners = [k for k in feasible if dominates(rows[k]["mean"], reference["mean"])]
+    rule = ("margin over the reference (largest ratio of the means to its)"
+            if margin_applies(reference["mean"]) else "scalarised value")
     if winners:
         return min(winners, key=value), True, ("dominates the reference on the fresh seeds; "
-                                               "the smallest scalarised value of those that do")
+                                               f"the smallest {rule} of those that do")
     return min(feasible, key=value), False, ("none dominates the reference on the fresh seeds; "
-                                             "the smallest scalarised value of the feasible")
+                                             f"the smallest {rule} of the feasible")
 
 
 def reevaluate_front(study: optuna.Study, config: objective_module.ObjectiveConfig,
@@ -145,16 +168,19 @@ def reevaluate_front(study: optuna.Study, config: objective_module.ObjectiveConf
     :param cache: a :class:`tuning.table_cache.TableCache` (candidates that differ only in
         flight settings share their fresh trainings)
     :param progress: called with one line per candidate
-    :return: ``{"fresh_seeds", "reference", "candidates": [{"trial", "study_values",
-        "optuna_params", "params", "fresh"}], "chosen_trial", "dominates_reference",
-        "reason"}``; the study values are recorded, never used by the choice
+    :return: ``{"fresh_seeds", "reference", "reference_trial" (the base's own trial in the
+        study, which ranked the candidates; None without one), "candidates": [{"trial",
+        "study_values", "optuna_params", "params", "fresh"}], "chosen_trial",
+        "dominates_reference", "reason"}``; the study values rank the candidates and are
+        recorded, never used by the choice
     """
     seeds = check_fresh_seeds(fresh_seeds, config)
     say = progress or (lambda line: None)
     reference = reevaluate(reference_spec, config, seeds, cache)
     say(f"reference: mean {reference['mean']}, exits {reference['exit_fraction']}")
+    in_study = base_trial(study, config)
     candidates = []
-    for t in top_candidates(study, config, n_points):
+    for t in top_candidates(study, config, n_points, reference=in_study):
         spec = trial_spec(t, config)
         fresh = reevaluate(spec, config, seeds, cache)
         say(f"trial {t.number}: study {list(t.values)}, fresh mean {fresh['mean']}, "
@@ -165,5 +191,8 @@ def reevaluate_front(study: optuna.Study, config: objective_module.ObjectiveConf
     chosen, wins, reason = choose({c["trial"]: c["fresh"] for c in candidates}, reference,
                                   config.objectives, config.effort_weight)
     return {"fresh_seeds": seeds, "objectives": list(config.objectives),
-            "reference": reference, "candidates": candidates, "chosen_trial": chosen,
+            "reference": reference,
+            "reference_trial": None if in_study is None else {
+                "trial": in_study.number, "study_values": list(in_study.values)},
+            "candidates": candidates, "chosen_trial": chosen,
             "dominates_reference": wins, "reason": reason}

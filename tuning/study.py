@@ -111,6 +111,8 @@ __all__ = [
     "optimize",
     "open_study",
     "ParetoMedianPruner",
+    "margin",
+    "margin_applies",
     "pareto_choice",
     "process_sampler_seed",
     "retry_callback",
@@ -708,12 +710,40 @@ def scalarised(values: Sequence[float], objectives: Sequence[str], effort_weight
     return float(v["itae"] + effort_weight * v["effort"])
 
 
+def margin(values: Sequence[float], reference: Sequence[float]) -> float:
+    """How far ``values`` are from beating ``reference`` (both minimised, the reference
+    positive): the largest ratio ``values[i] / reference[i]``. Below 1 the point dominates
+    the reference; 1.05 means it is at most 5 % worse on its worse objective. Scale-free,
+    and unlike a product it gains nothing from trading one objective away (a table that
+    hardly moves the elevator has an effort ratio near 0, whatever its ITAE).
+
+    :raises ValueError: when the lengths differ or a reference value is not positive
+    """
+    v, r = np.asarray(values, dtype=float), np.asarray(reference, dtype=float)
+    if not margin_applies(reference) or v.shape != r.shape:
+        raise ValueError(f"margin needs positive, finite reference values of the same length "
+                         f"as the values, got values {v.tolist()}, reference {r.tolist()}")
+    return float(np.max(v / r))
+
+
+def margin_applies(reference: Sequence[float] | None) -> bool:
+    """Whether :func:`margin` can rank against ``reference``: values, all positive, finite."""
+    r = np.asarray([] if reference is None else reference, dtype=float)
+    return bool(r.size and np.all(np.isfinite(r)) and np.all(r > 0.0))
+
+
 def pareto_choice(study: optuna.Study, config: objective_module.ObjectiveConfig) -> Any:
-    """The feasible front trial a single parameter file stands for: the smallest
-    :func:`scalarised` value on the front. None when no feasible trial completed."""
+    """The feasible front trial a single parameter file stands for. With the base's own
+    feasible trial in the study (``--enqueue-base``, :func:`base_trial`) and positive
+    values: the front trial of smallest :func:`margin` over it (the base itself when
+    nothing beats it); otherwise the smallest :func:`scalarised` value on the front. None
+    when no feasible trial completed."""
     front = front_trials(study)
     if not front:
         return None
+    base = base_trial(study, config) if getattr(config, "base", None) is not None else None
+    if base is not None and is_feasible(base) and margin_applies(base.values):
+        return min(front, key=lambda t: margin(t.values, base.values))
     return min(front, key=lambda t: scalarised(t.values, config.objectives,
                                                config.effort_weight))
 

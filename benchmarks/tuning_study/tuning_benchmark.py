@@ -14,9 +14,11 @@ points re-evaluated on fresh seeds, the choice registered as the formulation ``t
    default formulation, whose own values are the first trial (``--enqueue-base``), and
    ``--flight-variants`` flight-only trials after each trial that trained, flown from the
    table cache;
-2. re-evaluates the ``--n-points`` best feasible points (Pareto rank, then the product of
-   the ratios) and the hand-made default on ``--fresh-seeds`` the study never trained on,
-   and chooses on those numbers only (:mod:`tuning.selection`);
+2. re-evaluates the ``--n-points`` feasible points closest to beating the hand-made
+   default's own trial (the smallest margin, the largest ratio of a point's values to the
+   default's; :func:`tuning.selection.top_candidates`) and the hand-made default on
+   ``--fresh-seeds`` the study never trained on, and chooses on those numbers only
+   (:mod:`tuning.selection`);
 3. flies the chosen point's and the default's fresh-seed tables (from the cache, no
    training) on the target sets (undisturbed: nominal, servo, take-off, off-design;
    disturbed: the turbulence, noise and variable-reference sets) and checks the flyable
@@ -47,6 +49,7 @@ from benchmarks.table_registry import TableSpec
 from envs.flight_policy import flown_with
 from experiments.formulations import HAND_MADE_DEFAULT, TUNED_PARAMS_FILE
 from experiments.params import TrialSpec, decode_tabularq_kwargs, save_params
+from sb3_tabq.persistence import atomic_write_bytes, atomic_write_text
 from tuning import objective as objective_module
 from tuning import optimize, selection
 from tuning import study as study_lib
@@ -398,7 +401,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     registered = None
     if args.register and chosen_path is not None:
         registered = pathlib.Path(args.tuned_params_out)
-        registered.write_bytes(chosen_path.read_bytes())
+        atomic_write_bytes(registered, chosen_path.read_bytes())
     results = {
         "metric": METRIC,
         "command": " ".join(["python benchmarks/tuning_study/tuning_benchmark.py",
@@ -417,7 +420,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "registered": None if registered is None else repo_relative(registered),
         "wall_s": time.time() - t0,
     }
-    out.write_text(json.dumps(results, indent=2) + "\n")
+    atomic_write_text(out, json.dumps(results, indent=2) + "\n")
     word = "dominates" if result["dominates_reference"] else "does not dominate"
     print(f"chosen trial {result['chosen_trial']} {word} {args.formulation} on fresh seeds "
           f"{fresh}; {counts['n_trainings_saved']} trainings saved by the cache")
