@@ -274,6 +274,31 @@ def test_candidates_and_choice_go_by_the_margin_over_the_base_not_by_a_product(m
         study_lib.margin([1.0, 1.0], [0.0, 1.0])
 
 
+def test_a_race_on_validation_seeds_picks_which_points_reach_the_fresh_seeds(monkeypatch):
+    # in the study (seed 0) sigma 0.3 looks best; on the validation seed 10 it loses to
+    # sigma 0.8, so with one candidate kept only 0.8 is flown on the fresh seed 100
+    table = {(0.5, 0): (1.0, 1.0, 0.0), (0.3, 0): (0.8, 0.8, 0.0), (0.8, 0): (0.9, 0.9, 0.0),
+             (0.5, 10): (1.0, 1.0, 0.0), (0.3, 10): (1.3, 1.2, 0.0), (0.8, 10): (0.95, 0.9, 0.0),
+             (0.5, 100): (1.0, 1.0, 0.0), (0.8, 100): (0.97, 0.96, 0.0)}
+    config = _config()
+    study = _study_of([0.5, 0.3, 0.8], config, monkeypatch, table)
+    calls = []
+    monkeypatch.setattr(objective_module, "train_and_score", _fake_train(table, calls))
+    got = selection.reevaluate_front(study, config, [100], BASE, n_points=1,
+                                     validation_seeds=[10], n_validate=2)
+    assert [(r["trial"], r["kept"]) for r in got["raced"]] == [(2, True), (1, False)]
+    assert [c["trial"] for c in got["candidates"]] == [2]
+    assert calls.count(100) == 2  # the reference and the one kept point, nothing else
+    assert got["chosen_trial"] == 2 and got["dominates_reference"]
+    assert got["validation_reference"]["mean"] == pytest.approx([1.0, 1.0])
+    with pytest.raises(ValueError, match="also fresh seeds"):
+        selection.check_validation_seeds([10, 100], [100], config, 2, 1)
+    with pytest.raises(ValueError, match="training seeds"):
+        selection.check_validation_seeds([0], [100], config, 2, 1)
+    with pytest.raises(ValueError, match="at least n_points"):
+        selection.check_validation_seeds([10], [100], config, 1, 2)
+
+
 # ------------------------------------------------------------------ the tuned formulation
 def _result(dominates):
     spec = BASE.copy()

@@ -31,8 +31,8 @@ import optuna
 from tuning import objective as objective_module
 from tuning.study import base_trial, is_feasible, margin, margin_applies, scalarised, trial_spec
 
-__all__ = ["check_fresh_seeds", "choose", "dominates", "reevaluate", "reevaluate_front",
-           "top_candidates"]
+__all__ = ["check_fresh_seeds", "check_validation_seeds", "choose", "dominates", "reevaluate",
+           "reevaluate_front", "top_candidates"]
 
 
 def dominates(a: Sequence[float], b: Sequence[float]) -> bool:
@@ -99,6 +99,28 @@ def check_fresh_seeds(fresh_seeds: Sequence[int],
     return seeds
 
 
+def check_validation_seeds(validation_seeds: Sequence[int], fresh_seeds: Sequence[int],
+                           config: objective_module.ObjectiveConfig, n_validate: int,
+                           n_points: int) -> list[int]:
+    """The race's seeds, checked (none: no race): distinct, no training seed of the study,
+    no fresh seed, and ``n_validate`` at least ``n_points``.
+
+    :raises ValueError: naming the problem
+    """
+    seeds = [int(s) for s in validation_seeds]
+    if not seeds:
+        return []
+    check_fresh_seeds(seeds, config)
+    shared = sorted(set(seeds) & {int(s) for s in fresh_seeds})
+    if shared:
+        raise ValueError(f"validation seeds {shared} are also fresh seeds: the choice needs "
+                         f"seeds the race never used")
+    if n_validate < n_points:
+        raise ValueError(f"n_validate ({n_validate}) must be at least n_points ({n_points}): "
+                         f"the race keeps n_points of its n_validate")
+    return seeds
+
+
 def reevaluate(spec: Any, config: objective_module.ObjectiveConfig, seeds: Sequence[int],
                cache: Any = None) -> dict[str, Any]:
     """Train ``spec`` on each seed with the study's budget (scored once, at the end) and
@@ -154,11 +176,43 @@ def choose(rows: Mapping[Any, Mapping[str, Any]], reference: Mapping[str, Any],
                                              f"the smallest {rule} of the feasible")
 
 
+def _race(pool: Sequence[optuna.trial.FrozenTrial], config: objective_module.ObjectiveConfig,
+          seeds: Sequence[int], reference_spec: Any, cache: Any,
+          say: Callable[[str], None]) -> tuple[list[Any], dict[str, Any]]:
+    """``pool`` retrained on the validation ``seeds``, as ``(trial, row)`` pairs best first
+    (the smallest margin over the reference there; a point that left the envelope last),
+    and the reference's row."""
+    reference = reevaluate(reference_spec, config, seeds, cache)
+    say(f"validation reference: mean {reference['mean']}, exits {reference['exit_fraction']}")
+    rows = []
+    for t in pool:
+        row = reevaluate(trial_spec(t, config), config, seeds, cache)
+        say(f"trial {t.number}: study {list(t.values)}, validation mean {row['mean']}, "
+            f"exits {row['exit_fraction']}")
+        rows.append((t, row))
+
+    def rank(item: tuple[Any, dict[str, Any]]) -> tuple[bool, float]:
+        row = item[1]
+        value = (margin(row["mean"], reference["mean"]) if margin_applies(reference["mean"])
+                 else scalarised(row["mean"], config.objectives, config.effort_weight))
+        return row["exit_fraction"] > 0.0, value
+
+    return sorted(rows, key=rank), reference
+
+
 def reevaluate_front(study: optuna.Study, config: objective_module.ObjectiveConfig,
                      fresh_seeds: Sequence[int], reference_spec: Any, n_points: int = 5,
                      cache: Any = None,
-                     progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+                     progress: Callable[[str], None] | None = None,
+                     validation_seeds: Sequence[int] = (), n_validate: int = 20
+                     ) -> dict[str, Any]:
     """Re-evaluate the top ``n_points`` on ``fresh_seeds`` beside the reference and choose.
+
+    With ``validation_seeds``, a race first: the top ``n_validate`` points are retrained on
+    those seeds beside the reference and only the ``n_points`` closest to beating it there
+    go on to the fresh seeds. Every trial of a study trains on the same seeds, so the
+    search can fit those seeds' random streams; the validation seeds (neither training nor
+    fresh) pick the candidates without touching the seeds the choice is made on.
 
     :param study: the finished study
     :param config: its trial configuration
@@ -168,31 +222,56 @@ def reevaluate_front(study: optuna.Study, config: objective_module.ObjectiveConf
     :param cache: a :class:`tuning.table_cache.TableCache` (candidates that differ only in
         flight settings share their fresh trainings)
     :param progress: called with one line per candidate
-    :return: ``{"fresh_seeds", "reference", "reference_trial" (the base's own trial in the
-        study, which ranked the candidates; None without one), "candidates": [{"trial",
-        "study_values", "optuna_params", "params", "fresh"}], "chosen_trial",
-        "dominates_reference", "reason"}``; the study values rank the candidates and are
-        recorded, never used by the choice
+    :param validation_seeds: seeds for the race (none: no race); disjoint from the training
+        and the fresh seeds
+    :param n_validate: how many points the race starts with
+    :return: ``{"fresh_seeds", "validation_seeds", "reference", "validation_reference"
+        (None without a race), "reference_trial" (the base's own trial in the study, which
+        ranked the candidates; None without one), "raced" (per raced trial, best first, its
+        study and validation values and whether it was kept), "candidates": [{"trial",
+        "study_values", "validation" (or None), "optuna_params", "params", "fresh"}],
+        "chosen_trial", "dominates_reference", "reason"}``; the study and validation values
+        pick the candidates and are recorded, never used by the choice
     """
     seeds = check_fresh_seeds(fresh_seeds, config)
+    validation = check_validation_seeds(validation_seeds, seeds, config, n_validate, n_points)
     say = progress or (lambda line: None)
+    in_study = base_trial(study, config)
+    validation_reference, raced = None, []
+    if validation:
+        pool = top_candidates(study, config, n_validate, reference=in_study)
+        ranked, validation_reference = _race(pool, config, validation, reference_spec,
+                                             cache, say)
+        picked = ranked[:n_points]
+        raced = [{"trial": t.number, "study_values": list(t.values),
+                  "validation_mean": row["mean"], "validation_worst": row["worst"],
+                  "exit_fraction": row["exit_fraction"], "kept": i < n_points}
+                 for i, (t, row) in enumerate(ranked)]
+        say(f"race: kept {[t.number for t, _ in picked]} of {[t.number for t in pool]}")
+    else:
+        picked = [(t, None) for t in top_candidates(study, config, n_points, reference=in_study)]
     reference = reevaluate(reference_spec, config, seeds, cache)
     say(f"reference: mean {reference['mean']}, exits {reference['exit_fraction']}")
-    in_study = base_trial(study, config)
     candidates = []
-    for t in top_candidates(study, config, n_points, reference=in_study):
+    for t, row in picked:
         spec = trial_spec(t, config)
         fresh = reevaluate(spec, config, seeds, cache)
         say(f"trial {t.number}: study {list(t.values)}, fresh mean {fresh['mean']}, "
             f"exits {fresh['exit_fraction']}")
         candidates.append({"trial": t.number, "study_values": list(t.values),
+                           "validation": None if row is None else {
+                               k: row[k] for k in ("seeds", "per_seed", "mean", "worst",
+                                                   "exit_fraction")},
                            "optuna_params": dict(t.params), "params": spec.to_json(),
                            "fresh": fresh})
     chosen, wins, reason = choose({c["trial"]: c["fresh"] for c in candidates}, reference,
                                   config.objectives, config.effort_weight)
-    return {"fresh_seeds": seeds, "objectives": list(config.objectives),
-            "reference": reference,
+    return {"fresh_seeds": seeds, "validation_seeds": validation,
+            "objectives": list(config.objectives), "reference": reference,
+            "validation_reference": None if validation_reference is None else {
+                k: validation_reference[k] for k in ("seeds", "per_seed", "mean", "worst",
+                                                     "exit_fraction")},
             "reference_trial": None if in_study is None else {
                 "trial": in_study.number, "study_values": list(in_study.values)},
-            "candidates": candidates, "chosen_trial": chosen,
+            "raced": raced, "candidates": candidates, "chosen_trial": chosen,
             "dominates_reference": wins, "reason": reason}

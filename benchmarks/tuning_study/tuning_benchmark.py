@@ -330,6 +330,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fresh-seeds", default="100,101,102,103,104",
                    help="re-evaluation seeds, none a training seed of the study")
     p.add_argument("--n-points", type=int, default=5, help="front points re-evaluated")
+    p.add_argument("--validation-seeds", default="10,11,12,13,14",
+                   help="seeds of the race before the fresh seeds (neither training nor "
+                        "fresh); '' for no race")
+    p.add_argument("--n-validate", type=int, default=20,
+                   help="points the race starts with (the --n-points closest to beating the "
+                        "default there go on to the fresh seeds)")
     p.add_argument("--out", default=str(RESULTS_DIR / "tuning_scale_free.json"))
     p.add_argument("--register", action="store_true",
                    help=f"write the choice to {repo_relative(TUNED_PARAMS_FILE)} (the "
@@ -348,6 +354,7 @@ def _smoke(args: argparse.Namespace) -> None:
     args.minutes = 3.0 if args.minutes is None else args.minutes
     args.timesteps, args.n_envs = 20480, 256
     args.eval_sets, args.fresh_seeds, args.n_evals, args.n_points = "nominal,servo", "100,101", 2, 2
+    args.validation_seeds, args.n_validate = "10", 3
     args.run_dir, args.study_name, args.workers = "runs/tuning_smoke", "smoke", 1
     args.out = "runs/tuning_smoke/tuning_scale_free.json"
 
@@ -377,6 +384,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     opt_args = optimize.build_parser().parse_args(opt_argv)
     config = optimize.check_args(opt_args)
     fresh = selection.check_fresh_seeds([int(s) for s in args.fresh_seeds.split(",")], config)
+    validation = selection.check_validation_seeds(
+        [int(s) for s in args.validation_seeds.split(",") if s.strip()], fresh, config,
+        args.n_validate, args.n_points)
     t0 = time.time()
     summary = optimize.main(opt_argv + (["--outputs-only"] if args.skip_study else []))
     study_wall_s = time.time() - t0
@@ -387,7 +397,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     t1 = time.time()
     result = selection.reevaluate_front(study, config, fresh, config.base, args.n_points,
-                                        cache, progress=lambda line: print(line, flush=True))
+                                        cache, progress=lambda line: print(line, flush=True),
+                                        validation_seeds=validation, n_validate=args.n_validate)
     chosen_path = write_chosen(out.with_name(out.stem + "_chosen_params.json"), result,
                                config, args.study_name)
     targets = {"reference": check_targets(fly_targets(config.base, config, fresh, cache))}
