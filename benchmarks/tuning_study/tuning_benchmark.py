@@ -249,6 +249,21 @@ def _f(x: float) -> str:
     return f"{x:.3g}"
 
 
+def _pair(values: list[float]) -> str:
+    return f"{_f(values[0])}, {_f(values[1])}"
+
+
+def _race_lines(sel: dict[str, Any]) -> list[str]:
+    """The race's sentence (nothing without a race)."""
+    raced = sel.get("raced") or []
+    if not raced:
+        return []
+    kept = [f"#{r['trial']}" for r in raced if r["kept"]]
+    return [f"Race on validation seeds {sel['validation_seeds']}: {len(raced)} points "
+            f"closest to beating the default in the study retrained there; kept "
+            f"{', '.join(kept)} (the smallest margin over the default on those seeds).", ""]
+
+
 def scale_free_markdown(data: dict[str, Any]) -> str:
     """The docs block of a scale-free study's results (``tuning_scale_free.json``)."""
     st, sel = data["study"], data["selection"]
@@ -262,35 +277,56 @@ def scale_free_markdown(data: dict[str, Any]) -> str:
         f"{st['total_timesteps']:,} env steps per training on {st['n_envs']} envs, training "
         f"seeds {st['training_seeds']}; sets {', '.join(st['eval_sets'])}.",
         "",
+        *_race_lines(sel),
         f"Re-evaluated on fresh seeds {sel['fresh_seeds']} (mean, worst seed):",
         "",
-        "| point | study ITAE ratio, effort ratio | fresh ITAE ratio | fresh effort ratio "
-        "| exits |",
-        "|---|---|---:|---:|---:|",
+        "| point | study ITAE ratio, effort ratio | validation (mean) | fresh ITAE ratio "
+        "| fresh effort ratio | exits |",
+        "|---|---|---|---:|---:|---:|",
     ]
-    ref = sel["reference"]
-    lines.append(f"| hand-made `{st['base_formulation']}` | | {_f(ref['mean'][0])} "
+    ref, val_ref = sel["reference"], sel.get("validation_reference")
+    base = sel.get("reference_trial")
+    base_name = "" if base is None else f" (trial #{base['trial']})"
+    lines.append(f"| hand-made `{st['base_formulation']}`{base_name} | "
+                 f"{'' if base is None else _pair(base['study_values'])} | "
+                 f"{'' if val_ref is None else _pair(val_ref['mean'])} | {_f(ref['mean'][0])} "
                  f"({_f(ref['worst'][0])}) | {_f(ref['mean'][1])} ({_f(ref['worst'][1])}) | "
                  f"{ref['exit_fraction']:.2f} |")
     for c in sel["candidates"]:
-        fr = c["fresh"]
+        fr, val = c["fresh"], c.get("validation")
         mark = " (chosen)" if c["trial"] == sel["chosen_trial"] else ""
-        lines.append(f"| trial #{c['trial']}{mark} | {_f(c['study_values'][0])}, "
-                     f"{_f(c['study_values'][1])} | {_f(fr['mean'][0])} ({_f(fr['worst'][0])})"
-                     f" | {_f(fr['mean'][1])} ({_f(fr['worst'][1])}) | "
-                     f"{fr['exit_fraction']:.2f} |")
+        lines.append(f"| trial #{c['trial']}{mark} | {_pair(c['study_values'])} | "
+                     f"{'' if val is None else _pair(val['mean'])} | "
+                     f"{_f(fr['mean'][0])} ({_f(fr['worst'][0])}) | {_f(fr['mean'][1])} "
+                     f"({_f(fr['worst'][1])}) | {fr['exit_fraction']:.2f} |")
     word = "dominates" if sel["dominates_reference"] else "does **not** dominate"
     lines += ["", f"The chosen point {word} the hand-made default on the fresh seeds "
               f"({sel['reason']})."]
-    targets = data.get("targets", {}).get("chosen")
-    if targets:
-        lines += ["", "The chosen point against the flyable targets (ratios to the tuned "
-                  "PID, mean and worst fresh seed):", "",
-                  "| set | ITAE ratio | effort ratio | bounds | met |", "|---|---:|---:|---|---|"]
-        for s, r in targets["sets"].items():
-            lines.append(f"| {s} | {_f(r['itae_ratio_mean'])} ({_f(r['itae_ratio_worst'])}) "
-                         f"| {_f(r['effort_ratio_mean'])} ({_f(r['effort_ratio_worst'])}) | "
-                         f"{r['bounds'][0]}, {r['bounds'][1]} | {'yes' if r['met'] else 'no'} |")
+    targets = data.get("targets", {})
+    who = [(k, label) for k, label in (("chosen", f"trial #{sel['chosen_trial']}"),
+                                       ("reference", f"`{st['base_formulation']}`"))
+           if k in targets]
+    if who:
+        lines += ["", "Against the flyable targets (ratios to the tuned PID on each set, mean "
+                  "of the fresh seeds and, in brackets, the worst seed; off design the "
+                  "steady-state error too):", "",
+                  "| set | bounds (ITAE, effort) | "
+                  + " | ".join(f"{label} ITAE | effort | met" for _, label in who) + " |",
+                  "|---|---|" + "---:|---:|---|" * len(who)]
+        for s in targets[who[0][0]]["sets"]:
+            first = targets[who[0][0]]["sets"][s]
+            cells = []
+            for k, _ in who:
+                r = targets[k]["sets"][s]
+                sse = ("" if r["steady_state_error_deg_mean"] is None
+                       else f", {r['steady_state_error_deg_mean']:.3f}°")
+                cells.append(f"{_f(r['itae_ratio_mean'])} ({_f(r['itae_ratio_worst'])}) | "
+                             f"{_f(r['effort_ratio_mean'])} ({_f(r['effort_ratio_worst'])}) | "
+                             f"{'yes' if r['met'] else 'no'}{sse}")
+            lines.append(f"| {s} | {first['bounds'][0]}, {first['bounds'][1]} | "
+                         + " | ".join(cells) + " |")
+        lines += ["", "All targets met: " + ", ".join(
+            f"{label} {'yes' if targets[k]['all_met'] else 'no'}" for k, label in who) + "."]
     return "\n".join(lines)
 
 
