@@ -116,10 +116,14 @@ def targets(best: dict[str, Any], pid: dict[str, Any], front: list[dict[str, Any
 
 
 def run_rung(name: str, seed: int, episodes: int | None, n_envs: int, sets: list[Any],
-             tb_dir: Path | None) -> dict[str, Any]:
+             tb_dir: Path | None, task_overrides: dict[str, Any] | None = None
+             ) -> dict[str, Any]:
+    """Train formulation ``name`` (with ``task_overrides`` over its task keywords) on one
+    seed and fly its FAA (as the formulation flies it), greedy and, with flight-time
+    settings, unshaped FAA policies on ``sets``."""
     form = get_formulation(name)
     run = train_formulation(name, form, episodes=episodes, n_envs=n_envs, seed=seed,
-                            tensorboard_log=tb_dir)
+                            tensorboard_log=tb_dir, task_overrides=task_overrides)
     over = flight_overrides(run.task_kwargs)
     out: dict[str, Any] = {"training": run.record(), "flight": dict(form.flight)}
     faa = run.model.faa_policy()

@@ -121,6 +121,21 @@ def sac_points(sac: Mapping[str, Any]) -> list[dict[str, Any]]:
     return points
 
 
+def _label_log_axes(ax: Any) -> None:
+    """Readable log axes: on an axis spanning less than two decades, plain labels at 2 and
+    5 × each power of ten (matplotlib's own minor labels overlap there, or are missing
+    when the span holds no power of ten); on a wider one, the powers of ten only."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    for axis, (lo, hi) in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
+        if lo > 0 and hi / lo < 100:
+            axis.set_minor_locator(LogLocator(base=10, subs=(2.0, 5.0)))
+            axis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        else:
+            axis.set_minor_formatter(NullFormatter())
+        axis.set_tick_params(which="minor", labelsize=7)
+
+
 def plot(result: Mapping[str, Any], path: Path) -> Path:
     import matplotlib
 
@@ -154,6 +169,8 @@ def plot(result: Mapping[str, Any], path: Path) -> Path:
             ax.set_ylabel(f"{set_name}\n{ylabels[metric]}", fontsize=8)
             if r == len(PANELS) - 1:
                 ax.set_xlabel(xlabel)
+    for ax in (a for row in axes for a in row):
+        _label_log_axes(ax)
     axes[0][0].legend(fontsize=7, loc="best")
     fig.suptitle(f"Quality against training cost, formulation {result['formulation']} "
                  "(every seed; SAC's learning curves as lines; lower is better)", fontsize=10)

@@ -12,15 +12,21 @@ flown by the same evaluator), and writes ``sac_levers.json``, which the SAC page
 A lever is what differs from the baseline's configuration: task keywords on top of the
 formulation (``--task``: an error integral in the observation, a reward change) or a SAC
 hyper-parameter (``--gamma``). A task keyword is a lever the default formulation does not
-give the table, and the table says so.
+give the table, and the table says so; with ``--table-seeds 0 1 2`` the script also trains
+the formulation's TabularQ with each task lever (and without, for reference), one seed
+after the other, and flies its FAA policy as the formulation flies it on the same sets,
+so that the lever is seen on both learners.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from benchmarks.markdown_tables import fmt
 from benchmarks.results_io import RESULTS_DIR, load_json, write_json
@@ -34,6 +40,8 @@ HYPERPARAMETER_LEVERS = ("gamma",)
 #: configuration entries that may differ without being a lever (budget, logging, device)
 NOT_LEVERS = ("timesteps", "minutes", "device", "eval_every_steps", "seed")
 NOMINAL, DISTURBED = "nominal", "turbulence_noise"
+#: task keywords that change what the agent observes (the table would need new bins)
+OBSERVATION_KEYS = ("observation", "observe_error_integral", "observe_previous_action")
 
 
 def lever_of(run_config: Mapping[str, Any], baseline_config: Mapping[str, Any]
@@ -73,13 +81,57 @@ def _final(result: Mapping[str, Any]) -> dict[str, Any]:
     ev = result["evaluation"]
     return {"itae_deg_s2": ev[NOMINAL]["aggregate"]["itae_deg_s2"]["mean"],
             "steady_state_error_deg": ev[NOMINAL]["aggregate"]["steady_state_error_deg"]["mean"],
+            "effort_rad": ev[NOMINAL]["aggregate"]["control_effort_rad"]["mean"],
             "disturbed_rms_error_deg": ev[DISTURBED]["aggregate"]["rms_error_deg"]["mean"],
             "exits_any_set": sum(int(s["n_terminated"]) for s in ev.values())}
 
 
-def summarize_levers(runs: Sequence[Path], baseline: Path, summary: Path) -> dict[str, Any]:
+def _table_row(per_seed: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Means over seeds of a TabularQ FAA policy's numbers (``run_rung``'s ``faa``)."""
+    def mean(set_name: str, key: str) -> float:
+        return float(np.mean([r[set_name][key] for r in per_seed]))
+
+    return {"seeds": len(per_seed), "itae_deg_s2": mean(NOMINAL, "itae_deg_s2"),
+            "steady_state_error_deg": mean(NOMINAL, "steady_state_error_deg"),
+            "effort_rad": mean(NOMINAL, "control_effort_rad"),
+            "disturbed_rms_error_deg": mean(DISTURBED, "rms_error_deg"),
+            "exits_any_set": int(sum(v["n_terminated"] for r in per_seed for v in r.values()))}
+
+
+def table_with_levers(formulation: str, levers: Sequence[Mapping[str, Any]],
+                      seeds: Sequence[int]) -> dict[str, Any]:
+    """TabularQ on ``formulation`` with each distinct task lever of ``levers`` and without
+    (key ``"none"``), per lever the FAA policy's means over ``seeds`` on every set; a lever
+    that changes the observation is recorded as not flown, with the reason."""
+    from benchmarks.formulation.formulation_study import run_rung
+    from envs.evaluation import EVALUATION_SETS
+
+    tasks = {"none": {}}
+    out: dict[str, Any] = {}
+    for lever in levers:
+        if not lever["task"]:
+            continue
+        key = json.dumps(lever["task"], sort_keys=True)
+        if set(lever["task"]) & set(OBSERVATION_KEYS):
+            out[key] = {"not_flown": "it changes the observation, for which the table needs "
+                                     "bins the formulation does not have (the tuning study's "
+                                     "state group searches them)"}
+        else:
+            tasks[key] = dict(lever["task"])
+    out = {"none": None, **out}  # the formulation as it is first
+    for key, task in tasks.items():
+        per_seed = [run_rung(formulation, int(s), None, 200, list(EVALUATION_SETS), None,
+                             task_overrides=task)["faa"] for s in seeds]
+        out[key] = _table_row(per_seed)
+        print(f"TabularQ {formulation} with {key}: {out[key]}", flush=True)
+    return out
+
+
+def summarize_levers(runs: Sequence[Path], baseline: Path, summary: Path,
+                     table_seeds: Sequence[int] = ()) -> dict[str, Any]:
     """The lever runs beside the baseline seed (at the same env steps on its curve, and at
-    its end) and the PID of ``summary`` (``sac_<formulation>.json``)."""
+    its end) and the PID of ``summary`` (``sac_<formulation>.json``); with ``table_seeds``
+    also the formulation's TabularQ with each task lever (:func:`table_with_levers`)."""
     base = load_json(baseline)
     pid = load_json(summary)["pid"]
     rows = []
@@ -97,11 +149,18 @@ def summarize_levers(runs: Sequence[Path], baseline: Path, summary: Path) -> dic
                 "itae_deg_s2": at[NOMINAL]["itae_deg_s2"],
                 "disturbed_rms_error_deg": at[DISTURBED]["rms_error_deg"]},
         })
-    return {"baseline": {"file": Path(baseline).name,
+    table = None
+    if table_seeds:
+        table = {"seeds": [int(s) for s in table_seeds], "n_envs": 200,
+                 "rows": table_with_levers(base["formulation"], [r["lever"] for r in rows],
+                                           table_seeds)}
+    return {"formulation": base.get("formulation"), "table": table,
+            "baseline": {"file": Path(baseline).name,
                          "env_steps": int(base["training"]["env_steps"]),
                          "final": _final(base)},
             "pid": {"itae_deg_s2": pid[NOMINAL]["itae_deg_s2"],
                     "steady_state_error_deg": pid[NOMINAL]["steady_state_error_deg"],
+                    "effort_rad": pid[NOMINAL]["control_effort_rad"],
                     "disturbed_rms_error_deg": pid[DISTURBED]["rms_error_deg"]},
             "runs": rows}
 
@@ -117,29 +176,48 @@ def sac_levers_markdown(data: Mapping[str, Any]) -> str:
     turbulence + noise, envelope exits over every set)."""
     b, pid = data["baseline"], data["pid"]
     lines = ["| run | beyond the default formulation | env steps | nominal ITAE (deg s²) "
-             "| steady-state error (deg) | turbulence + noise RMS (deg) | exits | baseline "
-             "at the same steps: ITAE, RMS |",
-             "|---|---|---:|---:|---:|---:|---:|---|"]
+             "| steady-state error (deg) | nominal effort (rad) | turbulence + noise RMS "
+             "(deg) | exits | baseline at the same steps: ITAE, RMS |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---|"]
+    table = data.get("table")
     for r in data["runs"]:
         f, at = r["final"], r["baseline_at_same_steps"]
-        beyond = ("yes (the table does not get it)" if r["lever"]["beyond_default_formulation"]
-                  else "no (SAC hyper-parameter)")
+        beyond = ("yes (not in the table's default formulation)"
+                  if r["lever"]["beyond_default_formulation"] else "no (SAC hyper-parameter)")
         lines.append(
             f"| {_lever_label(r['lever'])} | {beyond} | {r['env_steps']:,} | "
             f"{fmt(f['itae_deg_s2'])} | {fmt(f['steady_state_error_deg'])} | "
+            f"{fmt(f.get('effort_rad'))} | "
             f"{fmt(f['disturbed_rms_error_deg'])} | {f['exits_any_set']} | "
             f"{fmt(at['itae_deg_s2'])}, {fmt(at['disturbed_rms_error_deg'])} "
             f"({at['env_steps']:,} steps) |")
     bf = b["final"]
     lines += [f"| baseline (`{b['file']}`), its end | no | {b['env_steps']:,} | "
               f"{fmt(bf['itae_deg_s2'])} | {fmt(bf['steady_state_error_deg'])} | "
+              f"{fmt(bf.get('effort_rad'))} | "
               f"{fmt(bf['disturbed_rms_error_deg'])} | {bf['exits_any_set']} | |",
               f"| tuned PID | | | {fmt(pid['itae_deg_s2'])} | "
-              f"{fmt(pid['steady_state_error_deg'])} | {fmt(pid['disturbed_rms_error_deg'])} "
-              "| | |", "",
+              f"{fmt(pid['steady_state_error_deg'])} | {fmt(pid.get('effort_rad'))} | "
+              f"{fmt(pid['disturbed_rms_error_deg'])} | | |", "",
               "Every run seed 0, its final policy; the baseline's numbers at the same steps "
               "come from its learning curve (the same sets and evaluator, flown every "
               "20,000 env steps)."]
+    if table:
+        lines += ["", f"TabularQ + FAA on `{data.get('formulation', 'the formulation')}` "
+                  f"with the same task levers (means over seeds {table['seeds']}, "
+                  f"{table['n_envs']} envs, the formulation's budget, flown as it flies):", "",
+                  "| table trained with | nominal ITAE (deg s²) | steady-state error (deg) | "
+                  "nominal effort (rad) | turbulence + noise RMS (deg) | exits |",
+                  "|---|---:|---:|---:|---:|---:|"]
+        for key, r in table["rows"].items():
+            label = "the formulation as it is" if key == "none" else ", ".join(
+                f"`{k}` = {v}" for k, v in json.loads(key).items())
+            if "not_flown" in r:
+                lines.append(f"| {label} | not trained: {r['not_flown']} | | | | |")
+                continue
+            lines.append(f"| {label} | {fmt(r['itae_deg_s2'])} | "
+                         f"{fmt(r['steady_state_error_deg'])} | {fmt(r.get('effort_rad'))} | "
+                         f"{fmt(r['disturbed_rms_error_deg'])} | {r['exits_any_set']} |")
     return "\n".join(lines)
 
 
@@ -156,6 +234,8 @@ def main(argv: list[str] | None = None) -> Path:
     p.add_argument("--results-dir", type=Path, default=RESULTS_DIR)
     p.add_argument("--out", type=Path, default=None,
                    help="default <results-dir>/sac_levers.json")
+    p.add_argument("--table-seeds", type=int, nargs="*", default=[],
+                   help="also train TabularQ with each task lever on these seeds")
     a = p.parse_args(argv)
 
     def resolve(name: str) -> Path:
@@ -166,7 +246,7 @@ def main(argv: list[str] | None = None) -> Path:
 
     try:
         data = summarize_levers([resolve(r) for r in a.runs], resolve(a.baseline),
-                                resolve(a.summary))
+                                resolve(a.summary), a.table_seeds)
     except ValueError as exc:
         p.error(str(exc))
     return write_json(a.out if a.out is not None else a.results_dir / "sac_levers.json", data)
