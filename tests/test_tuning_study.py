@@ -22,6 +22,9 @@ from tuning import study as study_lib
 SCRIPT = optimize.__file__
 TINY = ["--timesteps", "2048", "--n-envs", "64", "--n-evals", "2", "--train-seeds", "1",
         "--eval-sets", "nominal", "--no-tensorboard"]
+#: a budget whose trials train for seconds, so that the 0.2 s poll sees one running before
+#: it ends (with the compiled step a 40,960-step trial could start and end between polls)
+KILLABLE = [*TINY[:1], "1024000", *TINY[2:]]
 COMPLETE, FAIL, RUNNING = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.FAIL,
                            optuna.trial.TrialState.RUNNING)
 
@@ -141,7 +144,7 @@ def test_killed_worker_trial_is_failed_and_retried(tmp_path, kind):
                else f"sqlite:///{tmp_path / 's.db'}")
     argv = _argv(tmp_path, "k", "--storage", storage, "--n-trials", "1",
                  "--heartbeat-interval", "1", "--pruner", "none",
-                 tiny=[*TINY[:1], "40960", *TINY[2:]])
+                 tiny=KILLABLE)
     worker = subprocess.Popen([sys.executable, SCRIPT, *argv], env=_env(),
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -164,7 +167,7 @@ def test_killing_the_workers_parent_stops_its_workers_and_the_rerun_writes_outpu
     storage = f"journal:{tmp_path / 'p.log'}"
     argv = _argv(tmp_path, "p", "--storage", storage, "--workers", "2", "--n-trials", "2",
                  "--heartbeat-interval", "1", "--pruner", "none",
-                 tiny=[*TINY[:1], "40960", *TINY[2:]])
+                 tiny=KILLABLE)
     parent = subprocess.Popen([sys.executable, SCRIPT, *argv], env=_env(),
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
