@@ -83,6 +83,21 @@ def top_candidates(study: optuna.Study, config: objective_module.ObjectiveConfig
     return [trials[i] for i in order[:n_points]]
 
 
+def _against(values: Sequence[float], reference: Sequence[float], objectives: Sequence[str],
+             effort_weight: float) -> float:
+    """What a re-evaluated row is ranked by: its :func:`tuning.study.margin` over the
+    reference's row, or its :func:`tuning.study.scalarised` value when the margin does not
+    apply (a reference value that is not positive)."""
+    if margin_applies(reference):
+        return margin(values, reference)
+    return scalarised(values, objectives, effort_weight)
+
+
+def _seed_summary(row: Mapping[str, Any]) -> dict[str, Any]:
+    """The per-seed and aggregate values of a :func:`reevaluate` row, without its sets."""
+    return {k: row[k] for k in ("seeds", "per_seed", "mean", "worst", "exit_fraction")}
+
+
 def check_fresh_seeds(fresh_seeds: Sequence[int],
                       config: objective_module.ObjectiveConfig) -> list[int]:
     """The fresh seeds, checked: distinct, at least one, none a training seed of the study.
@@ -157,9 +172,7 @@ def choose(rows: Mapping[Any, Mapping[str, Any]], reference: Mapping[str, Any],
     :return: ``(candidate or None, dominates_reference, reason)``
     """
     def value(key: Any) -> float:
-        if margin_applies(reference["mean"]):
-            return margin(rows[key]["mean"], reference["mean"])
-        return scalarised(rows[key]["mean"], objectives, effort_weight)
+        return _against(rows[key]["mean"], reference["mean"], objectives, effort_weight)
 
     if not rows:
         return None, False, "the study has no feasible completed point to re-evaluate"
@@ -193,9 +206,8 @@ def _race(pool: Sequence[optuna.trial.FrozenTrial], config: objective_module.Obj
 
     def rank(item: tuple[Any, dict[str, Any]]) -> tuple[bool, float]:
         row = item[1]
-        value = (margin(row["mean"], reference["mean"]) if margin_applies(reference["mean"])
-                 else scalarised(row["mean"], config.objectives, config.effort_weight))
-        return row["exit_fraction"] > 0.0, value
+        return row["exit_fraction"] > 0.0, _against(row["mean"], reference["mean"],
+                                                    config.objectives, config.effort_weight)
 
     return sorted(rows, key=rank), reference
 
@@ -259,18 +271,15 @@ def reevaluate_front(study: optuna.Study, config: objective_module.ObjectiveConf
         say(f"trial {t.number}: study {list(t.values)}, fresh mean {fresh['mean']}, "
             f"exits {fresh['exit_fraction']}")
         candidates.append({"trial": t.number, "study_values": list(t.values),
-                           "validation": None if row is None else {
-                               k: row[k] for k in ("seeds", "per_seed", "mean", "worst",
-                                                   "exit_fraction")},
+                           "validation": None if row is None else _seed_summary(row),
                            "optuna_params": dict(t.params), "params": spec.to_json(),
                            "fresh": fresh})
     chosen, wins, reason = choose({c["trial"]: c["fresh"] for c in candidates}, reference,
                                   config.objectives, config.effort_weight)
     return {"fresh_seeds": seeds, "validation_seeds": validation,
             "objectives": list(config.objectives), "reference": reference,
-            "validation_reference": None if validation_reference is None else {
-                k: validation_reference[k] for k in ("seeds", "per_seed", "mean", "worst",
-                                                     "exit_fraction")},
+            "validation_reference": (None if validation_reference is None
+                                     else _seed_summary(validation_reference)),
             "reference_trial": None if in_study is None else {
                 "trial": in_study.number, "study_values": list(in_study.values)},
             "raced": raced, "candidates": candidates, "chosen_trial": chosen,

@@ -107,7 +107,7 @@ def table_with_levers(formulation: str, levers: Sequence[Mapping[str, Any]],
     from envs.evaluation import EVALUATION_SETS
 
     tasks = {"none": {}}
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = {"none": None}  # the formulation as it is first
     for lever in levers:
         if not lever["task"]:
             continue
@@ -118,7 +118,6 @@ def table_with_levers(formulation: str, levers: Sequence[Mapping[str, Any]],
                                      "state group searches them)"}
         else:
             tasks[key] = dict(lever["task"])
-    out = {"none": None, **out}  # the formulation as it is first
     for key, task in tasks.items():
         per_seed = [run_rung(formulation, int(s), None, 200, list(EVALUATION_SETS), None,
                              task_overrides=task)["faa"] for s in seeds]
